@@ -1,0 +1,75 @@
+"""Observations of one car, from its own side: the paper's state (22) or an egocentric view.
+
+* ``"paper"``: eq (22) normalised, [x, y, phi, v] of self then of the other car, then the lidar:
+  positions scaled to [-1, 1] by the arena, phi / pi, v / v_max, and each lidar distance as
+  min(d, lidar_range) / lidar_range (1 = nothing seen). With n_rays = 1 this is exactly (22).
+* ``"egocentric"`` (default): everything in the observing car's frame (rotated by -psi): the other car's
+  relative position and its best attack point p0 (both / arena diagonal), the relative heading (cos,
+  sin), both speeds / v_max, the own pose in the arena (x, y scaled to [-1, 1], cos psi, sin psi) so
+  that walls are known, then the lidar as above. Invariant to translation and rotation of the
+  encounter, which is what a pursuit policy has to learn; the paper's absolute coordinates make the
+  network learn the same relation at every place and heading.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import jax
+import jax.numpy as jnp
+
+from jaxpursuit.env import geometry
+
+if TYPE_CHECKING:
+    from jaxpursuit.env.dynamics import CarState
+    from jaxpursuit.env.params import EnvParams
+
+OBS_MODES = ("egocentric", "paper")
+
+
+def obs_size(mode: str, n_rays: int) -> int:
+    if mode == "paper":
+        return 8 + n_rays
+    if mode == "egocentric":
+        return 12 + n_rays
+    raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {mode!r}")
+
+
+def _scaled_position(car: CarState, params: EnvParams) -> jax.Array:
+    cx = 0.5 * (params.x_min + params.x_max)
+    cy = 0.5 * (params.y_min + params.y_max)
+    return jnp.stack([(car.x - cx) / (0.5 * (params.x_max - params.x_min)),
+                      (car.y - cy) / (0.5 * (params.y_max - params.y_min))])
+
+
+def observe(
+    mode: str,
+    me: CarState,
+    u_me: tuple[jax.Array, jax.Array],
+    other: CarState,
+    u_other: tuple[jax.Array, jax.Array],
+    lidar: jax.Array,
+    params: EnvParams,
+) -> jax.Array:
+    """Observation vector of `me` (float32, finite for every state); u_* = (cos psi, sin psi)."""
+    lidar_n = jnp.minimum(lidar, params.lidar_range) / params.lidar_range
+    if mode == "paper":
+        parts = [
+            _scaled_position(me, params), jnp.stack([me.phi / jnp.pi, me.v / params.v_max]),
+            _scaled_position(other, params), jnp.stack([other.phi / jnp.pi, other.v / params.v_max]),
+            lidar_n,
+        ]
+        return jnp.concatenate(parts).astype(jnp.float32)
+    c, s = u_me
+    c_o, s_o = u_other
+    rel_x, rel_y = geometry.to_local(other.x - me.x, other.y - me.y, c, s)
+    p0_x = other.x - params.attack_dist * c_o - me.x
+    p0_y = other.y - params.attack_dist * s_o - me.y
+    p0_lx, p0_ly = geometry.to_local(p0_x, p0_y, c, s)
+    dpsi_c, dpsi_s = geometry.to_local(c_o, s_o, c, s)  # (cos, sin) of psi_other - psi_me
+    head = jnp.stack([rel_x, rel_y, p0_lx, p0_ly]) / params.diagonal
+    parts = [
+        head, jnp.stack([dpsi_c, dpsi_s, me.v / params.v_max, other.v / params.v_max]),
+        _scaled_position(me, params), jnp.stack([c, s]), lidar_n,
+    ]
+    return jnp.concatenate(parts).astype(jnp.float32)

@@ -1,0 +1,126 @@
+"""Car B's policies (Table 1): straight line and circle at uniform or varying speed, random
+maneuvering, a frozen actor network (self-play) and external control; plus the avoidance layer
+that keeps scripted and random B from ending episodes by its own blunders.
+
+Scripted speeds are tracked by a proportional controller a = k (v_target - v). Random maneuvering is a
+sum of sinusoids with per-episode random periods, phases and weights in both the steering and the
+target speed: smooth, different every episode, and needing no per-step random numbers. Varying speed
+(curriculum I) uses the same sinusoids on the target speed.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxpursuit.env import fastmath, scene
+from jaxpursuit.env.params import B_CIRCLE, B_RANDOM, B_STRAIGHT
+
+if TYPE_CHECKING:
+    from jaxpursuit.env.dynamics import CarState
+    from jaxpursuit.env.params import EnvParams
+
+N_HARMONICS = 2  # sinusoids per channel (speed, steering)
+SPEED_GAIN = 1.0  # 1/s, proportional speed tracking
+
+
+@struct.dataclass
+class OpponentState:
+    """B's maneuver for the episode, drawn at reset. Arrays of shape (H,) are per harmonic."""
+
+    kind: jax.Array  # int32 index into params.b_mix: 0 straight, 1 circle, 2 random, 3 policy
+    cruise: jax.Array  # mean target speed (m/s)
+    speed_amp: jax.Array  # (H,) m/s; all 0 for a uniform speed
+    speed_omega: jax.Array  # (H,) rad/s
+    speed_phase: jax.Array  # (H,) rad
+    turn: jax.Array  # signed steering of the circle (rad)
+    steer_amp: jax.Array  # (H,) fractions of the steering limit, summing to 1
+    steer_omega: jax.Array  # (H,)
+    steer_phase: jax.Array  # (H,)
+
+
+N_UNIFORMS = 1 + 8 * N_HARMONICS
+
+
+def sample(u: jax.Array, params: EnvParams) -> OpponentState:
+    """Draw B's kind from b_mix and its maneuver's parameters from N_UNIFORMS uniforms."""
+    h = N_HARMONICS
+    cdf = jnp.cumsum(params.b_mix) / jnp.sum(params.b_mix)
+    kind = jnp.sum(u[0] >= cdf[:-1]).astype(jnp.int32)
+    u = u[1:].reshape(8, h)
+    cruise = params.b_speed_min + u[0, 0] * (params.b_speed_max - params.b_speed_min)
+    varying = u[0, 1] < params.b_varying_prob
+    # Let the target speed swing over the whole allowed range; the controller clips it there.
+    swing = 0.5 * (params.b_speed_max - params.b_speed_min)
+    speed_amp = jnp.where(varying | (kind == B_RANDOM), swing * u[1] / jnp.sum(u[1]), 0.0)
+    # Circle of radius R: sin(beta) = l_r / R (eq (3) at steady state), then eq (5) for the steering.
+    radius = params.b_circle_radius_min + u[2, 0] * (params.b_circle_radius_max - params.b_circle_radius_min)
+    beta = jnp.arcsin(jnp.clip(params.l_r / radius, -1.0, 1.0))
+    delta = jnp.arctan(jnp.tan(beta) * (params.l_r + params.l_f) / params.l_r)
+    delta = jnp.clip(delta, 0.0, jnp.minimum(-params.delta_min, params.delta_max))
+    turn = jnp.where(u[2, 1] < 0.5, delta, -delta)
+    period = params.b_maneuver_period_max - params.b_maneuver_period_min
+
+    def omega(w):
+        return 2.0 * jnp.pi / (params.b_maneuver_period_min + w * period)
+
+    return OpponentState(
+        kind=kind, cruise=cruise, speed_amp=speed_amp, speed_omega=omega(u[3]), speed_phase=2.0 * jnp.pi * u[4],
+        turn=turn, steer_amp=u[5] / jnp.sum(u[5]), steer_omega=omega(u[6]), steer_phase=2.0 * jnp.pi * u[7],
+    )
+
+
+def scripted_controls(opp: OpponentState, car: CarState, t: jax.Array, params: EnvParams) -> tuple[jax.Array, jax.Array]:
+    """Physical (accel, steering) of the straight / circle / random maneuvers at time t (s)."""
+    v_target = opp.cruise + jnp.sum(opp.speed_amp * fastmath.sin(opp.speed_omega * t + opp.speed_phase), axis=-1)
+    v_target = jnp.clip(v_target, params.b_speed_min, params.b_speed_max)
+    steer_max = jnp.minimum(-params.delta_min, params.delta_max)
+    wander = steer_max * jnp.sum(opp.steer_amp * fastmath.sin(opp.steer_omega * t + opp.steer_phase), axis=-1)
+    steer = jnp.where(opp.kind == B_STRAIGHT, 0.0, jnp.where(opp.kind == B_CIRCLE, opp.turn, wander))
+    return SPEED_GAIN * (v_target - car.v), steer
+
+
+def avoid(
+    accel: jax.Array, steer: jax.Array, car: CarState, cos_phi: jax.Array, sin_phi: jax.Array,
+    obstacles: scene.Obstacles, params: EnvParams,
+) -> tuple[jax.Array, jax.Array]:
+    """Blend a maneuver with a repulsive field sensed at a look-ahead point in front of the car.
+
+    Each obstacle (and each wall) within `b_avoid_dist` of q = p + (car_radius + |v| lookahead) u, with u
+    the body direction, pushes with weight ((b_avoid_dist - clearance) / b_avoid_dist)^2 along the
+    direction from its centre to q; B turns toward u + 2 push and brakes in proportion to the push
+    (scaled by `b_avoid`; 0 switches the layer off).
+    """
+    ux, uy = cos_phi, sin_phi
+    reach = params.car_radius + jnp.abs(car.v) * params.b_avoid_lookahead
+    qx, qy = car.x + reach * ux, car.y + reach * uy
+    dist = params.b_avoid_dist
+
+    def weight(clear):
+        return jnp.clip((dist - clear) / dist, 0.0, None) ** 2
+
+    push_x = weight(qx - params.x_min) - weight(params.x_max - qx)
+    push_y = weight(qy - params.y_min) - weight(params.y_max - qy)
+    if obstacles.count > 0:
+        w = jnp.where(obstacles.mask, weight(scene.obstacle_sdf(qx, qy, obstacles)), 0.0)
+        ax, ay = qx - obstacles.cx, qy - obstacles.cy
+        w = w * jax.lax.rsqrt(jnp.maximum(ax * ax + ay * ay, 1e-12))
+        push_x = push_x + jnp.sum(w * ax, axis=-1)
+        push_y = push_y + jnp.sum(w * ay, axis=-1)
+    strength = jnp.minimum(jnp.sqrt(push_x * push_x + push_y * push_y), 1.0) * params.b_avoid
+    want_x, want_y = ux + 2.0 * push_x, uy + 2.0 * push_y
+    cross = ux * want_y - uy * want_x
+    dot = ux * want_x + uy * want_y
+    # A monotone stand-in for the turn angle atan2(cross, dot) in [-2, 2] (no atan2: it is the
+    # costliest op of the step): sin of the angle ahead, and 2 - |sin| past 90 degrees.
+    sin_turn = cross * jax.lax.rsqrt(jnp.maximum(cross * cross + dot * dot, 1e-12))
+    side = jnp.where(cross >= 0.0, 1.0, -1.0)
+    turn = jnp.where(dot >= 0.0, sin_turn, side * (2.0 - jnp.abs(sin_turn)))
+    steer_avoid = jnp.clip(turn, params.delta_min, params.delta_max)
+    steer = (1.0 - strength) * steer + strength * steer_avoid
+    brake = params.a_min * strength * (car.v > 0.5 * params.b_speed_min)
+    accel = (1.0 - strength) * accel + brake
+    return accel, steer

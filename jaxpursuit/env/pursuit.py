@@ -1,0 +1,315 @@
+"""PursuitEnv: the one-to-one confrontation with obstacles, gymnax-style pure functions.
+
+``reset(key, params)`` and ``step_env`` / ``step`` work on one env; vmap them over thousands. Static
+options (shapes and modes) are constructor arguments; every value lives in the traced `EnvParams`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxpursuit.env import dynamics, fastmath, hashrng, observation, opponents, params as params_lib, rewards, scene
+from jaxpursuit.env.dynamics import CarState
+from jaxpursuit.env.params import B_POLICY, EnvParams
+from jaxpursuit.env.scene import Obstacles
+
+# apply(opponent_params, obs) -> normalised action in [-1, 1]^2 (deterministic), e.g. a tanh-mean actor.
+OpponentApply = Callable[[Any, jax.Array], jax.Array]
+Info = dict[str, jax.Array]
+
+# Under vmap over more envs than this, auto-reset draws fresh episodes only for the envs that are done
+# (in batches of a 32nd of the envs) instead of drawing one for every env and selecting.
+_COMPACT_RESET_MIN_ENVS = 64
+
+
+@struct.dataclass
+class EnvState:
+    car_a: CarState
+    car_b: CarState
+    obstacles: Obstacles
+    opponent: opponents.OpponentState
+    time: jax.Array  # int32 steps taken in this episode
+
+
+class PursuitEnv:
+    """Car A (the learner) pursues car B among obstacles.
+
+    Args:
+        max_obstacles: static size of the obstacle arrays (the mask marks those in use).
+        n_rays: lidar rays per car; ray 0 is the paper's front ray along psi.
+        max_steps: episode length M; reaching it truncates the episode.
+        obs_mode: "egocentric" (default) or "paper" (eq (22)); see `jaxpursuit.env.observation`.
+        opponent_apply: the self-play actor's apply function ``apply(params, obs) -> action``, static;
+            its parameters travel in ``EnvParams.opponent_params`` so a new opponent never recompiles.
+        opponent_params: a template of those parameters, used by `default_params`.
+    """
+
+    action_size = 2
+
+    def __init__(
+        self,
+        max_obstacles: int = 20,
+        n_rays: int = 1,
+        max_steps: int = 500,
+        obs_mode: str = "egocentric",
+        opponent_apply: OpponentApply | None = None,
+        opponent_params: Any = None,
+    ) -> None:
+        for name, value, least in (("max_obstacles", max_obstacles, 0), ("n_rays", n_rays, 1),
+                                   ("max_steps", max_steps, 1)):
+            if not isinstance(value, int) or isinstance(value, bool) or value < least:
+                raise ValueError(f"PursuitEnv.{name} must be an int >= {least}, got {value!r}")
+        self.obs_size = observation.obs_size(obs_mode, n_rays)
+        if (opponent_apply is None) != (opponent_params is None):
+            raise ValueError("PursuitEnv.opponent_apply and opponent_params must be given together")
+        self.max_obstacles = max_obstacles
+        self.n_rays = n_rays
+        self.max_steps = max_steps
+        self.obs_mode = obs_mode
+        self.opponent_apply = opponent_apply
+        self._opponent_template = opponent_params
+
+    # ------------------------------------------------------------------ params
+    @property
+    def default_params(self) -> EnvParams:
+        return self.make_params()
+
+    def make_params(self, **overrides: Any) -> EnvParams:
+        """Defaults with `overrides`, cast to fixed dtypes and validated (ValueError names the field)."""
+        overrides.setdefault("opponent_params", self._opponent_template)
+        return self.validate(EnvParams.create(**overrides))
+
+    def validate(self, params: EnvParams) -> EnvParams:
+        """Check values on the host; return `params` with every leaf cast to its fixed dtype."""
+        params = params_lib.canonicalize(params)
+        params_lib.validate(params, self.max_obstacles, self.opponent_apply is not None)
+        return params
+
+    # ------------------------------------------------------------------ api
+    @property
+    def n_reset_uniforms(self) -> int:
+        return scene.N_START_UNIFORMS + scene.n_obstacle_uniforms(self.max_obstacles) + opponents.N_UNIFORMS
+
+    def reset(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
+        """A fresh episode drawn from `key`."""
+        return self.reset_from_uniforms(hashrng.uniforms(key, self.n_reset_uniforms), params)
+
+    def reset_from_uniforms(self, u: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
+        """A fresh episode from `n_reset_uniforms` numbers uniform in [0, 1)."""
+        n_obs = scene.n_obstacle_uniforms(self.max_obstacles)
+        u_start, u_obs, u_opp = jnp.split(u, [scene.N_START_UNIFORMS, scene.N_START_UNIFORMS + n_obs])
+        x, y, phi, v = scene.sample_starts(u_start, params)
+        zero = jnp.zeros((), jnp.float32)
+        state = EnvState(
+            car_a=CarState(x=x[0], y=y[0], phi=phi[0], v=v[0], delta=zero),
+            car_b=CarState(x=x[1], y=y[1], phi=phi[1], v=v[1], delta=zero),
+            obstacles=scene.sample_obstacles(u_obs, params, self.max_obstacles, x, y),
+            opponent=opponents.sample(u_opp, params),
+            time=jnp.zeros((), jnp.int32),
+        )
+        return self.observe(state, params), state
+
+    def step_env(
+        self,
+        key: jax.Array,
+        state: EnvState,
+        action: jax.Array,
+        params: EnvParams,
+        action_b: jax.Array | None = None,
+    ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, Info]:
+        """One step without auto-reset. `action` (and `action_b`, which overrides B's own policy) are
+        normalised in [-1, 1]^2 as (acceleration, steering); `key` is unused (B's maneuver is drawn
+        at reset) and kept for the gymnax signature."""
+        del key
+        if action_b is None:
+            accel_b, steer_b = self._opponent_controls(state, params)
+        else:
+            accel_b, steer_b = self._physical(action_b, params)
+        accel_a, steer_a = self._physical(action, params)
+        accel_b = jnp.clip(accel_b, params.a_min, params.a_max)
+        steer_b = jnp.clip(steer_b, params.delta_min, params.delta_max)
+
+        def move(car, accel, steer):
+            return dynamics.step_car(car, accel, steer, params.l_r, params.l_f, params.dt, params.v_min, params.v_max)
+
+        accel_b, steer_b = jax.lax.optimization_barrier((accel_b, steer_b))
+        car_a, ca, sa = move(state.car_a, accel_a, steer_a)
+        car_b, cb, sb = move(state.car_b, accel_b, steer_b)
+        car_a, ca, sa, car_b, cb, sb = jax.lax.optimization_barrier((car_a, ca, sa, car_b, cb, sb))
+        obstacles = state.obstacles
+        lidar_a = scene.cast_lidar(car_a.x, car_a.y, ca, sa, self.n_rays, obstacles, params)
+        collision_a = scene.clearance(car_a.x, car_a.y, obstacles, params) <= params.car_radius
+        collision_b = scene.clearance(car_b.x, car_b.y, obstacles, params) <= params.car_radius
+
+        pa, pb = (car_a.x, car_a.y, ca, sa), (car_b.x, car_b.y, cb, sb)
+        i1_a = rewards.attack_index(*pa, *pb, params)
+        i1_b = rewards.attack_index(*pb, *pa, params)
+        i2_a = rewards.obstacle_index(car_a.v, lidar_a[0], params.d0)
+        gx, gy = car_b.x - car_a.x, car_b.y - car_a.y
+        distance = jnp.sqrt(gx * gx + gy * gy)
+        penalty = rewards.distance_penalty(distance, params)
+        reward = rewards.reward(i1_a, i2_a, penalty, collision_a, params)
+
+        time = state.time + 1
+        terminated = collision_a | collision_b
+        truncated = (time >= self.max_steps) & ~terminated
+        obs = observation.observe(self.obs_mode, car_a, (ca, sa), car_b, (cb, sb), lidar_a, params)
+        info = {
+            "I1_A": i1_a,
+            "I1_B": i1_b,
+            "I2_A": i2_a,
+            "lidar_A": lidar_a[0],
+            "distance": distance,
+            "penalty": penalty,
+            "collision_A": collision_a,
+            "collision_B": collision_b,
+            "in_sector_A": rewards.in_attack_sector(*pa, *pb, params),
+            "in_sector_B": rewards.in_attack_sector(*pb, *pa, params),
+            "terminated": terminated,
+            "truncated": truncated,
+        }
+        new_state = state.replace(car_a=car_a, car_b=car_b, time=time)
+        return obs, new_state, reward.astype(jnp.float32), terminated | truncated, info
+
+    def step(
+        self,
+        key: jax.Array,
+        state: EnvState,
+        action: jax.Array,
+        params: EnvParams,
+        action_b: jax.Array | None = None,
+    ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, Info]:
+        """`step_env`, then a fresh episode drawn from `key` where it ended: the returned obs and state
+        are the new episode's, reward, done and info belong to the step that ended the old one."""
+        obs, state, reward, done, info, _ = self.step_transition(key, state, action, params, action_b)
+        return obs, state, reward, done, info
+
+    def step_transition(
+        self,
+        key: jax.Array,
+        state: EnvState,
+        action: jax.Array,
+        params: EnvParams,
+        action_b: jax.Array | None = None,
+    ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, Info, jax.Array]:
+        """`step`, also returning the observation the step reached before any reset (the s' a
+        replay buffer needs to bootstrap through truncation)."""
+        final_obs, state, reward, done, info = self.step_env(key, state, action, params, action_b)
+        obs, state = self._auto_reset(done, key, state, final_obs, params)
+        return obs, state, reward, done, info, final_obs
+
+    # ------------------------------------------------------------------ views
+    def lidar(self, state: EnvState, params: EnvParams, car: str = "A") -> jax.Array:
+        """All n_rays lidar distances of car "A" or "B" in `state`."""
+        c = state.car_a if car == "A" else state.car_b
+        u = dynamics.heading_vector(c, params.l_r, params.l_f)
+        return scene.cast_lidar(c.x, c.y, *u, self.n_rays, state.obstacles, params)
+
+    def observe(self, state: EnvState, params: EnvParams) -> jax.Array:
+        """A's observation of `state`."""
+        return self._observe(state.car_a, state.car_b, state.obstacles, params)
+
+    def observe_b(self, state: EnvState, params: EnvParams) -> jax.Array:
+        """B's observation of `state`: the same function as A's, from B's side."""
+        return self._observe(state.car_b, state.car_a, state.obstacles, params)
+
+    # ------------------------------------------------------------------ internals
+    def _observe(self, me: CarState, other: CarState, obstacles: Obstacles, params: EnvParams) -> jax.Array:
+        u_me = dynamics.heading_vector(me, params.l_r, params.l_f)
+        u_other = dynamics.heading_vector(other, params.l_r, params.l_f)
+        lidar = scene.cast_lidar(me.x, me.y, *u_me, self.n_rays, obstacles, params)
+        return observation.observe(self.obs_mode, me, u_me, other, u_other, lidar, params)
+
+    @staticmethod
+    def _physical(action: jax.Array, params: EnvParams) -> tuple[jax.Array, jax.Array]:
+        accel = dynamics.scale_action(action[..., 0], params.a_min, params.a_max)
+        steer = dynamics.scale_action(action[..., 1], params.delta_min, params.delta_max)
+        return accel, steer
+
+    def _opponent_controls(self, state: EnvState, params: EnvParams) -> tuple[jax.Array, jax.Array]:
+        car = state.car_b
+        t = state.time.astype(jnp.float32) * params.dt
+        accel, steer = opponents.scripted_controls(state.opponent, car, t, params)
+        sin_phi, cos_phi = fastmath.sincos(car.phi)
+        accel, steer = opponents.avoid(accel, steer, car, cos_phi, sin_phi, state.obstacles, params)
+        if self.opponent_apply is None:
+            return accel, steer
+
+        def policy(_):
+            return self._physical(self.opponent_apply(params.opponent_params, self.observe_b(state, params)), params)
+
+        # The predicate depends on params alone, so under a vmap over envs it stays unbatched and a
+        # scripted stage skips the network instead of computing it and selecting.
+        pa, ps = jax.lax.cond(params.b_mix[B_POLICY] > 0, policy, lambda _: (accel, steer), None)
+        use = state.opponent.kind == B_POLICY
+        return jnp.where(use, pa, accel), jnp.where(use, ps, steer)
+
+    def _auto_reset(
+        self, done: jax.Array, key: jax.Array, state: EnvState, obs: jax.Array, params: EnvParams
+    ) -> tuple[jax.Array, EnvState]:
+        """Replace the episode by a fresh one from `key` where `done`.
+
+        Under vmap a plain select would draw a new episode for every env at every step (costlier than
+        the step itself), so a custom batching rule draws episodes only for the envs that are done, a
+        batch of a 32nd of the envs at a time.
+        """
+        env = self
+
+        def pick(done, new, old):
+            return jax.tree.map(lambda n, o: jnp.where(done.reshape(done.shape + (1,) * (o.ndim - done.ndim)), n, o),
+                                new, old)
+
+        @jax.custom_batching.custom_vmap
+        def auto_reset(done, key, state, obs, params):
+            return pick(done, env.reset(key, params), (obs, state))
+
+        @auto_reset.def_vmap
+        def auto_reset_batched(axis_size, in_batched, done, key, state, obs, params):
+            d_b, k_b, s_b, o_b, p_b = in_batched
+
+            def bcast(tree, flags):
+                return jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size, *x.shape)), tree, flags)
+
+            done, key, state, obs = bcast(done, d_b), bcast(key, k_b), bcast(state, s_b), bcast(obs, o_b)
+            p_axes = jax.tree.map(lambda b: 0 if b else None, p_b)
+            batched_reset = jax.vmap(env.reset_from_uniforms, in_axes=(0, p_axes))
+            n_u = env.n_reset_uniforms
+            uniforms = jax.vmap(lambda k: hashrng.uniforms(k, n_u))
+            out_flags = (jax.tree.map(lambda _: True, obs), jax.tree.map(lambda _: True, state))
+            if axis_size <= _COMPACT_RESET_MIN_ENVS:
+                return pick(done, batched_reset(uniforms(key), params), (obs, state)), out_flags
+
+            # The first `cap` done envs get fresh episodes drawn for them alone and scattered in place;
+            # if more are done at once (e.g. all envs truncating together), a full draw-and-select
+            # covers the rest.
+            cap = -(-axis_size // 32)
+            count = jnp.sum(done)
+            idx = jnp.nonzero(done, size=cap, fill_value=axis_size)[0]
+            src = jnp.minimum(idx, axis_size - 1)
+            p_sel = jax.tree.map(lambda x, b: x[src] if b else x, params, p_b)
+
+            def draw():
+                return batched_reset(uniforms(key[src]), p_sel)
+
+            # A conditional both skips the draw when no env is done and makes XLA materialise the
+            # numbers once rather than fuse the hash into each consumer (it drops optimization_barrier).
+            obs_re, state_re = jax.lax.cond(count > 0, draw, draw)
+            # Gather-and-select rather than scatter: a scatter into the scan's carried state makes XLA
+            # copy every state array twice, the select passes over it once.
+            rank = jnp.cumsum(done) - 1
+            slot = jnp.where(done & (rank < cap), rank, -1)
+            fresh = (obs_re, state_re)
+            obs, state = pick(slot >= 0, jax.tree.map(lambda n: n[jnp.maximum(slot, 0)], fresh), (obs, state))
+
+            def overflow(carry):
+                rest = done & (rank >= cap)
+                return pick(rest, batched_reset(uniforms(key), params), carry)
+
+            obs, state = jax.lax.cond(count > cap, overflow, lambda c: c, (obs, state))
+            return (obs, state), out_flags
+
+        return auto_reset(done, key, state, obs, params)

@@ -1,0 +1,46 @@
+"""Shared small envs and jitted functions: JAX compile time dominates the suite, so tests reuse them."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+from jaxpursuit.env import PursuitEnv
+
+K_SMALL = 4
+
+
+@functools.lru_cache(maxsize=None)
+def small_env(max_obstacles: int = K_SMALL, n_rays: int = 1, max_steps: int = 50, obs_mode: str = "egocentric"):
+    return PursuitEnv(max_obstacles=max_obstacles, n_rays=n_rays, max_steps=max_steps, obs_mode=obs_mode)
+
+
+@functools.lru_cache(maxsize=None)
+def jitted(env: PursuitEnv):
+    """(reset, step_env, step, batched reset, batched step) of `env`, jitted once per env."""
+    reset = jax.jit(env.reset)
+    step_env = jax.jit(env.step_env)
+    step = jax.jit(env.step)
+    vreset = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))
+    vstep = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
+    return reset, step_env, step, vreset, vstep
+
+
+@pytest.fixture
+def env():
+    return small_env()
+
+
+@pytest.fixture
+def params(env):
+    return env.make_params(n_obstacles_min=2, n_obstacles_max=K_SMALL, b_mix=(0.3, 0.3, 0.4, 0.0))
+
+
+def tree_allclose(a, b, atol=1e-6) -> bool:
+    leaves_a, leaves_b = jax.tree.leaves(a), jax.tree.leaves(b)
+    return len(leaves_a) == len(leaves_b) and all(
+        bool(jnp.allclose(x, y, atol=atol, equal_nan=True)) for x, y in zip(leaves_a, leaves_b)
+    )

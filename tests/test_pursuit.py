@@ -1,0 +1,292 @@
+"""PursuitEnv: API, auto-reset (single env, small batch, compacted batch, overflow), flags, NaN safety,
+compile-once, vmap == loop."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import K_SMALL, jitted, small_env, tree_allclose
+
+from jaxpursuit.env import CarState, EnvParams, PursuitEnv
+from jaxpursuit.env.scene import Obstacles
+
+INFO_KEYS = {"I1_A", "I1_B", "I2_A", "lidar_A", "distance", "penalty", "collision_A", "collision_B", "in_sector_A",
+             "in_sector_B", "terminated", "truncated"}
+
+
+def test_api_shapes_and_info(env, params):
+    reset, step_env, step, _, _ = jitted(env)
+    obs, state = reset(jax.random.key(0), params)
+    assert obs.shape == (env.obs_size,) and obs.dtype == jnp.float32
+    assert state.obstacles.centers.shape == (K_SMALL, 2) and state.obstacles.sizes.shape == (K_SMALL, 2)
+    for name in ("x", "y", "phi", "v", "delta"):
+        assert getattr(state.car_a, name).shape == ()
+    obs2, state2, reward, done, info = step_env(jax.random.key(1), state, jnp.array([0.2, -0.1]), params)
+    assert set(info) == INFO_KEYS
+    assert all(v.shape == () for v in info.values()) and reward.shape == () and done.shape == ()
+    assert int(state2.time) == 1
+    obs3, state3, reward3, done3, info3 = step(jax.random.key(1), state, jnp.array([0.2, -0.1]), params)
+    assert tree_allclose((obs2, state2, reward, info), (obs3, state3, reward3, info3))  # not done: no reset
+
+
+def test_default_env_and_params():
+    env = PursuitEnv()
+    p = env.default_params
+    assert env.max_obstacles == 20 and env.n_rays == 1 and env.max_steps == 500
+    assert p.d0.dtype == jnp.float32 and p.n_obstacles_max.dtype == jnp.int32 and p.b_mix.shape == (4,)
+    obs, state = jax.jit(env.reset)(jax.random.key(0), p)
+    assert obs.shape == (13,) and np.all(np.isfinite(np.asarray(obs)))
+
+
+def put_cars(state, a=(0.0, 0.0, 0.0, 5.0), b=(10.0, 0.0, 0.0, 5.0)):
+    mk = lambda c: CarState(*(jnp.float32(x) for x in c), delta=jnp.float32(0.0))  # noqa: E731
+    return state.replace(car_a=mk(a), car_b=mk(b))
+
+
+def empty_obstacles(k=K_SMALL):
+    return Obstacles.make(np.zeros((k, 2)), np.ones((k, 2)), np.zeros(k), np.zeros(k), np.zeros(k, bool))
+
+
+def test_collision_terminates_and_truncation_at_max_steps(env, params):
+    reset, step_env, _, _, _ = jitted(env)
+    _, state = reset(jax.random.key(0), params)
+    wall = put_cars(state.replace(obstacles=empty_obstacles()), a=(49.0, 0.0, 0.0, 5.0))
+    _, s, r, done, info = step_env(jax.random.key(0), wall, jnp.zeros(2), params)
+    assert bool(info["collision_A"]) and bool(info["terminated"]) and not bool(info["truncated"]) and bool(done)
+    assert float(r) < -float(params.collision_penalty) + 2.0
+    # B hitting an obstacle ends the episode too.
+    obst = Obstacles.make([[12.0, 0.0]] + [[0.0, 40.0]] * 3, np.full((4, 2), 1.0), np.zeros(4), np.zeros(4),
+                          [True, False, False, False])
+    _, _, _, done, info = step_env(jax.random.key(0), put_cars(state.replace(obstacles=obst)), jnp.zeros(2), params)
+    assert bool(info["collision_B"]) and not bool(info["collision_A"]) and bool(info["terminated"]) and bool(done)
+    # Reaching M steps truncates without terminating.
+    late = put_cars(state.replace(obstacles=empty_obstacles(), time=jnp.int32(env.max_steps - 1)))
+    _, _, _, done, info = step_env(jax.random.key(0), late, jnp.zeros(2), params)
+    assert bool(info["truncated"]) and not bool(info["terminated"]) and bool(done)
+
+
+def test_reward_is_eq25_of_the_info(env, params):
+    _, step_env, _, vreset, _ = jitted(env)
+    _, states = vreset(jax.random.split(jax.random.key(3), 8), params)
+    p = params
+    for i in range(8):
+        s = jax.tree.map(lambda a: a[i], states)
+        _, _, r, _, info = step_env(jax.random.key(0), s, jnp.array([0.5, 0.3]), p)
+        expect = p.k1 * info["I1_A"] + p.k2 * info["I2_A"] + p.k3 * info["penalty"] - p.collision_penalty * info[
+            "collision_A"]
+        assert float(r) == pytest.approx(float(expect), abs=1e-5)
+
+
+def test_external_b_action_drives_b(env, params):
+    reset, step_env, _, _, _ = jitted(env)
+    _, state = reset(jax.random.key(0), params)
+    state = put_cars(state.replace(obstacles=empty_obstacles()), b=(10.0, 0.0, 0.0, 5.0))
+    step_ext = jax.jit(lambda s, b: env.step_env(None, s, jnp.zeros(2), params, action_b=b))
+    _, s_full, _, _, _ = step_ext(state, jnp.array([1.0, 0.0]))
+    _, s_brake, _, _, _ = step_ext(state, jnp.array([-1.0, 1.0]))
+    assert float(s_full.car_b.v) == pytest.approx(5.3) and float(s_brake.car_b.v) == pytest.approx(4.7)
+    assert float(s_brake.car_b.delta) == pytest.approx(float(params.delta_max))
+
+
+# ---------------------------------------------------------------- auto-reset
+def loop_reference(env, params, keys, states, actions):
+    """Per-env steps through the unbatched path (its own semantics, no custom batching rule)."""
+    outs = [env.step(keys[i], jax.tree.map(lambda a: a[i], states), actions[i], params) for i in range(keys.shape[0])]
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *outs)
+
+
+@pytest.mark.parametrize("n,max_steps", [(8, 3), (96, 40), (96, 2)])
+def test_vmapped_step_equals_loop_over_envs(n, max_steps):
+    """8 envs: select path; 96 envs: compacted draws (few done) and the overflow path (all truncate at once)."""
+    env = small_env(max_steps=max_steps)
+    params = env.make_params(n_obstacles_min=1, n_obstacles_max=K_SMALL, obstacle_size_min=3.0,
+                             obstacle_size_max=8.0, b_mix=(0.3, 0.3, 0.4, 0.0))
+    _, _, _, vreset, vstep = jitted(env)
+    _, states = vreset(jax.random.split(jax.random.key(1), n), params)
+    key = jax.random.key(2)
+    step_single = jax.jit(lambda k, s, a: loop_reference(env, params, k, s, a))
+    saw_done = 0
+    for t in range(4):
+        key, k1, k2 = jax.random.split(key, 3)
+        keys = jax.random.split(k1, n)
+        actions = jax.random.uniform(k2, (n, 2), minval=-1, maxval=1)
+        got = vstep(keys, states, actions, params)
+        want = step_single(keys, states, actions)
+        assert tree_allclose(got, want, atol=1e-5), f"step {t}"
+        saw_done += int(got[3].sum())
+        states = got[1]
+    assert saw_done > 0, "the test must exercise resets"
+
+
+def test_reset_state_after_done_is_a_fresh_episode():
+    env = small_env(max_steps=2)
+    params = env.make_params()
+    _, _, _, vreset, vstep = jitted(env)
+    n = 96
+    _, states = vreset(jax.random.split(jax.random.key(0), n), params)
+    keys = jax.random.split(jax.random.key(5), n)
+    _, states, _, _, _ = vstep(keys, states, jnp.zeros((n, 2)), params)
+    obs, states2, _, done, info = vstep(keys, states, jnp.zeros((n, 2)), params)
+    assert bool(done.all()) and bool(info["truncated"].all())
+    obs_ref, state_ref = vreset(keys, params)
+    assert tree_allclose((obs, states2), (obs_ref, state_ref))
+    assert int(states2.time.max()) == 0
+
+
+def test_step_transition_returns_pre_reset_observation():
+    env = small_env(max_steps=2)
+    params = env.make_params()
+    reset, step_env, _, _, _ = jitted(env)
+    _, s = reset(jax.random.key(0), params)
+    _, s, _, _, _ = step_env(jax.random.key(0), s, jnp.zeros(2), params)
+    trans = jax.jit(env.step_transition)
+    obs, s2, _, done, _, final = trans(jax.random.key(9), s, jnp.zeros(2), params)
+    obs_env, *_ = step_env(jax.random.key(9), s, jnp.zeros(2), params)
+    assert bool(done)
+    np.testing.assert_allclose(np.asarray(final), np.asarray(obs_env))
+    np.testing.assert_allclose(np.asarray(obs), np.asarray(reset(jax.random.key(9), params)[0]))
+
+
+# ---------------------------------------------------------------- compile once
+def test_changing_param_values_never_recompiles():
+    env = small_env()
+    traces = []
+
+    def counted(key, state, action, params):
+        traces.append(1)
+        return env.step(key, state, action, params)
+
+    step = jax.jit(jax.vmap(counted, in_axes=(0, 0, 0, None)))
+    _, _, _, vreset, _ = jitted(env)
+    stages = [
+        dict(n_obstacles_min=1, n_obstacles_max=3, obstacle_size_min=1.0, obstacle_size_max=4.0, b_mix=(0.5, 0.5, 0, 0)),
+        dict(n_obstacles_min=2, n_obstacles_max=4, obstacle_size_min=2.0, obstacle_size_max=5.0, b_mix=(0, 0, 1, 0),
+             start_size=60.0),
+        dict(n_obstacles_min=4, n_obstacles_max=4, obstacle_size_min=6.0, obstacle_size_max=20.0, d0=3.0,
+             collision_penalty=0.0, b_avoid=0.0),
+    ]
+    for st in stages:
+        p = env.make_params(**st)
+        _, states = vreset(jax.random.split(jax.random.key(0), 4), p)
+        step(jax.random.split(jax.random.key(1), 4), states, jnp.zeros((4, 2)), p)
+    # .replace with a Python float is re-cast by validate, keeping the signature.
+    p = env.validate(env.make_params().replace(d0=3.0, n_obstacles_max=2))
+    step(jax.random.split(jax.random.key(1), 4), states, jnp.zeros((4, 2)), p)
+    assert len(traces) == 1
+
+
+def linear_actor(params, obs):
+    return jnp.tanh(obs @ params["w"] + params["b"])
+
+
+@pytest.fixture(scope="module")
+def selfplay_env():
+    template = {"w": jnp.zeros((13, 2)), "b": jnp.zeros(2)}
+    return PursuitEnv(max_obstacles=2, max_steps=20, opponent_apply=linear_actor, opponent_params=template)
+
+
+def test_policy_opponent_follows_its_params_without_recompiling(selfplay_env):
+    env = selfplay_env
+    traces = []
+
+    def counted(state, params):
+        traces.append(1)
+        return env.step_env(None, state, jnp.zeros(2), params)
+
+    step = jax.jit(counted)
+    p_full = env.make_params(b_mix=(0, 0, 0, 1.0), opponent_params={"w": jnp.zeros((13, 2)), "b": jnp.array([3.0, 3.0])})
+    p_brake = p_full.replace(opponent_params={"w": jnp.zeros((13, 2)), "b": jnp.array([-3.0, -3.0])})
+    _, s = jax.jit(env.reset)(jax.random.key(0), p_full)
+    assert int(s.opponent.kind) == 3
+    s = put_cars(s.replace(obstacles=empty_obstacles(2)))
+    v_full = float(step(s, p_full)[1].car_b.v)
+    v_brake = float(step(s, p_brake)[1].car_b.v)
+    assert v_full > 5.25 and v_brake < 4.75
+    # A scripted mix with the same env and params structure reuses the compiled step.
+    p_script = p_full.replace(b_mix=jnp.array([1.0, 0, 0, 0], jnp.float32))
+    _, s2 = jax.jit(env.reset)(jax.random.key(0), p_script)
+    step(s2, p_script)
+    assert len(traces) == 1
+
+
+def test_b_observation_is_a_view_from_b(selfplay_env):
+    env = selfplay_env
+    p = env.make_params()
+    _, s = jax.jit(env.reset)(jax.random.key(4), p)
+    swapped = s.replace(car_a=s.car_b, car_b=s.car_a)
+    np.testing.assert_allclose(np.asarray(env.observe_b(s, p)), np.asarray(env.observe(swapped, p)), atol=1e-6)
+
+
+# ---------------------------------------------------------------- NaN / inf safety
+@pytest.mark.parametrize("mode", ["egocentric", "paper"])
+def test_degenerate_states_stay_finite(mode):
+    env = small_env(obs_mode=mode)
+    params = env.make_params(n_obstacles_min=K_SMALL, n_obstacles_max=K_SMALL)
+    reset, step_env, _, _, _ = jitted(env)
+    _, base = reset(jax.random.key(0), params)
+    on_edge = Obstacles.make([[2.0 + 1.5, 0.0], [0.0, 20.0], [20.0, 20.0], [-20.0, -20.0]], np.full((4, 2), 2.0),
+                             [0.0, 0.3, 0.0, 0.0], [0, 1, 1, 0], np.ones(4, bool))
+    cases = [
+        put_cars(base, a=(0.0, 0.0, 0.0, 0.0), b=(0.0, 0.0, 0.0, 0.0)),  # v = 0, same point
+        put_cars(base, a=(5.0, 5.0, 1.0, 10.0), b=(5.0, 5.0, -2.0, 10.0)),  # same point, moving
+        put_cars(base.replace(obstacles=empty_obstacles()), a=(0.0, 0.0, 3.14159, 10.0)),  # zero obstacles
+        put_cars(base.replace(obstacles=on_edge), a=(0.0, 0.0, 0.0, 3.0)),  # A's disc touches an edge
+        put_cars(base, a=(50.0, 50.0, 0.0, 10.0), b=(-50.0, -50.0, 0.0, 10.0)),  # on the walls, far apart
+    ]
+    for s in cases:
+        for action in (jnp.zeros(2), jnp.array([1.0, -1.0]), jnp.array([-1.0, 1.0])):
+            obs, _, r, _, info = step_env(None, s, action, params)
+            assert np.all(np.isfinite(np.asarray(obs))) and np.isfinite(float(r))
+            assert all(np.isfinite(float(v)) for k, v in info.items() if k != "lidar_A")
+        assert np.all(np.isfinite(np.asarray(env.observe(s, params))))
+
+
+def test_zero_obstacle_env_runs():
+    env = PursuitEnv(max_obstacles=0, max_steps=10)
+    p = env.make_params(n_obstacles_min=0, n_obstacles_max=0)
+    obs, s = jax.jit(env.reset)(jax.random.key(0), p)
+    obs, s, r, d, info = jax.jit(env.step)(jax.random.key(1), s, jnp.ones(2), p)
+    assert np.all(np.isfinite(np.asarray(obs))) and np.isfinite(float(r))
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize(
+    "overrides,field",
+    [
+        (dict(n_obstacles_min=3, n_obstacles_max=2), "n_obstacles_min"),
+        (dict(n_obstacles_max=K_SMALL + 1), "n_obstacles_max"),
+        (dict(obstacle_size_min=0.0), "obstacle_size_min"),
+        (dict(obstacle_size_min=5.0, obstacle_size_max=4.0), "obstacle_size_min"),
+        (dict(dt=0.0), "dt"),
+        (dict(l_r=-1.0), "l_r"),
+        (dict(l_f=0.0), "l_f"),
+        (dict(d0=0.0), "d0"),
+        (dict(x_min=10.0, x_max=-10.0), "x_min"),
+        (dict(y_min=1.0, y_max=1.0), "y_min"),
+        (dict(a_min=2.0, a_max=1.0), "a_min"),
+        (dict(delta_min=0.5, delta_max=0.1), "delta_min"),
+        (dict(v_min=5.0, v_max=1.0), "v_min"),
+        (dict(b_mix=(0.5, 0.5, 0.0, 0.5)), "b_mix"),
+        (dict(b_mix=(0.0, 0.0, 0.0, 0.0)), "b_mix"),
+        (dict(box_fraction=1.5), "box_fraction"),
+        (dict(car_radius=float("nan")), "car_radius"),
+    ],
+)
+def test_invalid_params_are_refused_naming_the_field(env, overrides, field):
+    with pytest.raises(ValueError, match=field):
+        env.make_params(**overrides)
+
+
+def test_invalid_params_refused_by_validate_and_create(env):
+    with pytest.raises(ValueError, match="d0"):
+        env.validate(env.default_params.replace(d0=jnp.float32(-1.0)))
+    with pytest.raises(ValueError, match="unknown EnvParams"):
+        EnvParams.create(not_a_field=1.0)
+    with pytest.raises(ValueError, match="b_mix"):
+        EnvParams.create(b_mix=(1.0, 0.0))
+    with pytest.raises(ValueError, match="n_obstacles_min"):
+        EnvParams.create(n_obstacles_min=1.5)
+    with pytest.raises(ValueError, match="max_obstacles"):
+        PursuitEnv(max_obstacles=-1)
+    with pytest.raises(ValueError, match="obs_mode"):
+        PursuitEnv(obs_mode="pixels")
