@@ -90,14 +90,24 @@ def test_external_b_action_drives_b(env, params):
 
 # ---------------------------------------------------------------- auto-reset
 def loop_reference(env, params, keys, states, actions):
-    """Per-env steps through the unbatched path (its own semantics, no custom batching rule)."""
-    outs = [env.step(keys[i], jax.tree.map(lambda a: a[i], states), actions[i], params) for i in range(keys.shape[0])]
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *outs)
+    """Per-env steps through the unbatched path (its own semantics, no custom batching rule): lax.map
+    runs the single-env step inside a scan body, which is never batched."""
+    return jax.lax.map(lambda args: env.step(args[0], args[1], args[2], params), (keys, states, actions))
 
 
-@pytest.mark.parametrize("n,max_steps", [(8, 3), (96, 40), (96, 2)])
-def test_vmapped_step_equals_loop_over_envs(n, max_steps):
-    """8 envs: select path; 96 envs: compacted draws (few done) and the overflow path (all truncate at once)."""
+def drive_into_wall(states, envs):
+    """Car A of `envs` one step from the east wall, so those episodes end by collision now."""
+    idx = jnp.asarray(envs, jnp.int32)
+    car = states.car_a
+    car = car.replace(x=car.x.at[idx].set(48.4), y=car.y.at[idx].set(0.0), phi=car.phi.at[idx].set(0.0),
+                      v=car.v.at[idx].set(5.0))
+    return states.replace(car_a=car)
+
+
+@pytest.mark.parametrize("n,max_steps,crashes", [(8, 3, (1, 0, 3, 0)), (96, 40, (2, 0, 5, 1)), (96, 2, (0, 0, 0, 0))])
+def test_vmapped_step_equals_loop_over_envs(n, max_steps, crashes):
+    """8 envs: select path; 96 envs: compacted draws (2 done, then 5 > the cap of 3, which overflows)
+    and all envs truncating at once."""
     env = small_env(max_steps=max_steps)
     params = env.make_params(n_obstacles_min=1, n_obstacles_max=K_SMALL, obstacle_size_min=3.0,
                              obstacle_size_max=8.0, b_mix=(0.3, 0.3, 0.4, 0.0))
@@ -110,12 +120,13 @@ def test_vmapped_step_equals_loop_over_envs(n, max_steps):
         key, k1, k2 = jax.random.split(key, 3)
         keys = jax.random.split(k1, n)
         actions = jax.random.uniform(k2, (n, 2), minval=-1, maxval=1)
+        states = drive_into_wall(states, list(range(0, n, 7))[: crashes[t]])
         got = vstep(keys, states, actions, params)
         want = step_single(keys, states, actions)
         assert tree_allclose(got, want, atol=1e-5), f"step {t}"
         saw_done += int(got[3].sum())
         states = got[1]
-    assert saw_done > 0, "the test must exercise resets"
+    assert saw_done >= sum(crashes) and saw_done > 0, "the test must exercise resets"
 
 
 def test_reset_state_after_done_is_a_fresh_episode():
@@ -182,7 +193,7 @@ def linear_actor(params, obs):
 @pytest.fixture(scope="module")
 def selfplay_env():
     template = {"w": jnp.zeros((13, 2)), "b": jnp.zeros(2)}
-    return PursuitEnv(max_obstacles=2, max_steps=20, opponent_apply=linear_actor, opponent_params=template)
+    return PursuitEnv(max_obstacles=K_SMALL, max_steps=20, opponent_apply=linear_actor, opponent_params=template)
 
 
 def test_policy_opponent_follows_its_params_without_recompiling(selfplay_env):
@@ -198,7 +209,7 @@ def test_policy_opponent_follows_its_params_without_recompiling(selfplay_env):
     p_brake = p_full.replace(opponent_params={"w": jnp.zeros((13, 2)), "b": jnp.array([-3.0, -3.0])})
     _, s = jax.jit(env.reset)(jax.random.key(0), p_full)
     assert int(s.opponent.kind) == 3
-    s = put_cars(s.replace(obstacles=empty_obstacles(2)))
+    s = put_cars(s.replace(obstacles=empty_obstacles()))
     v_full = float(step(s, p_full)[1].car_b.v)
     v_brake = float(step(s, p_brake)[1].car_b.v)
     assert v_full > 5.25 and v_brake < 4.75
