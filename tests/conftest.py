@@ -13,12 +13,12 @@ from jaxpursuit.env import PursuitEnv
 K_SMALL = 4
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def small_env(max_obstacles: int = K_SMALL, n_rays: int = 1, max_steps: int = 50, obs_mode: str = "egocentric"):
     return PursuitEnv(max_obstacles=max_obstacles, n_rays=n_rays, max_steps=max_steps, obs_mode=obs_mode)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def jitted(env: PursuitEnv):
     """(reset, step_env, step, batched reset, batched step) of `env`, jitted once per env."""
     reset = jax.jit(env.reset)
@@ -42,5 +42,5 @@ def params(env):
 def tree_allclose(a, b, atol=1e-6) -> bool:
     leaves_a, leaves_b = jax.tree.leaves(a), jax.tree.leaves(b)
     return len(leaves_a) == len(leaves_b) and all(
-        bool(jnp.allclose(x, y, atol=atol, equal_nan=True)) for x, y in zip(leaves_a, leaves_b)
+        bool(jnp.allclose(x, y, atol=atol, equal_nan=True)) for x, y in zip(leaves_a, leaves_b, strict=True)
     )

@@ -41,7 +41,8 @@ def test_ray_box_hand_cases():
     b = (jnp.array([10.0]), jnp.array([0.0]), jnp.array([1.0]), jnp.array([2.0]))
     rot = (jnp.array([0.0]), jnp.array([1.0]))
     assert float(geometry.ray_boxes(0.0, 0.0, 1.0, 0.0, *b, *rot)[0]) == pytest.approx(8.0, abs=1e-5)
-    assert float(geometry.ray_boxes(0.0, 0.0, 1.0, 0.0, *b, jnp.array([1.0]), jnp.array([0.0]))[0]) == pytest.approx(9.0)
+    hit = geometry.ray_boxes(0.0, 0.0, 1.0, 0.0, *b, jnp.array([1.0]), jnp.array([0.0]))
+    assert float(hit[0]) == pytest.approx(9.0)
     assert math.isinf(float(geometry.ray_boxes(0.0, 1.5, 1.0, 0.0, *b, *rot)[0]))  # parallel, outside slab
     assert float(geometry.ray_boxes(0.0, 0.5, 1.0, 0.0, *b, *rot)[0]) == pytest.approx(8.0, abs=1e-5)
     assert float(geometry.ray_boxes(10.0, 0.0, 0.0, 1.0, *b, *rot)[0]) == 0.0  # inside

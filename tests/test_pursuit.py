@@ -70,7 +70,7 @@ def test_reward_is_eq25_of_the_info(env, params):
     _, states = vreset(jax.random.split(jax.random.key(3), 8), params)
     p = params
     for i in range(8):
-        s = jax.tree.map(lambda a: a[i], states)
+        s = jax.tree.map(lambda a, i=i: a[i], states)
         _, _, r, _, info = step_env(jax.random.key(0), s, jnp.array([0.5, 0.3]), p)
         expect = p.k1 * info["I1_A"] + p.k2 * info["I2_A"] + p.k3 * info["penalty"] - p.collision_penalty * info[
             "collision_A"]
@@ -170,7 +170,8 @@ def test_changing_param_values_never_recompiles():
     step = jax.jit(jax.vmap(counted, in_axes=(0, 0, 0, None)))
     _, _, _, vreset, _ = jitted(env)
     stages = [
-        dict(n_obstacles_min=1, n_obstacles_max=3, obstacle_size_min=1.0, obstacle_size_max=4.0, b_mix=(0.5, 0.5, 0, 0)),
+        dict(n_obstacles_min=1, n_obstacles_max=3, obstacle_size_min=1.0, obstacle_size_max=4.0,
+             b_mix=(0.5, 0.5, 0, 0)),
         dict(n_obstacles_min=2, n_obstacles_max=4, obstacle_size_min=2.0, obstacle_size_max=5.0, b_mix=(0, 0, 1, 0),
              start_size=60.0),
         dict(n_obstacles_min=4, n_obstacles_max=4, obstacle_size_min=6.0, obstacle_size_max=20.0, d0=3.0,
@@ -205,7 +206,8 @@ def test_policy_opponent_follows_its_params_without_recompiling(selfplay_env):
         return env.step_env(None, state, jnp.zeros(2), params)
 
     step = jax.jit(counted)
-    p_full = env.make_params(b_mix=(0, 0, 0, 1.0), opponent_params={"w": jnp.zeros((13, 2)), "b": jnp.array([3.0, 3.0])})
+    p_full = env.make_params(b_mix=(0, 0, 0, 1.0),
+                             opponent_params={"w": jnp.zeros((13, 2)), "b": jnp.array([3.0, 3.0])})
     p_brake = p_full.replace(opponent_params={"w": jnp.zeros((13, 2)), "b": jnp.array([-3.0, -3.0])})
     _, s = jax.jit(env.reset)(jax.random.key(0), p_full)
     assert int(s.opponent.kind) == 3

@@ -73,7 +73,9 @@ def sample(u: jax.Array, params: EnvParams) -> OpponentState:
     )
 
 
-def scripted_controls(opp: OpponentState, car: CarState, t: jax.Array, params: EnvParams) -> tuple[jax.Array, jax.Array]:
+def scripted_controls(
+    opp: OpponentState, car: CarState, t: jax.Array, params: EnvParams
+) -> tuple[jax.Array, jax.Array]:
     """Physical (accel, steering) of the straight / circle / random maneuvers at time t (s)."""
     v_target = opp.cruise + jnp.sum(opp.speed_amp * fastmath.sin(opp.speed_omega * t + opp.speed_phase), axis=-1)
     v_target = jnp.clip(v_target, params.b_speed_min, params.b_speed_max)

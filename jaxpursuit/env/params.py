@@ -203,7 +203,8 @@ def validate(params: EnvParams, max_obstacles: int, has_policy_opponent: bool = 
         need(v[lo] <= v[hi], lo, f"must be <= {hi}")
     need(v["n_obstacles_min"] >= 0, "n_obstacles_min", "must be >= 0")
     need(v["n_obstacles_max"] <= max_obstacles, "n_obstacles_max", f"must be <= max_obstacles={max_obstacles}")
-    need((v["delta_min"] > -np.pi / 2) & (v["delta_max"] < np.pi / 2), "delta_max", "steering must lie in (-pi/2, pi/2)")
+    need((v["delta_min"] > -np.pi / 2) & (v["delta_max"] < np.pi / 2), "delta_max",
+         "steering must lie in (-pi/2, pi/2)")
     need((v["box_fraction"] >= 0) & (v["box_fraction"] <= 1), "box_fraction", "must lie in [0, 1]")
     need((v["b_varying_prob"] >= 0) & (v["b_varying_prob"] <= 1), "b_varying_prob", "must lie in [0, 1]")
     need((v["attack_angle"] > 0) & (v["attack_angle"] <= np.pi), "attack_angle", "must lie in (0, pi]")

@@ -6,13 +6,15 @@ options (shapes and modes) are constructor arguments; every value lives in the t
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxpursuit.env import dynamics, fastmath, hashrng, observation, opponents, params as params_lib, rewards, scene
+from jaxpursuit.env import dynamics, fastmath, hashrng, observation, opponents, rewards, scene
+from jaxpursuit.env import params as params_lib
 from jaxpursuit.env.dynamics import CarState
 from jaxpursuit.env.params import B_POLICY, EnvParams
 from jaxpursuit.env.scene import Obstacles

@@ -1,0 +1,148 @@
+"""Env-steps/s of the full PursuitEnv step, JAX against the plain NumPy reference, side by side.
+
+    python -m bench.env_throughput            # the full grid; prints JSON, rewrites bench/README.md's table
+    python -m bench.env_throughput --quick    # a small grid, README untouched
+
+The JAX side is one jitted `lax.scan` over `vmap(env.step)` (auto-reset included) whose actions and
+per-env keys are drawn inside the scan from a counter hash, as a policy's would be; the NumPy side is
+`bench.numpy_reference.NumpyEnv.step` with actions from NumPy's generator. Both run the default
+scripted car B (straight and circle, with avoidance) and obstacles sized by the defaults, with the
+obstacle count fixed at the grid's value. Each figure is the median of `--repeats` timed runs after a
+warm-up; compile_s is the XLA compile time of the scan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import statistics
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bench.numpy_reference import NumpyEnv
+from jaxpursuit.env import PursuitEnv, hashrng
+
+GRID_ENVS = (1, 256, 4096, 16384)
+GRID_OBSTACLES = (0, 16)
+GRID_RAYS = (1, 16)
+README = Path(__file__).with_name("README.md")
+BEGIN, END = "<!-- env_throughput:begin -->", "<!-- env_throughput:end -->"
+
+
+def jax_rollout(num_envs: int, n_obstacles: int, n_rays: int, n_steps: int):
+    """A compiled function (state, key) -> (state, key, reward sum) running n_steps of all envs."""
+    env = PursuitEnv(max_obstacles=n_obstacles, n_rays=n_rays)
+    params = env.make_params(n_obstacles_min=n_obstacles, n_obstacles_max=n_obstacles)
+    vstep = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+
+    def body(carry, _):
+        state, key, total = carry
+        key, k_env, k_act = hashrng.split(key, 3)
+        actions = 2.0 * hashrng.uniforms(k_act, num_envs * 2).reshape(num_envs, 2) - 1.0
+        _, state, reward, _, _ = vstep(hashrng.split(k_env, num_envs), state, actions, params)
+        return (state, key, total + jnp.sum(reward)), None
+
+    @jax.jit
+    def rollout(state, key):
+        (state, key, total), _ = jax.lax.scan(body, (state, key, jnp.float32(0)), None, length=n_steps)
+        return state, key, total
+
+    _, state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.random.split(jax.random.key(0), num_envs), params)
+    key = jax.random.key(1)
+    t0 = time.perf_counter()
+    compiled = rollout.lower(state, key).compile()
+    return compiled, state, key, time.perf_counter() - t0
+
+
+def time_jax(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work: float) -> tuple[float, float]:
+    n_steps = int(max(50, min(4000, work / num_envs)))
+    compiled, state, key, compile_s = jax_rollout(num_envs, n_obstacles, n_rays, n_steps)
+    state, key, total = compiled(state, key)
+    jax.block_until_ready(total)
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        state, key, total = compiled(state, key)
+        jax.block_until_ready(total)
+        rates.append(num_envs * n_steps / (time.perf_counter() - t0))
+    assert np.isfinite(float(total)), "non-finite reward in the benchmark rollout"
+    return statistics.median(rates), compile_s
+
+
+def time_numpy(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work: float) -> float:
+    overrides = dict(n_obstacles_min=n_obstacles, n_obstacles_max=n_obstacles)
+    ref = NumpyEnv(max_obstacles=n_obstacles, n_rays=n_rays, params=overrides)
+    rng = np.random.default_rng(0)
+    state = ref.reset(rng, num_envs)
+    n_steps = int(max(20, min(2000, work / num_envs)))
+    rates = []
+    for r in range(repeats + 1):
+        t0 = time.perf_counter()
+        for _ in range(n_steps):
+            actions = rng.uniform(-1.0, 1.0, (num_envs, 2)).astype(np.float32)
+            _, state, _, _, _ = ref.step(rng, state, actions)
+        if r:  # the first run warms caches
+            rates.append(num_envs * n_steps / (time.perf_counter() - t0))
+    return statistics.median(rates)
+
+
+def machine() -> dict:
+    return {"jax": jax.__version__, "backend": jax.default_backend(), "devices": len(jax.devices()),
+            "cpu_count": os.cpu_count(), "platform": platform.platform(), "numpy": np.__version__}
+
+
+def markdown_table(result: dict) -> str:
+    rows = ["| envs | obstacles | rays | JAX steps/s | NumPy steps/s | JAX / NumPy | JAX ns per env-step | compile s |",
+            "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in result["results"]:
+        rows.append(f"| {r['num_envs']} | {r['n_obstacles']} | {r['n_rays']} | {r['jax_steps_per_s']:.3g} | "
+                    f"{r['numpy_steps_per_s']:.3g} | {r['speedup']:.1f} | {1e9 / r['jax_steps_per_s']:.0f} | "
+                    f"{r['compile_s']:.1f} |")
+    m = result["machine"]
+    head = (f"Measured {result['date']} with `python -m bench.env_throughput` on {m['cpu_count']} CPU cores "
+            f"({m['backend']}, jax {m['jax']}, numpy {m['numpy']}); medians of {result['repeats']} runs.")
+    return "\n".join([head, "", *rows])
+
+
+def write_readme(result: dict) -> None:
+    text = README.read_text() if README.exists() else f"# Benchmarks\n\n{BEGIN}\n{END}\n"
+    block = f"{BEGIN}\n{markdown_table(result)}\n{END}"
+    text = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, text, flags=re.S)
+    tmp = README.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(README)  # atomic: a killed run leaves the old table, never half of one
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="a small grid (envs 1, 256; 16 obstacles; 1 ray), no README")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--work", type=float, default=2e6, help="env-steps per timed JAX run (NumPy: a quarter)")
+    ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
+    args = ap.parse_args(argv)
+    grid = [(n, k, r) for n in GRID_ENVS for k in GRID_OBSTACLES for r in GRID_RAYS]
+    if args.quick:
+        grid = [(1, 16, 1), (256, 16, 1)]
+    results = []
+    for n, k, r in grid:
+        jax_rate, compile_s = time_jax(n, k, r, args.repeats, args.work)
+        np_rate = time_numpy(n, k, r, args.repeats, args.work / 4)
+        results.append({"num_envs": n, "n_obstacles": k, "n_rays": r, "jax_steps_per_s": jax_rate,
+                        "numpy_steps_per_s": np_rate, "speedup": jax_rate / np_rate, "compile_s": compile_s})
+    result = {"benchmark": "env_throughput", "date": time.strftime("%Y-%m-%d"), "repeats": args.repeats,
+              "machine": machine(), "results": results}
+    print(json.dumps(result, indent=1))
+    if not (args.quick or args.no_readme):
+        write_readme(result)
+    return result
+
+
+if __name__ == "__main__":
+    main()
