@@ -84,6 +84,7 @@ class NumpyEnv:
         s["o_mask"] = (np.arange(k)[None] < count[:, None]) & clear.any(axis=0)
 
         cdf = np.cumsum(p["b_mix"]) / np.sum(p["b_mix"])
+        cdf[np.arange(cdf.size) >= np.flatnonzero(p["b_mix"] > 0).max()] = 1.0
         kind = np.sum(u(n, 1) >= cdf[None, :-1], axis=1).astype(np.int32)
         s["m_kind"] = kind
         s["m_cruise"] = (p["b_speed_min"] + u(n) * (p["b_speed_max"] - p["b_speed_min"])).astype(F32)
@@ -184,21 +185,13 @@ class NumpyEnv:
         kind = s["m_kind"]
         steer = np.where(kind == B_STRAIGHT, 0, np.where(kind == B_CIRCLE, s["m_turn"], wander))
         accel = v_target - s["b_v"]
-        # Avoidance: repulsive field from walls and obstacles at a look-ahead point (opponents.avoid).
+        # Avoidance: repulsive fields at a look-ahead point and at the car (opponents.avoid).
         ux, uy = np.cos(s["b_phi"]), np.sin(s["b_phi"])
         reach = p["car_radius"] + np.abs(s["b_v"]) * p["b_avoid_lookahead"]
-        qx, qy = s["b_x"] + reach * ux, s["b_y"] + reach * uy
-        dist = p["b_avoid_dist"]
-        weight = lambda clear: np.clip((dist - clear) / dist, 0, None) ** 2  # noqa: E731
-        push_x = weight(qx - p["x_min"]) - weight(p["x_max"] - qx)
-        push_y = weight(qy - p["y_min"]) - weight(p["y_max"] - qy)
-        if self.max_obstacles:
-            w = np.where(s["o_mask"], weight(self._sdf(s, qx, qy)), 0)
-            ax, ay = qx[:, None] - s["o_cx"], qy[:, None] - s["o_cy"]
-            w = w / np.sqrt(np.maximum(ax * ax + ay * ay, 1e-12))
-            push_x = push_x + np.sum(w * ax, 1)
-            push_y = push_y + np.sum(w * ay, 1)
-        strength = np.minimum(np.hypot(push_x, push_y), 1) * p["b_avoid"]
+        ax_, ay_ = self._push(s, s["b_x"] + reach * ux, s["b_y"] + reach * uy, p["b_avoid_dist"])
+        bx_, by_ = self._push(s, s["b_x"], s["b_y"], p["car_radius"] + 0.5 * p["b_avoid_dist"])
+        push_x, push_y = ax_ + bx_, ay_ + by_
+        strength = np.minimum(2 * np.hypot(push_x, push_y), 1) * p["b_avoid"]
         want_x, want_y = ux + 2 * push_x, uy + 2 * push_y
         cross, dot = ux * want_y - uy * want_x, ux * want_x + uy * want_y
         sin_turn = cross / np.sqrt(np.maximum(cross * cross + dot * dot, 1e-12))
@@ -206,6 +199,30 @@ class NumpyEnv:
         steer = (1 - strength) * steer + strength * np.clip(turn, p["delta_min"], p["delta_max"])
         accel = (1 - strength) * accel + p["a_min"] * strength * (s["b_v"] > 0.5 * p["b_speed_min"])
         return np.clip(accel, p["a_min"], p["a_max"]), np.clip(steer, p["delta_min"], p["delta_max"])
+
+    def _push(self, s: dict, px: np.ndarray, py: np.ndarray, dist) -> tuple[np.ndarray, np.ndarray]:
+        """Walls and obstacles closer than `dist` push along their outward normals, weight (dist - d) / dist."""
+        p = self.p
+        weight = lambda clear: np.clip((dist - clear) / dist, 0, None)  # noqa: E731
+        push_x = weight(px - p["x_min"]) - weight(p["x_max"] - px)
+        push_y = weight(py - p["y_min"]) - weight(p["y_max"] - py)
+        if self.max_obstacles:
+            rx, ry = px[:, None] - s["o_cx"], py[:, None] - s["o_cy"]
+            lx, ly = s["o_cos"] * rx + s["o_sin"] * ry, -s["o_sin"] * rx + s["o_cos"] * ry
+            box = s["o_kind"] == 1
+            qx = np.abs(lx) - np.where(box, s["o_hx"], 0)
+            qy = np.abs(ly) - np.where(box, s["o_hy"], 0)
+            mx, my = np.maximum(qx, 0), np.maximum(qy, 0)
+            out = np.hypot(mx, my)
+            d = out + np.minimum(np.maximum(qx, qy), 0) - np.where(box, 0, s["o_hx"])
+            sx, sy = np.where(lx < 0, -1, 1), np.where(ly < 0, -1, 1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                gx = np.where(out > 0, sx * mx / out, np.where(qx >= qy, sx, 0))
+                gy = np.where(out > 0, sy * my / out, np.where(qx >= qy, 0, sy))
+            w = np.where(s["o_mask"], weight(d), 0)
+            push_x = push_x + np.sum(w * (s["o_cos"] * gx - s["o_sin"] * gy), 1)
+            push_y = push_y + np.sum(w * (s["o_sin"] * gx + s["o_cos"] * gy), 1)
+        return push_x, push_y
 
     def _attack(self, s: dict, me: str, um: tuple, other: str, uo: tuple) -> np.ndarray:
         p = self.p
@@ -291,7 +308,8 @@ def from_jax_state(state) -> dict:
         for f in ("x", "y", "phi", "v", "delta"):
             s[f"{car}_{f}"] = g(getattr(c, f))
     o = state.obstacles
-    s.update(o_cx=g(o.cx), o_cy=g(o.cy), o_hx=g(o.hx), o_hy=g(o.hy), o_cos=g(o.cos), o_sin=g(o.sin),
+    sizes = g(o.sizes)
+    s.update(o_cx=g(o.cx), o_cy=g(o.cy), o_hx=sizes[..., 0], o_hy=sizes[..., 1], o_cos=g(o.cos), o_sin=g(o.sin),
              o_kind=g(o.kinds), o_mask=g(o.mask))
     m = state.opponent
     s.update(m_kind=g(m.kind), m_cruise=g(m.cruise), m_speed_amp=g(m.speed_amp), m_speed_omega=g(m.speed_omega),

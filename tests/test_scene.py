@@ -30,7 +30,7 @@ def test_counts_sizes_kinds_follow_params():
     m = np.asarray(obs.mask)
     kinds = np.asarray(obs.kinds)[m]
     assert abs(kinds.mean() - 0.25) < 0.03
-    hx, hy = np.asarray(obs.hx)[m], np.asarray(obs.hy)[m]
+    hx, hy = np.asarray(obs.sizes[..., 0])[m], np.asarray(obs.sizes[..., 1])[m]
     # Size = diameter of a circle / side of a box.
     assert 3.0 - 1e-5 <= (2 * hx).min() and (2 * hx).max() <= 6.0 + 1e-5
     assert np.all((kinds == 1) | (hx == hy))
@@ -38,6 +38,9 @@ def test_counts_sizes_kinds_follow_params():
     cx, cy = np.asarray(obs.cx)[m], np.asarray(obs.cy)[m]
     assert np.all(np.abs(cx) <= 50) and np.all(np.abs(cy) <= 50)
     np.testing.assert_allclose(np.asarray(obs.cos), np.cos(np.asarray(obs.angles)), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(obs.cos**2 + obs.sin**2), 1.0, atol=1e-6)
+    angles = np.asarray(obs.angles)[m & (np.asarray(obs.kinds) == 1)]
+    assert angles.min() < -2.5 and angles.max() > 2.5  # box rotations cover (-pi, pi]
     np.testing.assert_allclose(np.asarray(obs.centers)[..., 1], np.asarray(obs.cy))
 
 

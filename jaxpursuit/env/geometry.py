@@ -72,6 +72,28 @@ def box_sdf(px, py, cx, cy, hx, hy, cos, sin) -> jax.Array:
     return outside + jnp.minimum(jnp.maximum(qx, qy), 0.0)
 
 
+def rounded_box_sdf(px, py, cx, cy, ex, ey, er, cos, sin) -> jax.Array:
+    """Signed distance to each rounded box: a box of half-extents (ex, ey) grown by er. A circle is
+    the case ex = ey = 0, er = r; a box the case er = 0; so one formula serves both kinds."""
+    return box_sdf(px, py, cx, cy, ex, ey, cos, sin) - er
+
+
+def rounded_box_sdf_normal(px, py, cx, cy, ex, ey, er, cos, sin):
+    """`rounded_box_sdf` and its gradient: (distance, nx, ny), n the unit outward normal of the nearest
+    surface (for a circle, the direction from its centre)."""
+    lx, ly = to_local(px - cx, py - cy, cos, sin)
+    qx, qy = jnp.abs(lx) - ex, jnp.abs(ly) - ey
+    mx, my = jnp.maximum(qx, 0.0), jnp.maximum(qy, 0.0)
+    out2 = mx * mx + my * my
+    inv = jax.lax.rsqrt(jnp.maximum(out2, 1e-12))
+    sx, sy = jnp.where(lx < 0.0, -1.0, 1.0), jnp.where(ly < 0.0, -1.0, 1.0)
+    outside = out2 > 0.0
+    gx = jnp.where(outside, sx * mx * inv, jnp.where(qx >= qy, sx, 0.0))
+    gy = jnp.where(outside, sy * my * inv, jnp.where(qx >= qy, 0.0, sy))
+    d = out2 * inv + jnp.minimum(jnp.maximum(qx, qy), 0.0) - er
+    return d, cos * gx - sin * gy, sin * gx + cos * gy
+
+
 def circle_sdf(px, py, cx, cy, r) -> jax.Array:
     """Signed distance from a point to each circle (negative inside)."""
     rx, ry = px - cx, py - cy

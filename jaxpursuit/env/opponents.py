@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxpursuit.env import fastmath, scene
+from jaxpursuit.env import fastmath, geometry, scene
 from jaxpursuit.env.params import B_CIRCLE, B_RANDOM, B_STRAIGHT
 
 if TYPE_CHECKING:
@@ -49,6 +49,11 @@ def sample(u: jax.Array, params: EnvParams) -> OpponentState:
     """Draw B's kind from b_mix and its maneuver's parameters from N_UNIFORMS uniforms."""
     h = N_HARMONICS
     cdf = jnp.cumsum(params.b_mix) / jnp.sum(params.b_mix)
+    # In float32 the cdf may end just below 1; from the last kind of positive weight on it is set to
+    # exactly 1 so that no u < 1 reaches a kind of zero weight.
+    idx = jnp.arange(cdf.shape[0])
+    last = jnp.max(jnp.where(params.b_mix > 0, idx, 0))
+    cdf = jnp.where(idx >= last, 1.0, cdf)
     kind = jnp.sum(u[0] >= cdf[:-1]).astype(jnp.int32)
     u = u[1:].reshape(8, h)
     cruise = params.b_speed_min + u[0, 0] * (params.b_speed_max - params.b_speed_min)
@@ -85,34 +90,45 @@ def scripted_controls(
     return SPEED_GAIN * (v_target - car.v), steer
 
 
+def _push(px, py, obstacles: scene.Obstacles, params: EnvParams, dist: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Repulsive field at a point: every wall and obstacle closer than `dist` pushes along its outward
+    normal with weight (dist - clearance) / dist."""
+
+    def weight(clear):
+        return jnp.clip((dist - clear) / dist, 0.0, None)
+
+    push_x = weight(px - params.x_min) - weight(params.x_max - px)
+    push_y = weight(py - params.y_min) - weight(params.y_max - py)
+    if obstacles.count > 0:
+        o = obstacles
+        d, nx, ny = geometry.rounded_box_sdf_normal(px, py, o.cx, o.cy, o.ex, o.ey, o.er, o.cos, o.sin)
+        w = weight(d)  # 0 for unused slots (distance ~1e30)
+        push_x = push_x + jnp.sum(w * nx, axis=-1)
+        push_y = push_y + jnp.sum(w * ny, axis=-1)
+    return push_x, push_y
+
+
 def avoid(
     accel: jax.Array, steer: jax.Array, car: CarState, cos_phi: jax.Array, sin_phi: jax.Array,
     obstacles: scene.Obstacles, params: EnvParams,
 ) -> tuple[jax.Array, jax.Array]:
-    """Blend a maneuver with a repulsive field sensed at a look-ahead point in front of the car.
+    """Blend a maneuver with a repulsive field sensed at the car and at a look-ahead point.
 
-    Each obstacle (and each wall) within `b_avoid_dist` of q = p + (car_radius + |v| lookahead) u, with u
-    the body direction, pushes with weight ((b_avoid_dist - clearance) / b_avoid_dist)^2 along the
-    direction from its centre to q; B turns toward u + 2 push and brakes in proportion to the push
-    (scaled by `b_avoid`; 0 switches the layer off).
+    Walls and obstacles push (see `_push`) at q = p + (car_radius + |v| lookahead) u, u the body
+    direction, within `b_avoid_dist`, and at the car's own position p within car_radius plus half of
+    it; with strength s = min(2 |push|, 1) b_avoid, B blends its maneuver's steering toward u + 2 push
+    and brakes, both in proportion to s (b_avoid = 0 switches the layer off). Share of 50 s episodes
+    that B ends by colliding, A parked (`python -m bench.b_avoidance`), without / with the layer:
+    Table 1 stage I 73% / 2%, III 93% / 7%, IV 97% / 12%, stage VI's scene 98% / 32%.
     """
     ux, uy = cos_phi, sin_phi
     reach = params.car_radius + jnp.abs(car.v) * params.b_avoid_lookahead
     qx, qy = car.x + reach * ux, car.y + reach * uy
-    dist = params.b_avoid_dist
-
-    def weight(clear):
-        return jnp.clip((dist - clear) / dist, 0.0, None) ** 2
-
-    push_x = weight(qx - params.x_min) - weight(params.x_max - qx)
-    push_y = weight(qy - params.y_min) - weight(params.y_max - qy)
-    if obstacles.count > 0:
-        w = jnp.where(obstacles.mask, weight(scene.obstacle_sdf(qx, qy, obstacles)), 0.0)
-        ax, ay = qx - obstacles.cx, qy - obstacles.cy
-        w = w * jax.lax.rsqrt(jnp.maximum(ax * ax + ay * ay, 1e-12))
-        push_x = push_x + jnp.sum(w * ax, axis=-1)
-        push_y = push_y + jnp.sum(w * ay, axis=-1)
-    strength = jnp.minimum(jnp.sqrt(push_x * push_x + push_y * push_y), 1.0) * params.b_avoid
+    ahead_x, ahead_y = _push(qx, qy, obstacles, params, params.b_avoid_dist)
+    # Sensing at the car too catches what it is passing, which the look-ahead point has left behind.
+    body_x, body_y = _push(car.x, car.y, obstacles, params, params.car_radius + 0.5 * params.b_avoid_dist)
+    push_x, push_y = ahead_x + body_x, ahead_y + body_y
+    strength = jnp.minimum(2.0 * jnp.sqrt(push_x * push_x + push_y * push_y), 1.0) * params.b_avoid
     want_x, want_y = ux + 2.0 * push_x, uy + 2.0 * push_y
     cross = ux * want_y - uy * want_x
     dot = ux * want_x + uy * want_y

@@ -24,25 +24,38 @@ if TYPE_CHECKING:
 N_CANDIDATES = 6
 
 
+# The rounding `er` of an unused slot: its signed distance comes out near 1e30, so it never counts.
+_UNUSED = -1e30
+
+
 @struct.dataclass
 class Obstacles:
     """A static-size obstacle set of K slots, stored as structure-of-arrays (K,) leaves for speed.
 
-    ``centers`` (K,2) and ``sizes`` (K,2) (a circle's radius in column 0, a box's half-extents along its
-    own axes) are views of (cx, cy) and (hx, hy); ``angles`` (K,) is a box's rotation, with (cos, sin)
-    cached so that the per-step lidar needs no trigonometry; ``kinds`` (K,) 0 circle / 1 box;
-    ``mask`` (K,) marks the slots in use.
+    Every slot is kept as a rounded box: centre (cx, cy), core half-extents (ex, ey) along its own axes
+    rotated by (cos, sin), grown by er. A circle is ex = ey = 0, er = radius; a box er = 0; an unused
+    slot er = -1e30. One signed-distance formula then serves both kinds with no select, and the state
+    an env carries (and auto-reset rewrites) is 7 arrays. The representation of the issue is derived:
+    ``centers`` (K,2); ``sizes`` (K,2), a circle's radius in column 0 (and 1), a box's half-extents;
+    ``angles`` (K,); ``kinds`` (K,) 0 circle / 1 box; ``mask`` (K,) the slots in use. Build with
+    `Obstacles.make` from that representation.
     """
 
     cx: jax.Array
     cy: jax.Array
-    hx: jax.Array
-    hy: jax.Array
-    angles: jax.Array
+    ex: jax.Array
+    ey: jax.Array
+    er: jax.Array
     cos: jax.Array
     sin: jax.Array
-    kinds: jax.Array
-    mask: jax.Array
+
+    @property
+    def mask(self) -> jax.Array:
+        return self.er > 0.5 * _UNUSED
+
+    @property
+    def kinds(self) -> jax.Array:
+        return (self.ex > 0.0).astype(jnp.int32)
 
     @property
     def centers(self) -> jax.Array:
@@ -50,23 +63,36 @@ class Obstacles:
 
     @property
     def sizes(self) -> jax.Array:
-        return jnp.stack([self.hx, self.hy], axis=-1)
+        box, used = self.ex > 0.0, self.mask
+        hx = jnp.where(box, self.ex, jnp.where(used, self.er, 0.0))
+        hy = jnp.where(box, self.ey, jnp.where(used, self.er, 0.0))
+        return jnp.stack([hx, hy], axis=-1)
+
+    @property
+    def angles(self) -> jax.Array:
+        return jnp.arctan2(self.sin, self.cos)
 
     @property
     def count(self) -> int:
-        return self.mask.shape[-1]
+        return self.cx.shape[-1]
 
     @classmethod
     def make(cls, centers, sizes, angles, kinds, mask) -> Obstacles:
-        """Build from the (K,2)/(K,) representation (for tests, scenarios and users)."""
+        """Build from the (K,2)/(K,) representation (for tests, scenarios and users); sizes must be > 0."""
         centers = jnp.asarray(centers, jnp.float32).reshape(-1, 2)
         sizes = jnp.asarray(sizes, jnp.float32).reshape(-1, 2)
         angles = jnp.asarray(angles, jnp.float32).reshape(-1)
         kinds = jnp.asarray(kinds, jnp.int32).reshape(-1)
-        hy = jnp.where(kinds == 1, sizes[:, 1], sizes[:, 0])
-        return cls(cx=centers[:, 0], cy=centers[:, 1], hx=sizes[:, 0], hy=hy, angles=angles,
-                   cos=jnp.cos(angles), sin=jnp.sin(angles), kinds=kinds,
-                   mask=jnp.asarray(mask, bool).reshape(-1))
+        mask = jnp.asarray(mask, bool).reshape(-1)
+        return from_parts(centers[:, 0], centers[:, 1], sizes[:, 0], sizes[:, 1], jnp.cos(angles), jnp.sin(angles),
+                          kinds, mask)
+
+
+def from_parts(cx, cy, hx, hy, cos, sin, kinds, mask) -> Obstacles:
+    """Obstacles from centres, half-sizes (a circle's radius in hx), rotation, kinds and mask."""
+    box = (kinds == 1) & mask
+    return Obstacles(cx=cx, cy=cy, ex=jnp.where(box, hx, 0.0), ey=jnp.where(box, hy, 0.0),
+                     er=jnp.where(mask, jnp.where(box, 0.0, hx), _UNUSED), cos=cos, sin=sin)
 
 
 N_START_UNIFORMS = 8
@@ -125,7 +151,7 @@ def sample_obstacles(u: jax.Array, params: EnvParams, max_obstacles: int, start_
     cy = jnp.take_along_axis(cand_y, first[None], axis=0)[0]
     mask = (jnp.arange(k) < count) & jnp.any(clear, axis=0)
     sin, cos = fastmath.sincos(angles)
-    return Obstacles(cx=cx, cy=cy, hx=hx, hy=hy, angles=angles, cos=cos, sin=sin, kinds=kinds, mask=mask)
+    return from_parts(cx, cy, hx, hy, cos, sin, kinds, mask)
 
 
 def ray_offsets(n_rays: int, fov: jax.Array) -> jax.Array:
@@ -148,9 +174,9 @@ def ray_cast(ox, oy, dx, dy, obstacles: Obstacles, params: EnvParams) -> jax.Arr
     t = geometry.ray_walls(ox, oy, dx, dy, params.x_min, params.x_max, params.y_min, params.y_max)
     if obstacles.count > 0:
         o = obstacles
-        t_c = geometry.ray_circles(ox, oy, dx, dy, o.cx, o.cy, o.hx)
-        t_b = geometry.ray_boxes(ox, oy, dx, dy, o.cx, o.cy, o.hx, o.hy, o.cos, o.sin)
-        t_obs = jnp.where(o.mask, jnp.where(o.kinds == 1, t_b, t_c), geometry.INF)
+        t_c = geometry.ray_circles(ox, oy, dx, dy, o.cx, o.cy, jnp.maximum(o.er, 0.0))
+        t_b = geometry.ray_boxes(ox, oy, dx, dy, o.cx, o.cy, o.ex, o.ey, o.cos, o.sin)
+        t_obs = jnp.where(o.mask, jnp.where(o.ex > 0.0, t_b, t_c), geometry.INF)
         t = jnp.minimum(t, jnp.min(t_obs, axis=-1))
     return jnp.where(t <= params.lidar_range, t, geometry.INF)
 
@@ -166,16 +192,14 @@ def cast_lidar(x, y, cos_psi, sin_psi, n_rays: int, obstacles: Obstacles, params
 
 
 def obstacle_sdf(px, py, obstacles: Obstacles) -> jax.Array:
-    """Signed distance (K,) from a point to each obstacle (mask not applied)."""
+    """Signed distance (K,) from a point to each obstacle; about 1e30 for an unused slot."""
     o = obstacles
-    d_box = geometry.box_sdf(px, py, o.cx, o.cy, o.hx, o.hy, o.cos, o.sin)
-    return jnp.where(o.kinds == 1, d_box, geometry.circle_sdf(px, py, o.cx, o.cy, o.hx))
+    return geometry.rounded_box_sdf(px, py, o.cx, o.cy, o.ex, o.ey, o.er, o.cos, o.sin)
 
 
 def clearance(px, py, obstacles: Obstacles, params: EnvParams) -> jax.Array:
     """Distance from a point to the nearest obstacle surface or wall (negative inside)."""
     d = geometry.wall_clearance(px, py, params.x_min, params.x_max, params.y_min, params.y_max)
     if obstacles.count > 0:
-        sdf = jnp.where(obstacles.mask, obstacle_sdf(px, py, obstacles), geometry.INF)
-        d = jnp.minimum(d, jnp.min(sdf, axis=-1))
+        d = jnp.minimum(d, jnp.min(obstacle_sdf(px, py, obstacles), axis=-1))
     return d
