@@ -103,8 +103,9 @@ def _push(px, py, obstacles: scene.Obstacles, params: EnvParams, dist: jax.Array
         o = obstacles
         d, nx, ny = geometry.rounded_box_sdf_normal(px, py, o.cx, o.cy, o.ex, o.ey, o.er, o.cos, o.sin)
         w = weight(d)  # 0 for unused slots (distance ~1e30)
-        push_x = push_x + jnp.sum(w * nx, axis=-1)
-        push_y = push_y + jnp.sum(w * ny, axis=-1)
+        # Both components in one reduction over a stacked (2, K) array.
+        push = jnp.sum(jnp.stack([w * nx, w * ny], axis=-2), axis=-1)
+        push_x, push_y = push_x + push[..., 0], push_y + push[..., 1]
     return push_x, push_y
 
 
