@@ -134,3 +134,12 @@ def test_obs_size_values_and_unknown_mode():
     for bad in ("pixels", "Paper", ""):
         with pytest.raises(ValueError, match="obs_mode"):
             observation.obs_size(bad, 1)
+
+
+def test_observe_refuses_an_unknown_mode():
+    """observe itself names the bad mode rather than silently returning the egocentric vector."""
+    p = PursuitEnv().make_params()
+    car = CarState(*(jnp.float32(v) for v in (0.0, 0.0, 0.0, 1.0, 0.0)))
+    u = (jnp.float32(1.0), jnp.float32(0.0))
+    with pytest.raises(ValueError, match="obs_mode"):
+        observation.observe("pixels", car, u, car, u, jnp.full((1,), jnp.inf), p)

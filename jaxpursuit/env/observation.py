@@ -52,6 +52,8 @@ def observe(
     params: EnvParams,
 ) -> jax.Array:
     """Observation vector of `me` (float32, finite for every state); u_* = (cos psi, sin psi)."""
+    if mode not in OBS_MODES:
+        raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {mode!r}")
     lidar_n = jnp.minimum(lidar, params.lidar_range) / params.lidar_range
     if mode == "paper":
         parts = [
