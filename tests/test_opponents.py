@@ -229,7 +229,8 @@ def obstacle_in_path(env, params, seed):
         phi = jnp.broadcast_to(jnp.asarray(phi, jnp.float32), (n,))
         return CarState(x=full(xy), y=full(xy), phi=phi, v=full(v), delta=full(0.0))
 
-    return s0.replace(car_a=cars(-500.0, 0.0, 0.0), car_b=cars(0.0, phi, 5.0), obstacles=obstacles)
+    s = s0.replace(car_a=cars(-500.0, 0.0, 0.0), car_b=cars(0.0, phi, 5.0), obstacles=obstacles)
+    return jax.vmap(env.refresh, in_axes=(0, None))(s, params)
 
 
 def test_avoidance_steers_straight_b_around_an_obstacle_in_its_path():

@@ -303,3 +303,20 @@ def test_invalid_params_refused_by_validate_and_create(env):
         PursuitEnv(max_obstacles=-1)
     with pytest.raises(ValueError, match="obs_mode"):
         PursuitEnv(obs_mode="pixels")
+
+
+def test_carried_b_push_matches_a_fresh_computation(env, params):
+    """B's avoidance field kept in the state (from its collision check) equals the field recomputed at
+    B's position, after reset and after steps: the next step's avoidance sees no stale value."""
+    _, step_env, _, vreset, _ = jitted(env)
+    _, states = vreset(jax.random.split(jax.random.key(7), 8), params)
+    refresh = jax.jit(jax.vmap(env.refresh, in_axes=(0, None)))
+    np.testing.assert_allclose(np.asarray(states.b_push), np.asarray(refresh(states, params).b_push), atol=1e-6)
+    # B driven toward the east wall, so that the field is not zero; a hand edit needs env.refresh.
+    b = states.car_b.replace(x=jnp.full(8, 46.0), phi=jnp.zeros(8))
+    states = refresh(states.replace(car_b=b), params)
+    assert float(states.b_push[:, 0].max()) < 0.0  # the wall 4 m east pushes west
+    vstep_env = jax.jit(jax.vmap(env.step_env, in_axes=(None, 0, 0, None)))
+    for _ in range(3):
+        np.testing.assert_allclose(np.asarray(states.b_push), np.asarray(refresh(states, params).b_push), atol=1e-6)
+        _, states, _, _, _ = vstep_env(None, states, jnp.full((8, 2), 0.5), params)

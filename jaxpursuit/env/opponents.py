@@ -90,9 +90,12 @@ def scripted_controls(
     return SPEED_GAIN * (v_target - car.v), steer
 
 
-def _push(px, py, obstacles: scene.Obstacles, params: EnvParams, dist: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Repulsive field at a point: every wall and obstacle closer than `dist` pushes along its outward
-    normal with weight (dist - clearance) / dist."""
+def _push(
+    px, py, obstacles: scene.Obstacles, params: EnvParams, dist: jax.Array, with_clearance: bool = False
+) -> tuple[jax.Array, ...]:
+    """Repulsive field (x, y) at a point: every wall and obstacle closer than `dist` pushes along its
+    outward normal with weight (dist - clearance) / dist; with_clearance also returns the point's
+    clearance (as `scene.clearance`), from the same distances."""
 
     def weight(clear):
         return jnp.clip((dist - clear) / dist, 0.0, None)
@@ -106,20 +109,35 @@ def _push(px, py, obstacles: scene.Obstacles, params: EnvParams, dist: jax.Array
         # Both components in one reduction over a stacked (2, K) array.
         push = jnp.sum(jnp.stack([w * nx, w * ny], axis=-2), axis=-1)
         push_x, push_y = push_x + push[..., 0], push_y + push[..., 1]
-    return push_x, push_y
+    if not with_clearance:
+        return push_x, push_y
+    clear = geometry.wall_clearance(px, py, params.x_min, params.x_max, params.y_min, params.y_max)
+    if obstacles.count > 0:
+        clear = jnp.minimum(clear, jnp.min(d, axis=-1))
+    return push_x, push_y, clear
+
+
+def body_sense(px, py, obstacles: scene.Obstacles, params: EnvParams) -> tuple[jax.Array, jax.Array]:
+    """B's clearance at its position (for the collision check) and the avoidance field there, (2,),
+    from one pass over the obstacles. The env keeps the field in `EnvState.b_push` for B's next step,
+    whose start is this position, so the avoidance layer needs no second pass at the car."""
+    push_x, push_y, clear = _push(px, py, obstacles, params, params.car_radius + 0.5 * params.b_avoid_dist,
+                                  with_clearance=True)
+    return clear, jnp.stack([push_x, push_y], axis=-1)
 
 
 def avoid(
     accel: jax.Array, steer: jax.Array, car: CarState, cos_phi: jax.Array, sin_phi: jax.Array,
-    obstacles: scene.Obstacles, params: EnvParams,
+    obstacles: scene.Obstacles, params: EnvParams, body_push: jax.Array,
 ) -> tuple[jax.Array, jax.Array]:
     """Blend a maneuver with a repulsive field sensed at the car and at a look-ahead point.
 
     Walls and obstacles push (see `_push`) at q = p + (car_radius + |v| lookahead) u, u the body
     direction, within `b_avoid_dist`, and at the car's own position p within car_radius plus half of
-    it; with strength s = min(2 |push|, 1) b_avoid, B blends its maneuver's steering toward u + 2 push
-    and brakes, both in proportion to s (b_avoid = 0 switches the layer off). Share of 50 s episodes
-    that B ends by colliding, A parked (`python -m bench.b_avoidance`), without / with the layer:
+    it (`body_push`, from `body_sense`); with strength s = min(2 |push|, 1) b_avoid, B blends its
+    maneuver's steering toward u + 2 push and brakes, both in proportion to s (b_avoid = 0 switches
+    the layer off). Share of 50 s episodes that B ends by colliding, A parked
+    (`python -m bench.b_avoidance`), without / with the layer:
     Table 1 stage I 73% / 2%, III 93% / 7%, IV 97% / 12%, stage VI's scene 98% / 32%.
     """
     ux, uy = cos_phi, sin_phi
@@ -127,8 +145,7 @@ def avoid(
     qx, qy = car.x + reach * ux, car.y + reach * uy
     ahead_x, ahead_y = _push(qx, qy, obstacles, params, params.b_avoid_dist)
     # Sensing at the car too catches what it is passing, which the look-ahead point has left behind.
-    body_x, body_y = _push(car.x, car.y, obstacles, params, params.car_radius + 0.5 * params.b_avoid_dist)
-    push_x, push_y = ahead_x + body_x, ahead_y + body_y
+    push_x, push_y = ahead_x + body_push[..., 0], ahead_y + body_push[..., 1]
     strength = jnp.minimum(2.0 * jnp.sqrt(push_x * push_x + push_y * push_y), 1.0) * params.b_avoid
     want_x, want_y = ux + 2.0 * push_x, uy + 2.0 * push_y
     cross = ux * want_y - uy * want_x

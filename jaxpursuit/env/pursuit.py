@@ -35,6 +35,10 @@ class EnvState:
     obstacles: Obstacles
     opponent: opponents.OpponentState
     time: jax.Array  # int32 steps taken in this episode
+    # B's avoidance field at its position (2,), computed with its collision check (see
+    # opponents.body_sense). Derived from car_b and obstacles: after editing either by hand, refresh
+    # it with `env.refresh(state, params)`.
+    b_push: jax.Array
 
 
 class PursuitEnv:
@@ -106,12 +110,14 @@ class PursuitEnv:
         u_start, u_obs, u_opp = jnp.split(u, [scene.N_START_UNIFORMS, scene.N_START_UNIFORMS + n_obs])
         x, y, phi, v = scene.sample_starts(u_start, params)
         zero = jnp.zeros((), jnp.float32)
+        obstacles = scene.sample_obstacles(u_obs, params, self.max_obstacles, x, y)
         state = EnvState(
             car_a=CarState(x=x[0], y=y[0], phi=phi[0], v=v[0], delta=zero),
             car_b=CarState(x=x[1], y=y[1], phi=phi[1], v=v[1], delta=zero),
-            obstacles=scene.sample_obstacles(u_obs, params, self.max_obstacles, x, y),
+            obstacles=obstacles,
             opponent=opponents.sample(u_opp, params),
             time=jnp.zeros((), jnp.int32),
+            b_push=opponents.body_sense(x[1], y[1], obstacles, params)[1],
         )
         return self.observe(state, params), state
 
@@ -145,7 +151,8 @@ class PursuitEnv:
         obstacles = state.obstacles
         lidar_a = scene.cast_lidar(car_a.x, car_a.y, ca, sa, self.n_rays, obstacles, params)
         collision_a = scene.clearance(car_a.x, car_a.y, obstacles, params) <= params.car_radius
-        collision_b = scene.clearance(car_b.x, car_b.y, obstacles, params) <= params.car_radius
+        clear_b, b_push = opponents.body_sense(car_b.x, car_b.y, obstacles, params)
+        collision_b = clear_b <= params.car_radius
 
         pa, pb = (car_a.x, car_a.y, ca, sa), (car_b.x, car_b.y, cb, sb)
         i1_a = rewards.attack_index(*pa, *pb, params)
@@ -174,7 +181,7 @@ class PursuitEnv:
             "terminated": terminated,
             "truncated": truncated,
         }
-        new_state = state.replace(car_a=car_a, car_b=car_b, time=time)
+        new_state = state.replace(car_a=car_a, car_b=car_b, time=time, b_push=b_push)
         return obs, new_state, reward.astype(jnp.float32), terminated | truncated, info
 
     def step(
@@ -203,6 +210,10 @@ class PursuitEnv:
         final_obs, state, reward, done, info = self.step_env(key, state, action, params, action_b)
         obs, state = self._auto_reset(done, key, state, final_obs, params)
         return obs, state, reward, done, info, final_obs
+
+    def refresh(self, state: EnvState, params: EnvParams) -> EnvState:
+        """`state` with its derived fields recomputed from the cars and obstacles (after hand edits)."""
+        return state.replace(b_push=opponents.body_sense(state.car_b.x, state.car_b.y, state.obstacles, params)[1])
 
     # ------------------------------------------------------------------ views
     def lidar(self, state: EnvState, params: EnvParams, car: str = "A") -> jax.Array:
@@ -237,7 +248,8 @@ class PursuitEnv:
         t = state.time.astype(jnp.float32) * params.dt
         accel, steer = opponents.scripted_controls(state.opponent, car, t, params)
         sin_phi, cos_phi = fastmath.sincos(car.phi)
-        accel, steer = opponents.avoid(accel, steer, car, cos_phi, sin_phi, state.obstacles, params)
+        accel, steer = opponents.avoid(accel, steer, car, cos_phi, sin_phi, state.obstacles, params,
+                                       state.b_push)
         if self.opponent_apply is None:
             return accel, steer
 
