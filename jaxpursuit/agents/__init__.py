@@ -1,0 +1,1 @@
+"""Agents: networks (actor, twin critic), the replay buffer and SAC."""

@@ -1,0 +1,77 @@
+"""Actor and twin critic in flax, and the tanh-squashed Gaussian policy (SAC, eqs (13)-(19)).
+
+The actor maps an observation to the mean and log-std of a diagonal Gaussian over pre-squash actions;
+`policy_distribution` squashes it through tanh with distrax, whose log-prob includes the tanh
+correction. `deterministic_apply(actor)` gives ``apply(params, obs) -> tanh(mean)``, the signature
+`PursuitEnv(opponent_apply=...)` takes, so trained actor parameters become the self-play opponent
+without conversion.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import distrax
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+
+class MLP(nn.Module):
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        for width in self.hidden:
+            x = nn.relu(nn.Dense(width)(x))
+        return x
+
+
+class Actor(nn.Module):
+    """obs -> (mean, log_std) of the pre-squash Gaussian; log_std squashed into [LOG_STD_MIN, LOG_STD_MAX]."""
+
+    action_dim: int
+    hidden: Sequence[int] = (256, 256)
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        h = MLP(self.hidden)(obs)
+        mean = nn.Dense(self.action_dim)(h)
+        raw = nn.Dense(self.action_dim)(h)
+        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (jnp.tanh(raw) + 1.0)
+        return mean, log_std
+
+
+class TwinCritic(nn.Module):
+    """(obs, action) -> Q values of `n_critics` independent critics, shape (n_critics, ...)."""
+
+    hidden: Sequence[int] = (256, 256)
+    n_critics: int = 2
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        x = jnp.concatenate([obs, action], axis=-1)
+        ensemble = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
+                           out_axes=0, axis_size=self.n_critics)
+        h = ensemble(self.hidden)(x)
+        heads = nn.vmap(nn.Dense, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=0,
+                        out_axes=0, axis_size=self.n_critics)
+        return heads(1)(h)[..., 0]
+
+
+def policy_distribution(mean: jax.Array, log_std: jax.Array) -> distrax.Distribution:
+    """tanh(N(mean, exp(log_std))) over the last axis; log_prob includes the tanh Jacobian."""
+    base = distrax.MultivariateNormalDiag(loc=mean, scale_diag=jnp.exp(log_std))
+    return distrax.Transformed(base, distrax.Block(distrax.Tanh(), ndims=1))
+
+
+def deterministic_apply(actor: Actor) -> Callable[[object, jax.Array], jax.Array]:
+    """``apply(params, obs) -> tanh(mean)``: the evaluation policy and the self-play opponent's apply."""
+
+    def apply(params, obs: jax.Array) -> jax.Array:
+        mean, _ = actor.apply(params, obs)
+        return jnp.tanh(mean)
+
+    return apply
