@@ -1,0 +1,130 @@
+"""Soft Actor-Critic as pure functions of an `SACState` pytree (the paper's section III.A, eqs (13)-(21)).
+
+Twin critics with Polyak-averaged targets, a tanh-Gaussian actor and an automatically tuned
+temperature alpha. The Bellman target bootstraps through truncation and never through termination:
+y = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s')), a' ~ pi(.|s').
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from jaxpursuit.agents import networks
+
+
+@struct.dataclass
+class SACHyper:
+    """Traced hyperparameters: a stage may change them without recompiling."""
+
+    gamma: jax.Array
+    tau: jax.Array
+    target_entropy: jax.Array
+
+    @classmethod
+    def create(cls, gamma: float = 0.99, tau: float = 0.005, target_entropy: float = -2.0) -> SACHyper:
+        for name, v, lo, hi in (("gamma", gamma, 0.0, 1.0), ("tau", tau, 0.0, 1.0)):
+            if not lo <= v <= hi:
+                raise ValueError(f"sac.{name} must lie in [{lo}, {hi}], got {v}")
+        return cls(gamma=jnp.float32(gamma), tau=jnp.float32(tau), target_entropy=jnp.float32(target_entropy))
+
+
+@struct.dataclass
+class SACState:
+    actor_params: Any
+    critic_params: Any
+    target_critic_params: Any
+    log_alpha: jax.Array
+    actor_opt: Any
+    critic_opt: Any
+    alpha_opt: Any
+    updates: jax.Array  # int32 gradient steps taken
+
+
+class SAC:
+    """Static parts of the agent (network shapes, optimisers); the numbers live in `SACState`/`SACHyper`."""
+
+    def __init__(self, obs_size: int, action_dim: int, hidden: Sequence[int] = (256, 256), lr: float = 3e-4,
+                 grad_clip: float | None = None, init_alpha: float = 1.0) -> None:
+        if lr <= 0:
+            raise ValueError(f"sac.lr must be > 0, got {lr}")
+        if init_alpha <= 0:
+            raise ValueError(f"sac.init_alpha must be > 0, got {init_alpha}")
+        self.obs_size, self.action_dim = obs_size, action_dim
+        self.actor = networks.Actor(action_dim=action_dim, hidden=tuple(hidden))
+        self.critic = networks.TwinCritic(hidden=tuple(hidden))
+        chain = [optax.clip_by_global_norm(grad_clip)] if grad_clip else []
+        self.opt = optax.chain(*chain, optax.adam(lr))
+        self.init_alpha = init_alpha
+
+    def init(self, key: jax.Array) -> SACState:
+        k_a, k_c = jax.random.split(key)
+        obs, act = jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.action_dim))
+        actor_params = self.actor.init(k_a, obs)
+        critic_params = self.critic.init(k_c, obs, act)
+        log_alpha = jnp.log(jnp.float32(self.init_alpha))
+        return SACState(actor_params=actor_params, critic_params=critic_params, target_critic_params=critic_params,
+                        log_alpha=log_alpha, actor_opt=self.opt.init(actor_params),
+                        critic_opt=self.opt.init(critic_params), alpha_opt=self.opt.init(log_alpha),
+                        updates=jnp.zeros((), jnp.int32))
+
+    # ------------------------------------------------------------------ acting
+    def sample_action(self, actor_params, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """a ~ pi(.|obs) in [-1, 1]^A and its log-prob (with the tanh correction)."""
+        return networks.policy_distribution(*self.actor.apply(actor_params, obs)).sample_and_log_prob(seed=key)
+
+    def deterministic_action(self, actor_params, obs: jax.Array) -> jax.Array:
+        return jnp.tanh(self.actor.apply(actor_params, obs)[0])
+
+    # ------------------------------------------------------------------ losses
+    def critic_loss(self, critic_params, state: SACState, batch: dict, key: jax.Array, hyper: SACHyper):
+        """0.5 sum_i mean (Q_i(s, a) - y)^2, eqs (13)-(15), with the soft target y above."""
+        next_a, next_logp = self.sample_action(state.actor_params, batch["next_obs"], key)
+        q_next = jnp.min(self.critic.apply(state.target_critic_params, batch["next_obs"], next_a), axis=0)
+        alpha = jnp.exp(state.log_alpha)
+        target = batch["reward"] + hyper.gamma * (1.0 - batch["terminated"]) * (q_next - alpha * next_logp)
+        q = self.critic.apply(critic_params, batch["obs"], batch["action"])
+        loss = 0.5 * jnp.sum(jnp.mean((q - jax.lax.stop_gradient(target)) ** 2, axis=-1))
+        return loss, {"critic_loss": loss, "q_mean": jnp.mean(q)}
+
+    def actor_loss(self, actor_params, state: SACState, batch: dict, key: jax.Array):
+        """mean(alpha log pi(a|s) - min_i Q_i(s, a)), a ~ pi reparameterised, eqs (16)-(19)."""
+        a, logp = self.sample_action(actor_params, batch["obs"], key)
+        q = jnp.min(self.critic.apply(state.critic_params, batch["obs"], a), axis=0)
+        alpha = jnp.exp(state.log_alpha)
+        loss = jnp.mean(alpha * logp - q)
+        return loss, {"actor_loss": loss, "entropy": -jnp.mean(logp), "logp": logp}
+
+    @staticmethod
+    def alpha_loss(log_alpha: jax.Array, logp: jax.Array, target_entropy: jax.Array) -> jax.Array:
+        """-log(alpha) mean(log pi + target entropy), eqs (20)-(21)."""
+        return -log_alpha * jnp.mean(jax.lax.stop_gradient(logp) + target_entropy)
+
+    # ------------------------------------------------------------------ update
+    def update(self, state: SACState, batch: dict, key: jax.Array, hyper: SACHyper) -> tuple[SACState, dict]:
+        """One gradient step of critics, actor and temperature, then the Polyak target update."""
+        k_c, k_a = jax.random.split(key)
+        (_, c_info), c_grad = jax.value_and_grad(self.critic_loss, has_aux=True)(
+            state.critic_params, state, batch, k_c, hyper)
+        c_upd, critic_opt = self.opt.update(c_grad, state.critic_opt, state.critic_params)
+        critic_params = optax.apply_updates(state.critic_params, c_upd)
+        state = state.replace(critic_params=critic_params, critic_opt=critic_opt)
+
+        (_, a_info), a_grad = jax.value_and_grad(self.actor_loss, has_aux=True)(state.actor_params, state, batch, k_a)
+        a_upd, actor_opt = self.opt.update(a_grad, state.actor_opt, state.actor_params)
+        actor_params = optax.apply_updates(state.actor_params, a_upd)
+
+        logp = a_info.pop("logp")
+        al_loss, al_grad = jax.value_and_grad(self.alpha_loss)(state.log_alpha, logp, hyper.target_entropy)
+        al_upd, alpha_opt = self.opt.update(al_grad, state.alpha_opt, state.log_alpha)
+        log_alpha = optax.apply_updates(state.log_alpha, al_upd)
+
+        target = optax.incremental_update(critic_params, state.target_critic_params, hyper.tau)
+        state = state.replace(actor_params=actor_params, actor_opt=actor_opt, log_alpha=log_alpha,
+                              alpha_opt=alpha_opt, target_critic_params=target, updates=state.updates + 1)
+        return state, {**c_info, **a_info, "alpha_loss": al_loss, "alpha": jnp.exp(log_alpha)}

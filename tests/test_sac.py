@@ -1,0 +1,83 @@
+"""SAC: Bellman targets (terminal vs truncated), temperature loss, Polyak update, learning on a fixed batch."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxpursuit.agents.sac import SAC, SACHyper
+
+OBS, ACT, B = 5, 2, 32
+
+
+@pytest.fixture(scope="module")
+def agent():
+    return SAC(OBS, ACT, hidden=(16, 16), lr=1e-2)
+
+
+def make_batch(key, terminated):
+    k = jax.random.split(key, 4)
+    return {"obs": jax.random.normal(k[0], (B, OBS)), "action": jax.random.uniform(k[1], (B, ACT), minval=-1),
+            "reward": jax.random.normal(k[2], (B,)), "next_obs": jax.random.normal(k[3], (B, OBS)),
+            "terminated": jnp.full((B,), terminated, jnp.float32)}
+
+
+def test_critic_loss_with_gamma_zero_is_regression_on_reward(agent):
+    state = agent.init(jax.random.key(0))
+    batch = make_batch(jax.random.key(1), 0.0)
+    loss, _ = agent.critic_loss(state.critic_params, state, batch, jax.random.key(2), SACHyper.create(gamma=0.0))
+    q = np.asarray(agent.critic.apply(state.critic_params, batch["obs"], batch["action"]), np.float64)
+    expect = 0.5 * np.sum(np.mean((q - np.asarray(batch["reward"])) ** 2, axis=1))
+    assert float(loss) == pytest.approx(expect, rel=1e-5)
+
+
+def test_termination_stops_bootstrapping_truncation_does_not(agent):
+    state = agent.init(jax.random.key(0))
+    hyper0, hyper = SACHyper.create(gamma=0.0), SACHyper.create(gamma=0.9)
+    key = jax.random.key(3)
+    term, trunc = make_batch(jax.random.key(1), 1.0), make_batch(jax.random.key(1), 0.0)
+    loss = lambda b, h: float(agent.critic_loss(state.critic_params, state, b, key, h)[0])  # noqa: E731
+    assert loss(term, hyper) == pytest.approx(loss(term, hyper0), rel=1e-6)  # terminal: y = r
+    assert abs(loss(trunc, hyper) - loss(trunc, hyper0)) > 1e-4  # truncated: y = r + gamma (...)
+
+
+def test_alpha_loss_hand_value():
+    got = SAC.alpha_loss(jnp.float32(0.5), jnp.array([-1.0, -3.0]), jnp.float32(-2.0))
+    assert float(got) == pytest.approx(-0.5 * ((-1 - 2) + (-3 - 2)) / 2)  # -log_alpha mean(logp + H)
+
+
+def test_update_polyak_target_and_counters(agent):
+    state = agent.init(jax.random.key(0))
+    hyper = SACHyper.create(tau=0.1)
+    new, info = jax.jit(agent.update)(state, make_batch(jax.random.key(1), 0.0), jax.random.key(2), hyper)
+    for t_new, c_new, t_old in zip(jax.tree.leaves(new.target_critic_params), jax.tree.leaves(new.critic_params),
+                                   jax.tree.leaves(state.target_critic_params), strict=True):
+        np.testing.assert_allclose(np.asarray(t_new), 0.1 * np.asarray(c_new) + 0.9 * np.asarray(t_old), atol=1e-6)
+    assert int(new.updates) == 1 and all(np.isfinite(float(v)) for v in info.values())
+
+
+def test_update_learns_a_fixed_batch_and_compiles_once(agent):
+    state = agent.init(jax.random.key(0))
+    batch = make_batch(jax.random.key(1), 1.0)  # terminal: the critics regress on the reward
+    traces = []
+
+    def counted(s, k, h):
+        traces.append(1)
+        return agent.update(s, batch, k, h)
+
+    step = jax.jit(counted)
+    hyper = SACHyper.create(gamma=0.99)
+    first = None
+    for i in range(150):
+        state, info = step(state, jax.random.key(i), hyper)
+        first = float(info["critic_loss"]) if first is None else first
+    state, info = step(state, jax.random.key(999), SACHyper.create(gamma=0.9, tau=0.01, target_entropy=-1.0))
+    assert float(info["critic_loss"]) < 0.2 * first
+    assert len(traces) == 1
+
+
+def test_bad_hyperparameters_are_refused():
+    with pytest.raises(ValueError, match="gamma"):
+        SACHyper.create(gamma=1.5)
+    with pytest.raises(ValueError, match="lr"):
+        SAC(OBS, ACT, lr=0.0)
