@@ -1,0 +1,109 @@
+"""The fused training loop: env steps and SAC updates inside one jitted `lax.scan`, no host round-trip.
+
+`make_train(env, agent, ...)` returns `(init, train_chunk)`: `init(key, env_params)` builds the runner
+state (agent, replay buffer, batched envs, RNG, counters) and `train_chunk(runner, env_params, hyper,
+updates_per_iter)` runs `iters_per_chunk` iterations - act in every env, `env.step_transition` with
+auto-reset, add the batch to the buffer, then `updates_per_iter` SAC updates - and returns the new
+runner state and metrics reduced on device. `updates_per_iter` and every value in `env_params` and
+`hyper` are traced, so changing them (a new stage, a new replay ratio) never recompiles.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxpursuit.agents import replay
+from jaxpursuit.agents.sac import SAC, SACHyper, SACState
+from jaxpursuit.env import PursuitEnv
+from jaxpursuit.env.params import EnvParams
+
+
+@struct.dataclass
+class RunnerState:
+    agent: SACState
+    buffer: replay.ReplayState
+    env_state: object  # batched EnvState
+    obs: jax.Array  # (num_envs, obs_size)
+    key: jax.Array
+    env_steps: jax.Array  # int32 total env steps (num_envs per iteration)
+    ep_return: jax.Array  # (num_envs,) return of the running episodes
+    ep_length: jax.Array  # (num_envs,) int32
+
+
+def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, batch_size: int,
+               learning_starts: int, iters_per_chunk: int) -> tuple[Callable, Callable]:
+    for name, v in (("num_envs", num_envs), ("buffer_size", buffer_size), ("batch_size", batch_size),
+                    ("iters_per_chunk", iters_per_chunk)):
+        if not isinstance(v, int) or v < 1:
+            raise ValueError(f"train.{name} must be a positive int, got {v!r}")
+    if batch_size > buffer_size:
+        raise ValueError(f"sac.batch_size ({batch_size}) must not exceed train.buffer_size ({buffer_size})")
+    if num_envs > buffer_size:
+        raise ValueError(f"train.num_envs ({num_envs}) must not exceed train.buffer_size ({buffer_size})")
+    vreset = jax.vmap(env.reset, in_axes=(0, None))
+    vstep = jax.vmap(env.step_transition, in_axes=(0, 0, 0, None))
+
+    def init(key: jax.Array, env_params: EnvParams) -> RunnerState:
+        k_agent, k_env, key = jax.random.split(key, 3)
+        obs, env_state = vreset(jax.random.split(k_env, num_envs), env_params)
+        example = {"obs": obs[0], "action": jnp.zeros(env.action_size), "reward": jnp.zeros(()),
+                   "next_obs": obs[0], "terminated": jnp.zeros(())}
+        return RunnerState(agent=agent.init(k_agent), buffer=replay.init(example, buffer_size), env_state=env_state,
+                           obs=obs, key=key, env_steps=jnp.zeros((), jnp.int32),
+                           ep_return=jnp.zeros(num_envs), ep_length=jnp.zeros(num_envs, jnp.int32))
+
+    def iteration(runner: RunnerState, env_params: EnvParams, hyper: SACHyper, updates_per_iter: jax.Array):
+        key, k_act, k_rand, k_env, k_upd = jax.random.split(runner.key, 5)
+        policy_action, _ = agent.sample_action(runner.agent.actor_params, runner.obs, k_act)
+        random_action = jax.random.uniform(k_rand, policy_action.shape, minval=-1.0, maxval=1.0)
+        action = jnp.where(runner.env_steps < learning_starts, random_action, policy_action)
+        obs, env_state, reward, done, info, final_obs = vstep(jax.random.split(k_env, num_envs), runner.env_state,
+                                                              action, env_params)
+        buffer = replay.add(runner.buffer, {"obs": runner.obs, "action": action, "reward": reward,
+                                            "next_obs": final_obs, "terminated": info["terminated"]})
+        env_steps = runner.env_steps + num_envs
+        ready = (env_steps >= learning_starts) & (buffer.size >= batch_size)
+        n_updates = jnp.where(ready, updates_per_iter, 0)
+
+        def update(i, carry):
+            state, totals = carry
+            k_s, k_u = jax.random.split(jax.random.fold_in(k_upd, i))
+            state, m = agent.update(state, replay.sample(buffer, k_s, batch_size), k_u, hyper)
+            return state, jax.tree.map(jnp.add, totals, m)
+
+        zeros = {k: jnp.zeros(()) for k in ("critic_loss", "q_mean", "actor_loss", "entropy", "alpha_loss", "alpha")}
+        agent_state, sums = jax.lax.fori_loop(0, n_updates, update, (runner.agent, zeros))
+        ep_return = runner.ep_return + reward
+        ep_length = runner.ep_length + 1
+        stats = {
+            "finished": jnp.sum(done), "finished_return": jnp.sum(jnp.where(done, ep_return, 0.0)),
+            "finished_length": jnp.sum(jnp.where(done, ep_length, 0)), "collisions_A": jnp.sum(info["collision_A"]),
+            "collisions_B": jnp.sum(info["collision_B"]), "reward": jnp.sum(reward), "updates": n_updates,
+            "advantage_steps": jnp.sum(info["I1_A"] > info["I1_B"]), **sums,
+        }
+        runner = runner.replace(agent=agent_state, buffer=buffer, env_state=env_state, obs=obs, key=key,
+                                env_steps=env_steps, ep_return=jnp.where(done, 0.0, ep_return),
+                                ep_length=jnp.where(done, 0, ep_length))
+        return runner, stats
+
+    def train_chunk(runner: RunnerState, env_params: EnvParams, hyper: SACHyper, updates_per_iter: jax.Array):
+        runner, stats = jax.lax.scan(lambda r, _: iteration(r, env_params, hyper, updates_per_iter), runner, None,
+                                     length=iters_per_chunk)
+        total = jax.tree.map(jnp.sum, stats)
+        n_up = jnp.maximum(total["updates"], 1)
+        finished = jnp.maximum(total["finished"], 1)
+        metrics = {
+            "env_steps": runner.env_steps, "updates": total["updates"], "episodes": total["finished"],
+            "mean_return": total["finished_return"] / finished,
+            "mean_length": total["finished_length"] / finished,
+            "collisions_A": total["collisions_A"], "collisions_B": total["collisions_B"],
+            "time_ratio_A": total["advantage_steps"] / (num_envs * iters_per_chunk),
+            **{k: total[k] / n_up for k in ("critic_loss", "q_mean", "actor_loss", "entropy", "alpha_loss", "alpha")},
+        }
+        return runner, metrics
+
+    return init, train_chunk
