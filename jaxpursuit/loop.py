@@ -21,6 +21,9 @@ from jaxpursuit.agents.sac import SAC, SACHyper, SACState
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
 
+# What `SAC.update` reports; train_chunk averages each over the chunk's updates.
+UPDATE_METRICS = ("critic_loss", "q_mean", "actor_loss", "entropy", "alpha_loss", "alpha")
+
 
 @struct.dataclass
 class RunnerState:
@@ -75,7 +78,7 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
             state, m = agent.update(state, replay.sample(buffer, k_s, batch_size), k_u, hyper)
             return state, jax.tree.map(jnp.add, totals, m)
 
-        zeros = {k: jnp.zeros(()) for k in ("critic_loss", "q_mean", "actor_loss", "entropy", "alpha_loss", "alpha")}
+        zeros = {k: jnp.zeros(()) for k in UPDATE_METRICS}
         agent_state, sums = jax.lax.fori_loop(0, n_updates, update, (runner.agent, zeros))
         ep_return = runner.ep_return + reward
         ep_length = runner.ep_length + 1
@@ -102,7 +105,7 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
             "mean_length": total["finished_length"] / finished,
             "collisions_A": total["collisions_A"], "collisions_B": total["collisions_B"],
             "time_ratio_A": total["advantage_steps"] / (num_envs * iters_per_chunk),
-            **{k: total[k] / n_up for k in ("critic_loss", "q_mean", "actor_loss", "entropy", "alpha_loss", "alpha")},
+            **{k: total[k] / n_up for k in UPDATE_METRICS},
         }
         return runner, metrics
 

@@ -61,6 +61,7 @@ class SAC:
         chain = [optax.clip_by_global_norm(grad_clip)] if grad_clip else []
         self.opt = optax.chain(*chain, optax.adam(lr))
         self.init_alpha = init_alpha
+        self.deterministic_action = networks.deterministic_apply(self.actor)  # (actor_params, obs) -> tanh(mean)
 
     def init(self, key: jax.Array) -> SACState:
         k_a, k_c = jax.random.split(key)
@@ -77,9 +78,6 @@ class SAC:
     def sample_action(self, actor_params, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array]:
         """a ~ pi(.|obs) in [-1, 1]^A and its log-prob (with the tanh correction)."""
         return networks.policy_distribution(*self.actor.apply(actor_params, obs)).sample_and_log_prob(seed=key)
-
-    def deterministic_action(self, actor_params, obs: jax.Array) -> jax.Array:
-        return jnp.tanh(self.actor.apply(actor_params, obs)[0])
 
     # ------------------------------------------------------------------ losses
     def critic_loss(self, critic_params, state: SACState, batch: dict, key: jax.Array, hyper: SACHyper):

@@ -94,12 +94,6 @@ def rounded_box_sdf_normal(px, py, cx, cy, ex, ey, er, cos, sin):
     return d, cos * gx - sin * gy, sin * gx + cos * gy
 
 
-def circle_sdf(px, py, cx, cy, r) -> jax.Array:
-    """Signed distance from a point to each circle (negative inside)."""
-    rx, ry = px - cx, py - cy
-    return jnp.sqrt(rx * rx + ry * ry) - r
-
-
 def wall_clearance(px, py, x_min, x_max, y_min, y_max) -> jax.Array:
     """Distance from a point to the nearest arena wall (negative outside)."""
     return jnp.minimum(jnp.minimum(px - x_min, x_max - px), jnp.minimum(py - y_min, y_max - py))

@@ -91,17 +91,18 @@ def scripted_controls(
 
 
 def _push(
-    px, py, obstacles: scene.Obstacles, params: EnvParams, dist: jax.Array, with_clearance: bool = False
-) -> tuple[jax.Array, ...]:
+    px, py, obstacles: scene.Obstacles, params: EnvParams, dist: jax.Array
+) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Repulsive field (x, y) at a point: every wall and obstacle closer than `dist` pushes along its
-    outward normal with weight (dist - clearance) / dist; with_clearance also returns the point's
-    clearance (as `scene.clearance`), from the same distances."""
+    outward normal with weight (dist - clearance) / dist; also the point's clearance, from the same
+    distances (XLA drops it where unused)."""
 
     def weight(clear):
         return jnp.clip((dist - clear) / dist, 0.0, None)
 
     push_x = weight(px - params.x_min) - weight(params.x_max - px)
     push_y = weight(py - params.y_min) - weight(params.y_max - py)
+    d = None
     if obstacles.count > 0:
         o = obstacles
         d, nx, ny = geometry.rounded_box_sdf_normal(px, py, o.cx, o.cy, o.ex, o.ey, o.er, o.cos, o.sin)
@@ -109,20 +110,14 @@ def _push(
         # Both components in one reduction over a stacked (2, K) array.
         push = jnp.sum(jnp.stack([w * nx, w * ny], axis=-2), axis=-1)
         push_x, push_y = push_x + push[..., 0], push_y + push[..., 1]
-    if not with_clearance:
-        return push_x, push_y
-    clear = geometry.wall_clearance(px, py, params.x_min, params.x_max, params.y_min, params.y_max)
-    if obstacles.count > 0:
-        clear = jnp.minimum(clear, jnp.min(d, axis=-1))
-    return push_x, push_y, clear
+    return push_x, push_y, scene.clearance(px, py, obstacles, params, sdf=d)
 
 
 def body_sense(px, py, obstacles: scene.Obstacles, params: EnvParams) -> tuple[jax.Array, jax.Array]:
     """B's clearance at its position (for the collision check) and the avoidance field there, (2,),
     from one pass over the obstacles. The env keeps the field in `EnvState.b_push` for B's next step,
     whose start is this position, so the avoidance layer needs no second pass at the car."""
-    push_x, push_y, clear = _push(px, py, obstacles, params, params.car_radius + 0.5 * params.b_avoid_dist,
-                                  with_clearance=True)
+    push_x, push_y, clear = _push(px, py, obstacles, params, params.car_radius + 0.5 * params.b_avoid_dist)
     return clear, jnp.stack([push_x, push_y], axis=-1)
 
 
@@ -143,7 +138,7 @@ def avoid(
     ux, uy = cos_phi, sin_phi
     reach = params.car_radius + jnp.abs(car.v) * params.b_avoid_lookahead
     qx, qy = car.x + reach * ux, car.y + reach * uy
-    ahead_x, ahead_y = _push(qx, qy, obstacles, params, params.b_avoid_dist)
+    ahead_x, ahead_y, _ = _push(qx, qy, obstacles, params, params.b_avoid_dist)
     # Sensing at the car too catches what it is passing, which the look-ahead point has left behind.
     push_x, push_y = ahead_x + body_push[..., 0], ahead_y + body_push[..., 1]
     strength = jnp.minimum(2.0 * jnp.sqrt(push_x * push_x + push_y * push_y), 1.0) * params.b_avoid

@@ -197,9 +197,10 @@ def obstacle_sdf(px, py, obstacles: Obstacles) -> jax.Array:
     return geometry.rounded_box_sdf(px, py, o.cx, o.cy, o.ex, o.ey, o.er, o.cos, o.sin)
 
 
-def clearance(px, py, obstacles: Obstacles, params: EnvParams) -> jax.Array:
-    """Distance from a point to the nearest obstacle surface or wall (negative inside)."""
+def clearance(px, py, obstacles: Obstacles, params: EnvParams, sdf: jax.Array | None = None) -> jax.Array:
+    """Distance from a point to the nearest obstacle surface or wall (negative inside); `sdf`, the
+    point's `obstacle_sdf` when the caller has it already."""
     d = geometry.wall_clearance(px, py, params.x_min, params.x_max, params.y_min, params.y_max)
     if obstacles.count > 0:
-        d = jnp.minimum(d, jnp.min(obstacle_sdf(px, py, obstacles), axis=-1))
+        d = jnp.minimum(d, jnp.min(obstacle_sdf(px, py, obstacles) if sdf is None else sdf, axis=-1))
     return d
