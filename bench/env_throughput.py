@@ -15,25 +15,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import re
 import statistics
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from bench import report
 from bench.numpy_reference import NumpyEnv
 from jaxpursuit.env import PursuitEnv, hashrng
 
 GRID_ENVS = (1, 256, 4096, 16384)
 GRID_OBSTACLES = (0, 16)
 GRID_RAYS = (1, 16)
-README = Path(__file__).with_name("README.md")
-BEGIN, END = "<!-- env_throughput:begin -->", "<!-- env_throughput:end -->"
 
 
 def jax_rollout(num_envs: int, n_obstacles: int, n_rays: int, n_steps: int):
@@ -93,11 +88,6 @@ def time_numpy(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work:
     return statistics.median(rates)
 
 
-def machine() -> dict:
-    return {"jax": jax.__version__, "backend": jax.default_backend(), "devices": len(jax.devices()),
-            "cpu_count": os.cpu_count(), "platform": platform.platform(), "numpy": np.__version__}
-
-
 def markdown_table(result: dict) -> str:
     rows = ["| envs | obstacles | rays | JAX steps/s | NumPy steps/s | JAX / NumPy | JAX ns per env-step | compile s |",
             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -109,15 +99,6 @@ def markdown_table(result: dict) -> str:
     head = (f"Measured {result['date']} with `python -m bench.env_throughput` on {m['cpu_count']} CPU cores "
             f"({m['backend']}, jax {m['jax']}, numpy {m['numpy']}); medians of {result['repeats']} runs.")
     return "\n".join([head, "", *rows])
-
-
-def write_readme(result: dict) -> None:
-    text = README.read_text() if README.exists() else f"# Benchmarks\n\n{BEGIN}\n{END}\n"
-    block = f"{BEGIN}\n{markdown_table(result)}\n{END}"
-    text = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, text, flags=re.S)
-    tmp = README.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    tmp.replace(README)  # atomic: a killed run leaves the old table, never half of one
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -137,10 +118,10 @@ def main(argv: list[str] | None = None) -> dict:
         results.append({"num_envs": n, "n_obstacles": k, "n_rays": r, "jax_steps_per_s": jax_rate,
                         "numpy_steps_per_s": np_rate, "speedup": jax_rate / np_rate, "compile_s": compile_s})
     result = {"benchmark": "env_throughput", "date": time.strftime("%Y-%m-%d"), "repeats": args.repeats,
-              "machine": machine(), "results": results}
+              "machine": report.machine(), "results": results}
     print(json.dumps(result, indent=1))
     if not (args.quick or args.no_readme):
-        write_readme(result)
+        report.write_section("env_throughput", markdown_table(result))
     return result
 
 

@@ -35,6 +35,8 @@ class RunnerState:
     env_steps: jax.Array  # int32 total env steps (num_envs per iteration)
     ep_return: jax.Array  # (num_envs,) return of the running episodes
     ep_length: jax.Array  # (num_envs,) int32
+    ep_advantage_steps: jax.Array  # (num_envs,) int32 steps of the running episodes with I1_A > I1_B
+    ep_advantage: jax.Array  # (num_envs,) their cumulative advantage, eq (32)
 
 
 def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, batch_size: int,
@@ -57,7 +59,8 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
                    "next_obs": obs[0], "terminated": jnp.zeros(())}
         return RunnerState(agent=agent.init(k_agent), buffer=replay.init(example, buffer_size), env_state=env_state,
                            obs=obs, key=key, env_steps=jnp.zeros((), jnp.int32),
-                           ep_return=jnp.zeros(num_envs), ep_length=jnp.zeros(num_envs, jnp.int32))
+                           ep_return=jnp.zeros(num_envs), ep_length=jnp.zeros(num_envs, jnp.int32),
+                           ep_advantage_steps=jnp.zeros(num_envs, jnp.int32), ep_advantage=jnp.zeros(num_envs))
 
     def iteration(runner: RunnerState, env_params: EnvParams, hyper: SACHyper, updates_per_iter: jax.Array):
         key, k_act, k_rand, k_env, k_upd = jax.random.split(runner.key, 5)
@@ -80,17 +83,28 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
 
         zeros = {k: jnp.zeros(()) for k in UPDATE_METRICS}
         agent_state, sums = jax.lax.fori_loop(0, n_updates, update, (runner.agent, zeros))
+        delta = info["I1_A"] - info["I1_B"]  # eq (30)
         ep_return = runner.ep_return + reward
         ep_length = runner.ep_length + 1
+        ep_adv_steps = runner.ep_advantage_steps + (delta > 0)
+        ep_adv = runner.ep_advantage + delta
+
+        def finished(x):
+            return jnp.sum(jnp.where(done, x, 0))
+
         stats = {
-            "finished": jnp.sum(done), "finished_return": jnp.sum(jnp.where(done, ep_return, 0.0)),
-            "finished_length": jnp.sum(jnp.where(done, ep_length, 0)), "collisions_A": jnp.sum(info["collision_A"]),
-            "collisions_B": jnp.sum(info["collision_B"]), "reward": jnp.sum(reward), "updates": n_updates,
-            "advantage_steps": jnp.sum(info["I1_A"] > info["I1_B"]), **sums,
+            "finished": jnp.sum(done), "finished_return": finished(ep_return), "finished_length": finished(ep_length),
+            "finished_p1": finished(ep_adv_steps / ep_length), "finished_P1": finished(ep_adv > 0),
+            "collisions_A": jnp.sum(info["collision_A"]), "collisions_B": jnp.sum(info["collision_B"]),
+            "updates": n_updates, **sums,
         }
+
+        def restart(x):
+            return jnp.where(done, jnp.zeros_like(x), x)
+
         runner = runner.replace(agent=agent_state, buffer=buffer, env_state=env_state, obs=obs, key=key,
-                                env_steps=env_steps, ep_return=jnp.where(done, 0.0, ep_return),
-                                ep_length=jnp.where(done, 0, ep_length))
+                                env_steps=env_steps, ep_return=restart(ep_return), ep_length=restart(ep_length),
+                                ep_advantage_steps=restart(ep_adv_steps), ep_advantage=restart(ep_adv))
         return runner, stats
 
     def train_chunk(runner: RunnerState, env_params: EnvParams, hyper: SACHyper, updates_per_iter: jax.Array):
@@ -104,7 +118,8 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
             "mean_return": total["finished_return"] / finished,
             "mean_length": total["finished_length"] / finished,
             "collisions_A": total["collisions_A"], "collisions_B": total["collisions_B"],
-            "time_ratio_A": total["advantage_steps"] / (num_envs * iters_per_chunk),
+            "time_ratio_A": total["finished_p1"] / finished,  # p1 (31) of the episodes finished in the chunk
+            "episode_ratio_A": total["finished_P1"] / finished,  # P1 (33)
             **{k: total[k] / n_up for k in UPDATE_METRICS},
         }
         return runner, metrics

@@ -33,4 +33,6 @@ def test_train_chunk_runs_learns_nothing_nan_and_compiles_once():
     assert int(m["updates"]) == 20 and int(runner.agent.updates) == 23
     assert all(np.isfinite(float(v)) for v in m.values())
     assert int(m["episodes"]) >= 8  # max_steps = 20 over 10 iterations: every env finished at least once
+    assert 0.0 <= float(m["time_ratio_A"]) <= 1.0 and 0.0 <= float(m["episode_ratio_A"]) <= 1.0
+    assert 1.0 <= float(m["mean_length"]) <= 20.0
     assert len(traces) == 1

@@ -81,3 +81,31 @@ def test_bad_hyperparameters_are_refused():
         SACHyper.create(gamma=1.5)
     with pytest.raises(ValueError, match="lr"):
         SAC(OBS, ACT, lr=0.0)
+
+
+def test_target_policy_option_is_polyak_averaged_and_drives_the_target():
+    """Algorithm 1 line 20: with target_policy the target actor moves by tau toward the actor, and the
+    critic's target draws a' from it (off by default: no target actor is stored)."""
+    assert SAC(OBS, ACT, hidden=(8,)).init(jax.random.key(0)).target_actor_params is None
+    agent = SAC(OBS, ACT, hidden=(16, 16), lr=1e-2, target_policy=True)
+    state = agent.init(jax.random.key(0))
+    assert tree_equal(state.target_actor_params, state.actor_params)
+    hyper = SACHyper.create(tau=0.25)
+    batch = make_batch(jax.random.key(1), 0.0)
+    new, _ = agent.update(state, batch, jax.random.key(2), hyper)
+    expect = jax.tree.map(lambda a, t: 0.25 * a + 0.75 * t, new.actor_params, state.target_actor_params)
+    assert all(np.allclose(x, y, atol=1e-6) for x, y in zip(jax.tree.leaves(new.target_actor_params),
+                                                             jax.tree.leaves(expect), strict=True))
+    assert not tree_equal(new.target_actor_params, new.actor_params)
+    # The target uses the target actor: swapping in the online actor changes the loss.
+    swapped = new.replace(target_actor_params=new.actor_params)
+    key = jax.random.key(3)
+
+    def loss(s):
+        return float(agent.critic_loss(s.critic_params, s, batch, key, hyper)[0])
+
+    assert loss(new) != pytest.approx(loss(swapped), rel=1e-4)
+
+
+def tree_equal(a, b) -> bool:
+    return all(bool(jnp.array_equal(x, y)) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))

@@ -1,7 +1,9 @@
 """Soft Actor-Critic as pure functions of an `SACState` pytree (the paper's section III.A, eqs (13)-(21)).
 
 Twin critics with Polyak-averaged targets, a tanh-Gaussian actor and an automatically tuned
-temperature alpha. The Bellman target bootstraps through truncation and never through termination:
+temperature alpha. With `target_policy=True` a Polyak-averaged copy of the actor (Algorithm 1 lines 2
+and 20) draws a' for the target; off by default, as in the usual SAC, where a' comes from the actor.
+The Bellman target bootstraps through truncation and never through termination:
 y = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s')), a' ~ pi(.|s').
 """
 
@@ -39,6 +41,7 @@ class SACState:
     actor_params: Any
     critic_params: Any
     target_critic_params: Any
+    target_actor_params: Any  # None unless SAC(target_policy=True)
     log_alpha: jax.Array
     actor_opt: Any
     critic_opt: Any
@@ -50,7 +53,7 @@ class SAC:
     """Static parts of the agent (network shapes, optimisers); the numbers live in `SACState`/`SACHyper`."""
 
     def __init__(self, obs_size: int, action_dim: int, hidden: Sequence[int] = (256, 256), lr: float = 3e-4,
-                 grad_clip: float | None = None, init_alpha: float = 1.0) -> None:
+                 grad_clip: float | None = None, init_alpha: float = 1.0, target_policy: bool = False) -> None:
         if lr <= 0:
             raise ValueError(f"sac.lr must be > 0, got {lr}")
         if init_alpha <= 0:
@@ -61,6 +64,7 @@ class SAC:
         chain = [optax.clip_by_global_norm(grad_clip)] if grad_clip else []
         self.opt = optax.chain(*chain, optax.adam(lr))
         self.init_alpha = init_alpha
+        self.target_policy = target_policy
         self.deterministic_action = networks.deterministic_apply(self.actor)  # (actor_params, obs) -> tanh(mean)
 
     def init(self, key: jax.Array) -> SACState:
@@ -70,6 +74,7 @@ class SAC:
         critic_params = self.critic.init(k_c, obs, act)
         log_alpha = jnp.log(jnp.float32(self.init_alpha))
         return SACState(actor_params=actor_params, critic_params=critic_params, target_critic_params=critic_params,
+                        target_actor_params=actor_params if self.target_policy else None,
                         log_alpha=log_alpha, actor_opt=self.opt.init(actor_params),
                         critic_opt=self.opt.init(critic_params), alpha_opt=self.opt.init(log_alpha),
                         updates=jnp.zeros((), jnp.int32))
@@ -82,7 +87,8 @@ class SAC:
     # ------------------------------------------------------------------ losses
     def critic_loss(self, critic_params, state: SACState, batch: dict, key: jax.Array, hyper: SACHyper):
         """0.5 sum_i mean (Q_i(s, a) - y)^2, eqs (13)-(15), with the soft target y above."""
-        next_a, next_logp = self.sample_action(state.actor_params, batch["next_obs"], key)
+        next_actor = state.target_actor_params if self.target_policy else state.actor_params
+        next_a, next_logp = self.sample_action(next_actor, batch["next_obs"], key)
         q_next = jnp.min(self.critic.apply(state.target_critic_params, batch["next_obs"], next_a), axis=0)
         alpha = jnp.exp(state.log_alpha)
         target = batch["reward"] + hyper.gamma * (1.0 - batch["terminated"]) * (q_next - alpha * next_logp)
@@ -123,6 +129,10 @@ class SAC:
         log_alpha = optax.apply_updates(state.log_alpha, al_upd)
 
         target = optax.incremental_update(critic_params, state.target_critic_params, hyper.tau)
+        target_actor = state.target_actor_params
+        if self.target_policy:
+            target_actor = optax.incremental_update(actor_params, target_actor, hyper.tau)
         state = state.replace(actor_params=actor_params, actor_opt=actor_opt, log_alpha=log_alpha,
-                              alpha_opt=alpha_opt, target_critic_params=target, updates=state.updates + 1)
+                              alpha_opt=alpha_opt, target_critic_params=target, target_actor_params=target_actor,
+                              updates=state.updates + 1)
         return state, {**c_info, **a_info, "alpha_loss": al_loss, "alpha": jnp.exp(log_alpha)}

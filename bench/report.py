@@ -1,0 +1,32 @@
+"""Shared by the benchmarks: the machine's description and an atomic rewrite of one bench/README.md section."""
+
+from __future__ import annotations
+
+import os
+import platform
+import re
+from pathlib import Path
+
+import jax
+import numpy as np
+
+README = Path(__file__).with_name("README.md")
+
+
+def machine() -> dict:
+    return {"jax": jax.__version__, "backend": jax.default_backend(), "devices": len(jax.devices()),
+            "cpu_count": os.cpu_count(), "platform": platform.platform(), "numpy": np.__version__}
+
+
+def write_section(name: str, markdown: str) -> None:
+    """Replace the text between `<!-- name:begin -->` and `<!-- name:end -->` (appended if absent)."""
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    text = README.read_text() if README.exists() else "# Benchmarks\n"
+    block = f"{begin}\n{markdown}\n{end}"
+    if begin in text:
+        text = re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda _: block, text, flags=re.S)
+    else:
+        text = text.rstrip("\n") + f"\n\n## {name}\n\n{block}\n"
+    tmp = README.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(README)  # atomic: a killed run leaves the old table, never half of one

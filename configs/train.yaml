@@ -1,0 +1,25 @@
+# Training run defaults. Every key can be overridden on the command line: `python -m jaxpursuit.train
+# stage=I train.num_envs=64 seed=3 run.name=demo env.k1=2.0`. env.<field> keys come from configs/env.yaml
+# (its static and params sections, flattened) and sac.<key> from configs/sac.yaml.
+stage: I               # the curriculum stage to train (Table 1); only I until the curriculum lands
+seed: 0                # seeds the networks, the envs and the exploration noise
+resume: false          # continue runs/<name> from its last complete checkpoint
+
+run:
+  name: null           # null = "stage<stage>-seed<seed>"
+  dir: runs            # run directories live here: runs/<name>/{config.yaml, metrics.jsonl, checkpoints/, ...}
+
+train:
+  num_envs: 16               # envs stepped in parallel (CPU default; thousands on a GPU, see bench/)
+  total_env_steps: 400000    # budget of a single-stage run (stage I: p1 >= 0.9 in about 3 minutes on 2 cores)
+  updates_per_iter: 1        # SAC gradient steps per iteration (replay ratio = updates_per_iter / num_envs)
+  learning_starts: 5000      # env steps of uniform random actions before the first update
+  buffer_size: 400000        # replay capacity in transitions
+  iters_per_chunk: 500       # iterations per jitted lax.scan chunk: metrics, progress and checkpoints come per chunk
+  checkpoint_every: 10       # chunks between checkpoints (one is always written at the end)
+  checkpoint_buffer: true    # include the replay buffer, so that a resumed run equals an uninterrupted one
+  keep_checkpoints: 2        # how many recent checkpoints to keep
+
+eval:
+  episodes: 100        # end-of-stage evaluation: episodes with the deterministic policy (tanh of the mean)
+  seed: 12345          # fixed evaluation seed, the same for every run, so runs compare on the same episodes

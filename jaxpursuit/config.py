@@ -1,0 +1,227 @@
+"""Run configuration: the schema, loading `configs/*.yaml` with `key=value` overrides, and validation.
+
+OmegaConf merges the YAML defaults and the command line into a typed schema, so an unknown key or a
+value of the wrong type stops with an error naming the key. `load` then checks the values that no
+type can express (positive sizes, batch <= capacity, the env's physics via `EnvParams` validation)
+and raises `ConfigError` naming the key - all on the host, before anything compiles.
+
+`env.<field>` covers both the env's static options (shapes, modes: `PursuitEnv` arguments) and every
+`EnvParams` field (traced values); `static_env_options` and `env_param_values` split them again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from omegaconf import MISSING, DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from jaxpursuit.agents.sac import SAC, SACHyper
+from jaxpursuit.env import PursuitEnv
+from jaxpursuit.env import params as params_lib
+from jaxpursuit.env.params import EnvParams
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+STAGES = ("I",)  # the curriculum (Table 1) adds II-VI and "all"
+
+
+class ConfigError(ValueError):
+    """A bad configuration value; the message starts with the offending key."""
+
+
+@dataclass
+class RunConfig:
+    name: str | None = MISSING
+    dir: str = MISSING
+
+
+@dataclass
+class TrainConfig:
+    num_envs: int = MISSING
+    total_env_steps: int = MISSING
+    updates_per_iter: int = MISSING
+    learning_starts: int = MISSING
+    buffer_size: int = MISSING
+    iters_per_chunk: int = MISSING
+    checkpoint_every: int = MISSING
+    checkpoint_buffer: bool = MISSING
+    keep_checkpoints: int = MISSING
+
+
+@dataclass
+class SACConfig:
+    batch_size: int = MISSING
+    hidden: list[int] = MISSING
+    lr: float = MISSING
+    gamma: float = MISSING
+    tau: float = MISSING
+    target_entropy: float | None = MISSING
+    init_alpha: float = MISSING
+    grad_clip: float | None = MISSING
+    target_policy: bool = MISSING
+
+
+@dataclass
+class EvalConfig:
+    episodes: int = MISSING
+    seed: int = MISSING
+
+
+_STATIC_TYPES = {"max_obstacles": int, "n_rays": int, "max_steps": int, "obs_mode": str}
+
+
+def _param_type(name: str) -> Any:
+    if name in params_lib.VECTOR_FIELDS:
+        return list[float]
+    return int if name in params_lib.INT_FIELDS else float
+
+
+# One schema field per static option and per EnvParams field; values come from configs/env.yaml.
+EnvConfig = dataclasses.make_dataclass(
+    "EnvConfig",
+    [(n, t, field(default=MISSING)) for n, t in _STATIC_TYPES.items()]
+    + [(n, _param_type(n), field(default=MISSING)) for n in params_lib.DEFAULTS],
+)
+
+
+@dataclass
+class Config:
+    stage: str = MISSING
+    seed: int = MISSING
+    resume: bool = MISSING
+    run: RunConfig = field(default_factory=RunConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    env: Any = field(default_factory=EnvConfig)
+
+
+def _defaults(config_dir: Path) -> DictConfig:
+    env_yaml = OmegaConf.load(config_dir / "env.yaml")
+    return OmegaConf.merge(
+        OmegaConf.load(config_dir / "train.yaml"),
+        {"sac": OmegaConf.load(config_dir / "sac.yaml")},
+        {"env": OmegaConf.merge(env_yaml.static, env_yaml.params)},
+    )
+
+
+# `1e5` or `3.0e+5` for an integer key: YAML reads a float, which an int field refuses.
+_INTEGRAL_FLOAT = re.compile(r"^[+]?\d+(\.0*)?[eE][+]?\d+$")
+
+
+def _normalise(arg: str) -> str:
+    if "=" not in arg:
+        raise ConfigError(f"{arg!r}: overrides are key=value (e.g. train.num_envs=64)")
+    key, value = arg.split("=", 1)
+    if _INTEGRAL_FLOAT.match(value) and float(value) == int(float(value)):
+        value = str(int(float(value)))
+    return f"{key}={value}"
+
+
+def _omegaconf_error(e: OmegaConfBaseException) -> ConfigError:
+    key = getattr(e, "full_key", None) or "config"
+    msg = str(e).split("\n")[0]
+    return ConfigError(f"{key}: {msg}")
+
+
+def load(overrides: Sequence[str] = (), base: DictConfig | dict | None = None,
+         config_dir: Path = CONFIG_DIR) -> DictConfig:
+    """The defaults (or `base`, e.g. a run's saved config.yaml) with `key=value` overrides, validated."""
+    schema = OmegaConf.structured(Config)
+    try:
+        cfg = OmegaConf.merge(schema, _defaults(config_dir) if base is None else base)
+        cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([_normalise(a) for a in overrides]))
+        missing = sorted(OmegaConf.missing_keys(cfg))
+    except OmegaConfBaseException as e:
+        raise _omegaconf_error(e) from None
+    if missing:
+        raise ConfigError(f"{missing[0]}: no value given (missing keys: {missing})")
+    if cfg.run.name is None:
+        cfg.run.name = f"stage{cfg.stage}-seed{cfg.seed}"
+    validate(cfg)
+    return cfg
+
+
+def _need(cond: bool, key: str, what: str, value: Any) -> None:
+    if not cond:
+        raise ConfigError(f"{key} {what} (got {value!r})")
+
+
+def validate(cfg: DictConfig) -> None:
+    """Value checks beyond the types: each failure raises ConfigError naming the key."""
+    _need(cfg.stage in STAGES, "stage", f"must be one of {list(STAGES)} (the curriculum adds the others)",
+          cfg.stage)
+    _need(bool(cfg.run.name) and "/" not in cfg.run.name and cfg.run.name not in (".", ".."), "run.name",
+          "must be a plain directory name", cfg.run.name)
+    t = cfg.train
+    for k in ("num_envs", "total_env_steps", "updates_per_iter", "buffer_size", "iters_per_chunk",
+              "checkpoint_every", "keep_checkpoints"):
+        _need(t[k] >= 1, f"train.{k}", "must be >= 1", t[k])
+    _need(t.learning_starts >= 0, "train.learning_starts", "must be >= 0", t.learning_starts)
+    _need(t.learning_starts <= t.total_env_steps, "train.learning_starts",
+          f"must not exceed train.total_env_steps={t.total_env_steps}", t.learning_starts)
+    _need(t.num_envs <= t.buffer_size, "train.num_envs", f"must not exceed train.buffer_size={t.buffer_size}",
+          t.num_envs)
+    s = cfg.sac
+    _need(s.batch_size >= 1, "sac.batch_size", "must be >= 1", s.batch_size)
+    _need(s.batch_size <= t.buffer_size, "sac.batch_size", f"must not exceed train.buffer_size={t.buffer_size}",
+          s.batch_size)
+    _need(len(s.hidden) >= 1 and all(h >= 1 for h in s.hidden), "sac.hidden", "must be a non-empty list of "
+          "positive widths", list(s.hidden))
+    _need(s.lr > 0, "sac.lr", "must be > 0", s.lr)
+    _need(0 <= s.gamma < 1, "sac.gamma", "must lie in [0, 1)", s.gamma)
+    _need(0 < s.tau <= 1, "sac.tau", "must lie in (0, 1]", s.tau)
+    _need(s.init_alpha > 0, "sac.init_alpha", "must be > 0", s.init_alpha)
+    _need(s.grad_clip is None or s.grad_clip > 0, "sac.grad_clip", "must be > 0 or null", s.grad_clip)
+    _need(cfg.eval.episodes >= 1, "eval.episodes", "must be >= 1", cfg.eval.episodes)
+    env = make_env(cfg)
+    make_env_params(cfg, env)
+
+
+def static_env_options(cfg: DictConfig) -> dict[str, Any]:
+    return {k: cfg.env[k] for k in _STATIC_TYPES}
+
+
+def env_param_values(cfg: DictConfig) -> dict[str, Any]:
+    return {k: (tuple(v) if isinstance(v, Sequence) else v) for k, v in OmegaConf.to_container(cfg.env).items()
+            if k not in _STATIC_TYPES}
+
+
+def _renamed(e: ValueError) -> ConfigError:
+    return ConfigError(re.sub(r"\b(PursuitEnv|EnvParams)\.", "env.", str(e)))
+
+
+def make_env(cfg: DictConfig) -> PursuitEnv:
+    try:
+        return PursuitEnv(**static_env_options(cfg))
+    except ValueError as e:
+        raise _renamed(e) from None
+
+
+def make_env_params(cfg: DictConfig, env: PursuitEnv) -> EnvParams:
+    try:
+        return env.make_params(**env_param_values(cfg))
+    except ValueError as e:
+        raise _renamed(e) from None
+
+
+def make_agent(cfg: DictConfig, env: PursuitEnv) -> SAC:
+    s = cfg.sac
+    return SAC(env.obs_size, env.action_size, hidden=tuple(s.hidden), lr=s.lr, grad_clip=s.grad_clip,
+               init_alpha=s.init_alpha, target_policy=s.target_policy)
+
+
+def make_hyper(cfg: DictConfig, env: PursuitEnv) -> SACHyper:
+    s = cfg.sac
+    target_entropy = -float(env.action_size) if s.target_entropy is None else s.target_entropy
+    return SACHyper.create(gamma=s.gamma, tau=s.tau, target_entropy=target_entropy)
+
+
+def to_yaml(cfg: DictConfig) -> str:
+    return OmegaConf.to_yaml(cfg)
+

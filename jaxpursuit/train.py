@@ -1,0 +1,299 @@
+"""The training CLI: config -> stages -> host loop around the jitted `train_chunk` (all I/O lives here).
+
+    python -m jaxpursuit.train stage=I train.num_envs=64 seed=3 run.name=demo env.k1=2.0
+    python -m jaxpursuit.train run.name=demo resume=true
+
+Per chunk the host syncs once: it updates the progress bar, appends a line to
+`runs/<name>/metrics.jsonl` and, every `train.checkpoint_every` chunks and at the end, writes an
+orbax checkpoint of the whole runner state. At the end of each stage the deterministic policy is
+evaluated (eqs (30)-(33)); `summary.json` collects timings, compilations and the stage records.
+`resume=true` continues from the last complete checkpoint with the same RNG stream and buffer, so a
+resumed run equals an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from jaxpursuit import config, evaluate
+from jaxpursuit.agents.sac import SAC
+from jaxpursuit.checkpoint import Checkpointer
+from jaxpursuit.env import PursuitEnv
+from jaxpursuit.env.params import EnvParams
+from jaxpursuit.loop import RunnerState, make_train
+
+# Keys a resumed run may change; any other difference from the saved config.yaml is refused.
+RESUMABLE_KEYS = ("resume", "train.total_env_steps", "train.checkpoint_every", "train.keep_checkpoints",
+                  "eval.episodes", "eval.seed")
+TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    """Write JSON to a temporary file, fsync, then rename: readers see the old file or the new, never half."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=2)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class MetricsLog:
+    """`metrics.jsonl`: one JSON line per chunk, each written whole and fsynced."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def append(self, record: dict) -> None:
+        with open(self.path, "a") as f:
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+    def read(self) -> list[dict]:
+        if not self.path.exists():
+            return []
+        out = []
+        for line in self.path.read_text().splitlines():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:  # a line cut by a kill mid-write
+                break
+        return out
+
+    def truncate(self, chunks: int) -> None:
+        """Keep the lines of the first `chunks` chunks (those the checkpoint being resumed has seen)."""
+        kept = [r for r in self.read() if r["chunk"] <= chunks]
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        tmp.write_text("".join(json.dumps(r) + "\n" for r in kept))
+        os.replace(tmp, self.path)
+
+
+@dataclass
+class Stage:
+    name: str
+    env_params: EnvParams
+    env_steps: int  # budget
+
+
+@dataclass
+class Setup:
+    """Everything a run builds from its config before compiling."""
+
+    cfg: DictConfig
+    env: PursuitEnv
+    agent: SAC
+    stages: list[Stage]
+
+    @classmethod
+    def create(cls, cfg: DictConfig) -> Setup:
+        env = config.make_env(cfg)
+        stages = [Stage(cfg.stage, config.make_env_params(cfg, env), cfg.train.total_env_steps)]
+        return cls(cfg=cfg, env=env, agent=config.make_agent(cfg, env), stages=stages)
+
+    def make_train(self):
+        t, s = self.cfg.train, self.cfg.sac
+        return make_train(self.env, self.agent, num_envs=t.num_envs, buffer_size=t.buffer_size,
+                          batch_size=s.batch_size, learning_starts=t.learning_starts, iters_per_chunk=t.iters_per_chunk)
+
+    def stored(self, runner: RunnerState) -> RunnerState:
+        """What a checkpoint holds: the runner, without the buffer unless train.checkpoint_buffer."""
+        return runner if self.cfg.train.checkpoint_buffer else runner.replace(buffer=None)
+
+
+def _restore_runner(setup: Setup, init, ckpt: Checkpointer, step: int | None) -> tuple[RunnerState, dict]:
+    template = jax.eval_shape(init, jax.random.key(0), setup.stages[0].env_params)
+    runner, meta = ckpt.restore(setup.stored(template), step)
+    if runner.buffer is None:  # saved without the buffer: refill from empty
+        empty = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), template.buffer)
+        runner = runner.replace(buffer=empty)
+    return runner, meta
+
+
+def load_actor(cfg: DictConfig, run_dir: Path, step: int | None = None):
+    """(env, env_params, agent, actor_params, step) from a run's checkpoint (default: the latest)."""
+    setup = Setup.create(cfg)
+    init, _ = setup.make_train()
+    ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
+    runner, meta = _restore_runner(setup, init, ckpt, step)
+    ckpt.close()
+    return setup.env, setup.stages[0].env_params, setup.agent, runner.agent.actor_params, meta["chunk"]
+
+
+def _resolve(argv: Sequence[str]) -> DictConfig:
+    cfg = config.load(argv)
+    saved = Path(cfg.run.dir) / cfg.run.name / "config.yaml"
+    if not cfg.resume or not saved.exists():
+        return cfg
+    # A resumed run keeps its saved config; the command line may only change the keys that are safe.
+    resumed = config.load(argv, base=OmegaConf.load(saved))
+    old = OmegaConf.load(saved)
+    for key in _flat_keys(resumed):
+        if key not in RESUMABLE_KEYS and OmegaConf.select(resumed, key) != OmegaConf.select(old, key):
+            raise config.ConfigError(f"{key}: cannot change on resume (run has {OmegaConf.select(old, key)!r}, "
+                                     f"got {OmegaConf.select(resumed, key)!r}); start a new run.name instead")
+    return resumed
+
+
+def _flat_keys(cfg: DictConfig, prefix: str = "") -> list[str]:
+    keys = []
+    for k, v in cfg.items():
+        full = f"{prefix}{k}"
+        keys += _flat_keys(v, full + ".") if isinstance(v, DictConfig) else [full]
+    return keys
+
+
+def _chunk_record(m: dict, chunk: int, stage: str) -> dict:
+    rec = {"chunk": chunk, "stage": stage}
+    for k, v in m.items():
+        rec[k] = int(v) if k in ("env_steps", "updates", "episodes", "collisions_A", "collisions_B") else float(v)
+    return rec
+
+
+def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = True) -> dict:
+    """Train as `cfg` says; returns the summary (also written to summary.json). `stop_after_chunks`
+    ends the session early after that many chunks in total, as a kill would (used by tests)."""
+    wall0 = time.perf_counter()
+    run_dir = Path(cfg.run.dir) / cfg.run.name
+    ckpt_dir = run_dir / "checkpoints"
+    has_ckpt = ckpt_dir.exists() and Checkpointer(ckpt_dir).latest_step() is not None
+    if has_ckpt and not cfg.resume:
+        raise config.ConfigError(f"run.name: {run_dir} already holds a run; pass resume=true to continue it "
+                                 "or choose another run.name")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    setup = Setup.create(cfg)
+    t = cfg.train
+    init, train_chunk = setup.make_train()
+    hyper = config.make_hyper(cfg, setup.env)
+    updates_per_iter = jnp.int32(t.updates_per_iter)
+    ckpt = Checkpointer(ckpt_dir, keep=t.keep_checkpoints)
+    log = MetricsLog(run_dir / "metrics.jsonl")
+
+    traces = []
+
+    def counted(*args):
+        traces.append(1)  # runs once per compilation (at trace time)
+        return train_chunk(*args)
+
+    chunk_fn = jax.jit(counted, donate_argnums=0)
+    evaluator = jax.jit(evaluate.make_evaluator(setup.env, setup.agent.deterministic_action, cfg.eval.episodes))
+
+    state = {"chunk": 0, "stage_index": 0, "stage_chunks": 0, "stages": [], "train_s": 0.0, "compile_s": 0.0,
+             "wall_s": 0.0, "compilations": 0}
+    if has_ckpt:
+        runner, state = _restore_runner(setup, init, ckpt, None)
+        log.truncate(state["chunk"])
+        print(f"resumed {run_dir} at chunk {state['chunk']} ({int(runner.env_steps)} env steps)", file=sys.stderr)
+    else:
+        runner = jax.jit(init)(jax.random.key(cfg.seed), setup.stages[0].env_params)
+        (run_dir / "config.yaml").write_text(config.to_yaml(cfg))
+        if log.path.exists():
+            log.path.unlink()
+    session = {"train_s": 0.0, "compile_s": 0.0}
+
+    steps_per_chunk = t.num_envs * t.iters_per_chunk
+    chunks_per_stage = [math.ceil(s.env_steps / steps_per_chunk) for s in setup.stages]
+    bar = tqdm(total=sum(chunks_per_stage) * steps_per_chunk, initial=int(runner.env_steps), unit="step",
+               unit_scale=True, dynamic_ncols=True, disable=not progress, desc=cfg.run.name)
+
+    def save() -> None:
+        ckpt.save(state["chunk"], setup.stored(runner), {
+            **state, "train_s": state["train_s"] + session["train_s"],
+            "compile_s": state["compile_s"] + session["compile_s"],
+            "wall_s": state["wall_s"] + time.perf_counter() - wall0,
+            "compilations": state["compilations"] + len(traces)})
+
+    stopped = False
+    try:
+        while state["stage_index"] < len(setup.stages) and not stopped:
+            stage = setup.stages[state["stage_index"]]
+            while state["stage_chunks"] < chunks_per_stage[state["stage_index"]]:
+                if stop_after_chunks is not None and state["chunk"] >= stop_after_chunks:
+                    stopped = True
+                    break
+                t0 = time.perf_counter()
+                if not traces:  # compile ahead, timed apart; a Compiled refuses (never recompiles) a new shape
+                    lowered = chunk_fn.lower(runner, stage.env_params, hyper, updates_per_iter)
+                    chunk_fn = lowered.compile()
+                    session["compile_s"] += time.perf_counter() - t0
+                    t0 = time.perf_counter()
+                runner, metrics = chunk_fn(runner, stage.env_params, hyper, updates_per_iter)
+                metrics = jax.device_get(metrics)
+                seconds = time.perf_counter() - t0
+                session["train_s"] += seconds
+                state["chunk"] += 1
+                state["stage_chunks"] += 1
+                rec = _chunk_record(metrics, state["chunk"], stage.name)
+                rec.update(time_s=seconds, env_steps_per_s=steps_per_chunk / seconds,
+                           updates_per_s=rec["updates"] / seconds)
+                log.append(rec)
+                bar.update(steps_per_chunk)
+                bar.set_postfix(ep=rec["episodes"], ret=f"{rec['mean_return']:.1f}", p1=f"{rec['time_ratio_A']:.2f}",
+                                alpha=f"{rec['alpha']:.3f}", refresh=False)
+                last = state["stage_chunks"] == chunks_per_stage[state["stage_index"]]
+                if state["chunk"] % t.checkpoint_every == 0 and not last:  # the stage's end saves after eval
+                    save()
+            if stopped:
+                break
+            per_episode = evaluator(runner.agent.actor_params, stage.env_params, jax.random.key(cfg.eval.seed))
+            record = evaluate.summarise(per_episode)
+            state["stages"].append({"name": stage.name, "env_steps": int(runner.env_steps), "eval": record})
+            bar.write(f"stage {stage.name} done at {int(runner.env_steps)} env steps: {evaluate.format_record(record)}")
+            state["stage_index"] += 1
+            state["stage_chunks"] = 0
+            save()
+    except KeyboardInterrupt:
+        bar.close()
+        if ckpt.latest_step() != state["chunk"]:
+            print(f"interrupted: saving chunk {state['chunk']} to {ckpt_dir}", file=sys.stderr)
+            save()
+        ckpt.close()
+        raise
+    bar.close()
+    ckpt.close()
+
+    train_s = state["train_s"] + session["train_s"]
+    env_steps, updates = int(runner.env_steps), int(runner.agent.updates)
+    summary = {
+        "compilations": state["compilations"] + len(traces),
+        "compile_s": state["compile_s"] + session["compile_s"],
+        "wall_time_s": state["wall_s"] + time.perf_counter() - wall0,
+        "env_steps": env_steps,
+        "updates": updates,
+        "env_steps_per_s": env_steps / train_s if train_s else 0.0,
+        "updates_per_s": updates / train_s if train_s else 0.0,
+        "complete": not stopped,
+        "stages": state["stages"],
+    }
+    if state["stages"] and not stopped:
+        write_json_atomic(run_dir / "eval.json", state["stages"][-1]["eval"])
+    write_json_atomic(run_dir / "summary.json", summary)
+    return summary
+
+
+def main(argv: Sequence[str] | None = None) -> dict:
+    try:
+        cfg = _resolve(sys.argv[1:] if argv is None else argv)
+    except config.ConfigError as e:
+        raise SystemExit(f"config error: {e}") from None
+    summary = run(cfg)
+    print(json.dumps({k: v for k, v in summary.items() if k != "stages"}))
+    return summary
+
+
+if __name__ == "__main__":
+    main()

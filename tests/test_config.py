@@ -1,0 +1,97 @@
+"""jaxpursuit.config: defaults load, every documented key overrides, bad input names its key before compiling."""
+
+import inspect
+
+import jax
+import pytest
+
+from jaxpursuit import config
+from jaxpursuit.env import PursuitEnv
+from jaxpursuit.env.params import DEFAULTS
+
+
+def test_defaults_load_and_build():
+    cfg = config.load()
+    assert cfg.stage == "I" and cfg.run.name == "stageI-seed0" and cfg.run.dir == "runs"
+    assert list(cfg.sac.hidden) == [256, 256] and cfg.sac.target_policy is False
+    env = config.make_env(cfg)
+    assert env.max_obstacles == 20
+    params = config.make_env_params(cfg, env)
+    assert float(params.k1) == pytest.approx(DEFAULTS["k1"])
+    assert float(config.make_hyper(cfg, env).target_entropy) == -2.0  # -|A|
+
+
+@pytest.mark.parametrize("arg, path, value", [
+    ("stage=I", "stage", "I"), ("seed=3", "seed", 3), ("run.name=demo", "run.name", "demo"),
+    ("run.dir=/tmp/x", "run.dir", "/tmp/x"), ("resume=true", "resume", True),
+    ("train.num_envs=1024", "train.num_envs", 1024), ("train.total_env_steps=1e6", "train.total_env_steps", 10**6),
+    ("train.updates_per_iter=4", "train.updates_per_iter", 4), ("train.learning_starts=0", "train.learning_starts", 0),
+    ("train.checkpoint_every=3", "train.checkpoint_every", 3), ("sac.batch_size=1024", "sac.batch_size", 1024),
+    ("sac.hidden=[64,32,16]", "sac.hidden", [64, 32, 16]), ("sac.lr=1e-3", "sac.lr", 1e-3),
+    ("env.k1=2.0", "env.k1", 2.0), ("env.b_mix=[1,0,0,0]", "env.b_mix", [1.0, 0.0, 0.0, 0.0]),
+    ("env.max_obstacles=8", "env.max_obstacles", 8), ("env.n_obstacles_max=5", "env.n_obstacles_max", 5),
+])
+def test_documented_keys_override(arg, path, value):
+    cfg = config.load([arg])
+    got = config.OmegaConf.select(cfg, path)
+    assert (list(got) if isinstance(value, list) else got) == value
+
+
+def test_run_name_follows_stage_and_seed():
+    assert config.load(["seed=7"]).run.name == "stageI-seed7"
+
+
+def test_env_overrides_reach_env_and_params():
+    cfg = config.load(["env.max_obstacles=8", "env.n_rays=3", "env.d0=4.0", "env.n_obstacles_max=6"])
+    env = config.make_env(cfg)
+    params = config.make_env_params(cfg, env)
+    assert (env.max_obstacles, env.n_rays) == (8, 3)
+    assert float(params.d0) == 4.0 and int(params.n_obstacles_max) == 6
+
+
+@pytest.mark.parametrize("args, key", [
+    (["train.foo=1"], "train.foo"), (["bogus=1"], "bogus"), (["env.not_a_field=1"], "env.not_a_field"),
+    (["train.num_envs=abc"], "train.num_envs"), (["train.num_envs=2.5"], "train.num_envs"),
+    (["sac.hidden=7"], "sac.hidden"), (["resume=maybe"], "resume"),
+    (["train.num_envs=0"], "train.num_envs"), (["train.num_envs=-4"], "train.num_envs"),
+    (["sac.batch_size=0"], "sac.batch_size"),
+    (["sac.batch_size=512", "train.buffer_size=256"], "sac.batch_size"),
+    (["train.learning_starts=2000", "train.total_env_steps=1000"], "train.learning_starts"),
+    (["train.num_envs=64", "train.buffer_size=32", "sac.batch_size=16"], "train.num_envs"),
+    (["sac.hidden=[]"], "sac.hidden"), (["sac.hidden=[64,0]"], "sac.hidden"), (["sac.lr=0"], "sac.lr"),
+    (["sac.gamma=1.5"], "sac.gamma"), (["sac.tau=0"], "sac.tau"), (["eval.episodes=0"], "eval.episodes"),
+    (["stage=IX"], "stage"), (["run.name=a/b"], "run.name"),
+    (["env.dt=-0.1"], "env.dt"), (["env.n_obstacles_max=30"], "env.n_obstacles_max"),
+    (["env.b_mix=[0,0,0,1]"], "env.b_mix"), (["env.b_mix=[1,0]"], "env.b_mix"),
+    (["env.max_steps=0"], "env.max_steps"), (["env.obs_mode=pixels"], "obs_mode"), (["noequals"], "noequals"),
+])
+def test_bad_input_names_the_key_without_compiling(args, key):
+    compiles = []
+
+    def listener(event, *args, **kwargs):
+        if "backend_compile" in event:
+            compiles.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        with pytest.raises(config.ConfigError) as err:
+            config.load(args)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert key in str(err.value)
+    assert not compiles
+
+
+def test_base_config_round_trips_through_yaml(tmp_path):
+    cfg = config.load(["train.num_envs=32", "sac.hidden=[32]", "run.name=x"])
+    path = tmp_path / "config.yaml"
+    path.write_text(config.to_yaml(cfg))
+    again = config.load(base=config.OmegaConf.load(path))
+    assert again == cfg
+
+
+def test_static_options_match_the_env_constructor():
+    sig = set(inspect.signature(PursuitEnv.__init__).parameters) - {"self", "opponent_apply", "opponent_params"}
+    cfg = config.load()
+    assert set(config.static_env_options(cfg)) == sig
+    assert set(config.env_param_values(cfg)) == set(DEFAULTS)

@@ -1,0 +1,128 @@
+"""The training CLI end to end on a tiny config: run directory contents, one compilation, resume
+equivalence (a run cut in two equals one run), refusals that name the key, and the evaluate CLI."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from jaxpursuit import config, evaluate, train
+from jaxpursuit.checkpoint import Checkpointer
+
+TINY = ["env.max_obstacles=2", "env.max_steps=20", "env.n_obstacles_max=2", "train.num_envs=4",
+        "train.iters_per_chunk=8", "train.total_env_steps=128", "train.learning_starts=32", "train.buffer_size=512",
+        "train.checkpoint_every=2", "sac.batch_size=16", "sac.hidden=[16,16]", "eval.episodes=4"]
+
+
+def tiny(tmp_path, *extra):
+    return config.load([*TINY, f"run.dir={tmp_path}", *extra])
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    """One uninterrupted run of 4 chunks (checkpoints at chunks 2 and 4)."""
+    root = tmp_path_factory.mktemp("runs")
+    cfg = config.load([*TINY, f"run.dir={root}", "run.name=full"])
+    return cfg, train.run(cfg, progress=False), root / "full"
+
+
+def metric_lines(run_dir):
+    lines = [json.loads(s) for s in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    return [{k: v for k, v in r.items() if k not in train.TIMING_KEYS} for r in lines]
+
+
+def final_state(cfg, run_dir):
+    setup = train.Setup.create(cfg)
+    init, _ = setup.make_train()
+    runner, meta = train._restore_runner(setup, init, Checkpointer(run_dir / "checkpoints"), None)
+    return runner, meta
+
+
+def test_run_writes_its_directory_and_compiles_once(full_run):
+    cfg, summary, run_dir = full_run
+    assert summary["compilations"] == 1 and summary["complete"]
+    assert summary["env_steps"] == 128 and summary["updates"] == 128 // 4 - 32 // 4 + 1
+    for k in ("compile_s", "wall_time_s", "env_steps_per_s", "updates_per_s"):
+        assert summary[k] > 0
+    assert json.loads((run_dir / "summary.json").read_text()) == summary
+    (stage,) = summary["stages"]
+    assert stage["name"] == "I" and stage["env_steps"] == 128
+    ev = stage["eval"]
+    assert ev["episodes"] == 4 and set(ev) >= {"A", "B", "ties"}
+    assert set(ev["A"]) == {"time_ratio", "episode_ratio", "collision_rate", "mean_return"}
+    assert set(ev["B"]) == {"time_ratio", "episode_ratio", "collision_rate"}
+    assert ev["A"]["time_ratio"] + ev["B"]["time_ratio"] + ev["ties"]["time_ratio"] == pytest.approx(1.0)
+    assert json.loads((run_dir / "eval.json").read_text()) == ev
+    assert config.load(base=config.OmegaConf.load(run_dir / "config.yaml")) == cfg
+    lines = metric_lines(run_dir)
+    assert [r["chunk"] for r in lines] == [1, 2, 3, 4] and lines[-1]["env_steps"] == 128
+    assert all(np.isfinite(v) for r in lines for v in r.values() if isinstance(v, float))
+    assert Checkpointer(run_dir / "checkpoints").latest_step() == 4
+
+
+def test_resumed_run_equals_uninterrupted_run(full_run, tmp_path):
+    cfg_full, summary_full, dir_full = full_run
+    cfg = tiny(tmp_path, "run.name=cut")
+    cut = train.run(cfg, stop_after_chunks=3, progress=False)  # chunk 3 runs but only chunk 2 is checkpointed
+    assert not cut["complete"] and Checkpointer(tmp_path / "cut" / "checkpoints").latest_step() == 2
+    with open(tmp_path / "cut" / "metrics.jsonl", "a") as f:
+        f.write('{"chunk": 4, "half a li')  # as if killed mid-write
+    resumed = train.run(train._resolve([*TINY, f"run.dir={tmp_path}", "run.name=cut", "resume=true"]),
+                        progress=False)
+    assert resumed["complete"] and resumed["env_steps"] == summary_full["env_steps"]
+    assert resumed["updates"] == summary_full["updates"] and resumed["stages"] == summary_full["stages"]
+    assert metric_lines(tmp_path / "cut") == metric_lines(dir_full)
+    a, meta_a = final_state(cfg_full, dir_full)
+    b, meta_b = final_state(cfg, tmp_path / "cut")
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        if jax.numpy.issubdtype(x.dtype, jax.dtypes.prng_key):
+            x, y = jax.random.key_data(x), jax.random.key_data(y)
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert meta_a["chunk"] == meta_b["chunk"] == 4
+
+
+def test_existing_run_needs_resume_and_resume_keeps_the_config(full_run):
+    cfg, _, run_dir = full_run
+    with pytest.raises(config.ConfigError, match="run.name"):
+        train.run(cfg, progress=False)
+    base = [*TINY, f"run.dir={run_dir.parent}", "run.name=full", "resume=true"]
+    with pytest.raises(SystemExit, match="train.num_envs"):
+        train.main([*base, "train.num_envs=8"])
+    # Only the keys the run was made with count: a resume that names nothing else keeps them.
+    resolved = train._resolve([f"run.dir={run_dir.parent}", "run.name=full", "resume=true"])
+    assert resolved.train.num_envs == 4 and list(resolved.sac.hidden) == [16, 16]
+
+
+def test_evaluate_cli_writes_eval_json(full_run):
+    _, summary, run_dir = full_run
+    record = evaluate.main([f"run={run_dir}", "episodes=4"])
+    saved = json.loads((run_dir / "eval.json").read_text())
+    assert saved == record and record["checkpoint"] == 4
+    # The same checkpoint, episodes and seed as the end-of-stage evaluation give the same record.
+    end_of_stage = summary["stages"][0]["eval"]
+    assert {k: record[k] for k in ("A", "B", "ties")} == {k: end_of_stage[k] for k in ("A", "B", "ties")}
+    with pytest.raises(SystemExit, match="run"):
+        evaluate.main(["episodes=4"])
+
+
+def test_short_stage_one_run_learns(tmp_path):
+    """A small budget on stage I already beats the untrained policy on the same fixed-seed episodes."""
+    cfg = config.load(LEARN + [f"run.dir={tmp_path}", "run.name=learn"])
+    summary = train.run(cfg, progress=False)
+    trained = summary["stages"][0]["eval"]
+    setup = train.Setup.create(cfg)
+    untrained_params = setup.agent.init(jax.random.key(cfg.seed)).actor_params
+    evaluator = jax.jit(evaluate.make_evaluator(setup.env, setup.agent.deterministic_action, cfg.eval.episodes))
+    untrained = evaluate.summarise(evaluator(untrained_params, setup.stages[0].env_params,
+                                             jax.random.key(cfg.eval.seed)))
+    print("untrained", untrained, "trained", trained)
+    assert trained["A"]["mean_return"] > untrained["A"]["mean_return"] + LEARN_RETURN_MARGIN
+    assert trained["A"]["time_ratio"] > untrained["A"]["time_ratio"] + LEARN_P1_MARGIN
+
+
+LEARN = ["env.max_obstacles=4", "sac.hidden=[64,64]", "sac.batch_size=128", "train.num_envs=8",
+         "train.iters_per_chunk=500", "train.total_env_steps=40000", "train.learning_starts=2000",
+         "train.buffer_size=40000", "train.checkpoint_every=100", "eval.episodes=50"]
+LEARN_RETURN_MARGIN = 20.0
+LEARN_P1_MARGIN = 0.1
