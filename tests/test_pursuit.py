@@ -106,8 +106,8 @@ def drive_into_wall(states, envs):
 
 @pytest.mark.parametrize("n,max_steps,crashes", [(8, 3, (1, 0, 3, 0)), (96, 40, (2, 0, 5, 1)), (96, 2, (0, 0, 0, 0))])
 def test_vmapped_step_equals_loop_over_envs(n, max_steps, crashes):
-    """8 envs: select path; 96 envs: compacted draws (2 done, then 5 > the cap of 3, which overflows)
-    and all envs truncating at once."""
+    """8 envs: a cap of 1 draw, so 3 crashes at once overflow into the full draw-and-select; 96 envs:
+    compacted draws (2 done, then 5 > the cap of 3, which overflows) and all envs truncating at once."""
     env = small_env(max_steps=max_steps)
     params = env.make_params(n_obstacles_min=1, n_obstacles_max=K_SMALL, obstacle_size_min=3.0,
                              obstacle_size_max=8.0, b_mix=(0.3, 0.3, 0.4, 0.0))

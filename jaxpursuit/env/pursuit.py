@@ -23,11 +23,6 @@ from jaxpursuit.env.scene import Obstacles
 OpponentApply = Callable[[Any, jax.Array], jax.Array]
 Info = dict[str, jax.Array]
 
-# Under vmap over more envs than this, auto-reset draws fresh episodes only for the envs that are done
-# (in batches of a 32nd of the envs) instead of drawing one for every env and selecting.
-_COMPACT_RESET_MIN_ENVS = 64
-
-
 @struct.dataclass
 class EnvState:
     car_a: CarState
@@ -294,9 +289,6 @@ class PursuitEnv:
             n_u = env.n_reset_uniforms
             uniforms = jax.vmap(lambda k: hashrng.uniforms(k, n_u))
             out_flags = (jax.tree.map(lambda _: True, obs), jax.tree.map(lambda _: True, state))
-            if axis_size <= _COMPACT_RESET_MIN_ENVS:
-                return pick(done, batched_reset(uniforms(key), params), (obs, state)), out_flags
-
             # The first `cap` done envs get fresh episodes drawn for them alone and scattered in place;
             # if more are done at once (e.g. all envs truncating together), a full draw-and-select
             # covers the rest.
