@@ -51,7 +51,8 @@ class NumpyEnv:
     # ------------------------------------------------------------------ reset
     def reset(self, rng: np.random.Generator, n: int) -> dict:
         p, k, c, h = self.p, self.max_obstacles, N_CANDIDATES, N_HARMONICS
-        u = lambda *shape: rng.random(shape, dtype=F32)  # noqa: E731
+        def u(*shape):
+            return rng.random(shape, dtype=F32)
         s = {}
         half = 0.5 * p["start_size"]
         for axis, lo, hi in (("x", p["x_min"], p["x_max"]), ("y", p["y_min"], p["y_max"])):
@@ -97,8 +98,10 @@ class NumpyEnv:
         delta = np.clip(np.arctan(np.tan(beta) * (p["l_r"] + p["l_f"]) / p["l_r"]), 0,
                         min(-p["delta_min"], p["delta_max"]))
         s["m_turn"] = np.where(u(n) < 0.5, delta, -delta).astype(F32)
-        period = lambda: 2 * np.pi / (p["b_maneuver_period_min"] + u(n, h) * (  # noqa: E731
-            p["b_maneuver_period_max"] - p["b_maneuver_period_min"]))
+        def period():
+            return 2 * np.pi / (p["b_maneuver_period_min"] + u(n, h) * (
+                p["b_maneuver_period_max"] - p["b_maneuver_period_min"]))
+
         s["m_speed_omega"], s["m_speed_phase"] = period().astype(F32), (2 * np.pi * u(n, h)).astype(F32)
         w = u(n, h)
         s["m_steer_amp"] = (w / w.sum(1, keepdims=True)).astype(F32)
@@ -150,7 +153,8 @@ class NumpyEnv:
         inside = (ox >= p["x_min"]) & (ox <= p["x_max"]) & (oy >= p["y_min"]) & (oy <= p["y_max"])
         t = np.where(inside[:, None], np.minimum(tx, ty), 0)
         if self.max_obstacles:
-            sh = lambda a: a[:, None, :]  # (N, 1, K) against rays (N, R, 1)  # noqa: E731
+            def sh(a):  # (N, 1, K) against rays (N, R, 1)
+                return a[:, None, :]
             dx3, dy3 = dx[..., None], dy[..., None]
             rx, ry = ox[:, None, None] - sh(s["o_cx"]), oy[:, None, None] - sh(s["o_cy"])
             b = rx * dx3 + ry * dy3
@@ -203,7 +207,8 @@ class NumpyEnv:
     def _push(self, s: dict, px: np.ndarray, py: np.ndarray, dist) -> tuple[np.ndarray, np.ndarray]:
         """Walls and obstacles closer than `dist` push along their outward normals, weight (dist - d) / dist."""
         p = self.p
-        weight = lambda clear: np.clip((dist - clear) / dist, 0, None)  # noqa: E731
+        def weight(clear):
+            return np.clip((dist - clear) / dist, 0, None)
         push_x = weight(px - p["x_min"]) - weight(p["x_max"] - px)
         push_y = weight(py - p["y_min"]) - weight(p["y_max"] - py)
         if self.max_obstacles:
@@ -238,7 +243,8 @@ class NumpyEnv:
         p = self.p
         c, sn = ua
         co, so = ub
-        local = lambda x, y: (c * x + sn * y, -sn * x + c * y)  # noqa: E731
+        def local(x, y):
+            return (c * x + sn * y, -sn * x + c * y)
         gx, gy = s["b_x"] - s["a_x"], s["b_y"] - s["a_y"]
         rel = local(gx, gy)
         p0 = local(gx - p["attack_dist"] * co, gy - p["attack_dist"] * so)
@@ -302,7 +308,8 @@ class NumpyEnv:
 
 def from_jax_state(state) -> dict:
     """The NumPy state dict of a batched `jaxpursuit.env.pursuit.EnvState` (for the equivalence test)."""
-    g = lambda a: np.array(a)  # noqa: E731
+    def g(a):
+        return np.array(a)
     s = {}
     for car, c in (("a", state.car_a), ("b", state.car_b)):
         for f in ("x", "y", "phi", "v", "delta"):

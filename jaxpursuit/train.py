@@ -170,8 +170,10 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     wall0 = time.perf_counter()
     run_dir = Path(cfg.run.dir) / cfg.run.name
     ckpt_dir = run_dir / "checkpoints"
-    has_ckpt = ckpt_dir.exists() and Checkpointer(ckpt_dir).latest_step() is not None
+    ckpt = Checkpointer(ckpt_dir, keep=cfg.train.keep_checkpoints)
+    has_ckpt = ckpt.latest_step() is not None
     if has_ckpt and not cfg.resume:
+        ckpt.close()
         raise config.ConfigError(f"run.name: {run_dir} already holds a run; pass resume=true to continue it "
                                  "or choose another run.name")
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -180,7 +182,6 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     init, train_chunk = setup.make_train()
     hyper = config.make_hyper(cfg, setup.env)
     updates_per_iter = jnp.int32(t.updates_per_iter)
-    ckpt = Checkpointer(ckpt_dir, keep=t.keep_checkpoints)
     log = MetricsLog(run_dir / "metrics.jsonl")
 
     traces = []

@@ -9,7 +9,8 @@ from jaxpursuit.env.dynamics import CarState
 
 
 def car(x=0.0, y=0.0, phi=0.0, v=0.0, delta=0.0):
-    f = lambda a: jnp.asarray(a, jnp.float32)  # noqa: E731
+    def f(a):
+        return jnp.asarray(a, jnp.float32)
     return CarState(x=f(x), y=f(y), phi=f(phi), v=f(v), delta=f(delta))
 
 

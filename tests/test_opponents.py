@@ -225,7 +225,8 @@ def obstacle_in_path(env, params, seed):
                                          rng.integers(0, 2, (n, k)), mask)
 
     def cars(xy, phi, v):
-        full = lambda c: jnp.full(n, c, jnp.float32)  # noqa: E731
+        def full(c):
+            return jnp.full(n, c, jnp.float32)
         phi = jnp.broadcast_to(jnp.asarray(phi, jnp.float32), (n,))
         return CarState(x=full(xy), y=full(xy), phi=phi, v=full(v), delta=full(0.0))
 

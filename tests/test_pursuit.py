@@ -39,7 +39,8 @@ def test_default_env_and_params():
 
 
 def put_cars(state, a=(0.0, 0.0, 0.0, 5.0), b=(10.0, 0.0, 0.0, 5.0)):
-    mk = lambda c: CarState(*(jnp.float32(x) for x in c), delta=jnp.float32(0.0))  # noqa: E731
+    def mk(c):
+        return CarState(*(jnp.float32(x) for x in c), delta=jnp.float32(0.0))
     return state.replace(car_a=mk(a), car_b=mk(b))
 
 

@@ -36,7 +36,8 @@ def test_termination_stops_bootstrapping_truncation_does_not(agent):
     hyper0, hyper = SACHyper.create(gamma=0.0), SACHyper.create(gamma=0.9)
     key = jax.random.key(3)
     term, trunc = make_batch(jax.random.key(1), 1.0), make_batch(jax.random.key(1), 0.0)
-    loss = lambda b, h: float(agent.critic_loss(state.critic_params, state, b, key, h)[0])  # noqa: E731
+    def loss(b, h):
+        return float(agent.critic_loss(state.critic_params, state, b, key, h)[0])
     assert loss(term, hyper) == pytest.approx(loss(term, hyper0), rel=1e-6)  # terminal: y = r
     assert abs(loss(trunc, hyper) - loss(trunc, hyper0)) > 1e-4  # truncated: y = r + gamma (...)
 
