@@ -11,7 +11,7 @@ run:
 
 train:
   num_envs: 16               # envs stepped in parallel (CPU default; thousands on a GPU, see bench/)
-  total_env_steps: 400000    # budget of a single-stage run (stage I: p1 >= 0.9 in about 3 minutes on 2 cores)
+  total_env_steps: 400000    # budget of a single-stage run, rounded up to whole chunks (stage I: p1 >= 0.9 in ~3 min)
   updates_per_iter: 1        # SAC gradient steps per iteration (replay ratio = updates_per_iter / num_envs)
   learning_starts: 5000      # env steps of uniform random actions before the first update
   buffer_size: 400000        # replay capacity in transitions
