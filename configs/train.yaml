@@ -1,7 +1,7 @@
 # Training run defaults. Every key can be overridden on the command line: `python -m jaxpursuit.train
 # stage=I train.num_envs=64 seed=3 run.name=demo env.k1=2.0`. env.<field> keys come from configs/env.yaml
 # (its static and params sections, flattened) and sac.<key> from configs/sac.yaml.
-stage: I               # the curriculum stage to train (Table 1); only I until the curriculum lands
+stage: I               # the stage(s) to train: a name from configs/curriculum.yaml (Table 1), "all", or "II..IV"
 seed: 0                # seeds the networks, the envs and the exploration noise
 resume: false          # continue runs/<name> from its last complete checkpoint
 
@@ -11,7 +11,7 @@ run:
 
 train:
   num_envs: 16               # envs stepped in parallel (CPU default; thousands on a GPU, see bench/)
-  total_env_steps: 400000    # budget of a single-stage run, rounded up to whole chunks (stage I: p1 >= 0.9 in ~3 min)
+  total_env_steps: null      # budget of a single-stage run (null: the stage's env_steps), rounded up to whole chunks
   updates_per_iter: 1        # SAC gradient steps per iteration (replay ratio = updates_per_iter / num_envs)
   learning_starts: 5000      # env steps of uniform random actions before the first update
   buffer_size: 400000        # replay capacity in transitions

@@ -21,13 +21,15 @@ from typing import Any
 from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from jaxpursuit import curriculum
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env import params as params_lib
 from jaxpursuit.env.params import EnvParams
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
-STAGES = ("I",)  # the curriculum (Table 1) adds II-VI and "all"
+# EnvParams fields each curriculum stage sets (curriculum.env_overrides); env.* must leave them alone.
+STAGE_FIELDS = ("b_mix", "n_obstacles_min", "n_obstacles_max", "obstacle_size_min", "obstacle_size_max", "start_size")
 
 
 class ConfigError(ValueError):
@@ -43,7 +45,7 @@ class RunConfig:
 @dataclass
 class TrainConfig:
     num_envs: int = MISSING
-    total_env_steps: int = MISSING
+    total_env_steps: int | None = MISSING
     updates_per_iter: int = MISSING
     learning_starts: int = MISSING
     buffer_size: int = MISSING
@@ -64,6 +66,23 @@ class SACConfig:
     init_alpha: float = MISSING
     grad_clip: float | None = MISSING
     target_policy: bool = MISSING
+
+
+@dataclass
+class StageConfig:
+    b_mix: list[float] = MISSING
+    n_obstacles: list[int] = MISSING
+    obstacle_size: list[float] = MISSING
+    start_size: float = MISSING
+    env_steps: int = MISSING
+    target_entropy: float | None = None
+
+
+@dataclass
+class CurriculumConfig:
+    stage_env_steps: int | None = MISSING
+    reset_buffer: bool = MISSING
+    stages: dict[str, StageConfig] = MISSING
 
 
 @dataclass
@@ -98,6 +117,7 @@ class Config:
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     sac: SACConfig = field(default_factory=SACConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     env: Any = field(default_factory=EnvConfig)
 
 
@@ -106,6 +126,7 @@ def _defaults(config_dir: Path) -> DictConfig:
     return OmegaConf.merge(
         OmegaConf.load(config_dir / "train.yaml"),
         {"sac": OmegaConf.load(config_dir / "sac.yaml")},
+        {"curriculum": OmegaConf.load(config_dir / "curriculum.yaml")},
         {"env": OmegaConf.merge(env_yaml.static, env_yaml.params)},
     )
 
@@ -154,17 +175,25 @@ def _need(cond: bool, key: str, what: str, value: Any) -> None:
 
 def validate(cfg: DictConfig) -> None:
     """Value checks beyond the types: each failure raises ConfigError naming the key."""
-    _need(cfg.stage in STAGES, "stage", f"must be one of {list(STAGES)} (the curriculum adds the others)",
-          cfg.stage)
+    try:
+        stages = curriculum.specs(cfg)
+    except curriculum.CurriculumError as e:
+        raise ConfigError(str(e)) from None
     _need(bool(cfg.run.name) and "/" not in cfg.run.name and cfg.run.name not in (".", ".."), "run.name",
           "must be a plain directory name", cfg.run.name)
     t = cfg.train
-    for k in ("num_envs", "total_env_steps", "updates_per_iter", "buffer_size", "iters_per_chunk",
-              "checkpoint_every", "keep_checkpoints"):
+    for k in ("num_envs", "updates_per_iter", "buffer_size", "iters_per_chunk", "checkpoint_every",
+              "keep_checkpoints"):
         _need(t[k] >= 1, f"train.{k}", "must be >= 1", t[k])
+    _need(t.total_env_steps is None or t.total_env_steps >= 1, "train.total_env_steps", "must be >= 1 or null",
+          t.total_env_steps)
+    _need(t.total_env_steps is None or len(stages) == 1, "train.total_env_steps",
+          "sets the budget of a single-stage run; for several stages use curriculum.stage_env_steps",
+          t.total_env_steps)
+    total = sum(s.env_steps for s in stages)
     _need(t.learning_starts >= 0, "train.learning_starts", "must be >= 0", t.learning_starts)
-    _need(t.learning_starts <= t.total_env_steps, "train.learning_starts",
-          f"must not exceed train.total_env_steps={t.total_env_steps}", t.learning_starts)
+    _need(t.learning_starts <= total, "train.learning_starts",
+          f"must not exceed the run's budget of {total} env steps", t.learning_starts)
     _need(t.num_envs <= t.buffer_size, "train.num_envs", f"must not exceed train.buffer_size={t.buffer_size}",
           t.num_envs)
     s = cfg.sac
@@ -179,8 +208,17 @@ def validate(cfg: DictConfig) -> None:
     _need(s.init_alpha > 0, "sac.init_alpha", "must be > 0", s.init_alpha)
     _need(s.grad_clip is None or s.grad_clip > 0, "sac.grad_clip", "must be > 0 or null", s.grad_clip)
     _need(cfg.eval.episodes >= 1, "eval.episodes", "must be >= 1", cfg.eval.episodes)
-    env = make_env(cfg)
-    make_env_params(cfg, env)
+    for name in STAGE_FIELDS:
+        given, default = OmegaConf.to_container(cfg.env)[name], params_lib.DEFAULTS[name]
+        _need(list(given) == list(default) if isinstance(given, list) else given == default, f"env.{name}",
+              "is set per stage: change curriculum.stages.<name>.{b_mix, n_obstacles, obstacle_size, start_size} "
+              "instead", given)
+    env = make_env(cfg, opponent=(lambda p, obs: obs[..., :2], {}))  # a stand-in: only its presence counts
+    for stage in stages:  # those this run trains (a resume cannot change `stage`)
+        try:
+            make_env_params(cfg, env, **stage.env_overrides)
+        except ConfigError as e:
+            raise ConfigError(f"curriculum.stages.{stage.name}: {e}") from None
 
 
 def static_env_options(cfg: DictConfig) -> dict[str, Any]:
@@ -196,16 +234,19 @@ def _renamed(e: ValueError) -> ConfigError:
     return ConfigError(re.sub(r"\b(PursuitEnv|EnvParams)\.", "env.", str(e)))
 
 
-def make_env(cfg: DictConfig) -> PursuitEnv:
+def make_env(cfg: DictConfig, opponent: tuple[Any, Any] | None = None) -> PursuitEnv:
+    """The env of `cfg`; `opponent` = (apply, params template) of the self-play actor, if any."""
+    apply, template = opponent if opponent is not None else (None, None)
     try:
-        return PursuitEnv(**static_env_options(cfg))
+        return PursuitEnv(**static_env_options(cfg), opponent_apply=apply, opponent_params=template)
     except ValueError as e:
         raise _renamed(e) from None
 
 
-def make_env_params(cfg: DictConfig, env: PursuitEnv) -> EnvParams:
+def make_env_params(cfg: DictConfig, env: PursuitEnv, **overrides: Any) -> EnvParams:
+    """`cfg`'s env values with `overrides` (e.g. a stage's), validated."""
     try:
-        return env.make_params(**env_param_values(cfg))
+        return env.make_params(**{**env_param_values(cfg), **overrides})
     except ValueError as e:
         raise _renamed(e) from None
 
@@ -216,9 +257,12 @@ def make_agent(cfg: DictConfig, env: PursuitEnv) -> SAC:
                init_alpha=s.init_alpha, target_policy=s.target_policy)
 
 
-def make_hyper(cfg: DictConfig, env: PursuitEnv) -> SACHyper:
+def make_hyper(cfg: DictConfig, env: PursuitEnv, stage_target_entropy: float | None = None) -> SACHyper:
+    """SAC's traced values; the target entropy is the stage's, else sac.target_entropy, else -|A|."""
     s = cfg.sac
-    target_entropy = -float(env.action_size) if s.target_entropy is None else s.target_entropy
+    target_entropy = stage_target_entropy if stage_target_entropy is not None else s.target_entropy
+    if target_entropy is None:
+        target_entropy = -float(env.action_size)
     return SACHyper.create(gamma=s.gamma, tau=s.tau, target_entropy=target_entropy)
 
 

@@ -28,16 +28,16 @@ import jax.numpy as jnp
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from jaxpursuit import config, evaluate
-from jaxpursuit.agents.sac import SAC
+from jaxpursuit import config, curriculum, evaluate
+from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.checkpoint import Checkpointer
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
 from jaxpursuit.loop import RunnerState, make_train
 
 # Keys a resumed run may change; any other difference from the saved config.yaml is refused.
-RESUMABLE_KEYS = ("resume", "train.total_env_steps", "train.checkpoint_every", "train.keep_checkpoints",
-                  "eval.episodes", "eval.seed")
+RESUMABLE_KEYS = ("resume", "train.total_env_steps", "curriculum.stage_env_steps", "train.checkpoint_every",
+                  "train.keep_checkpoints", "eval.episodes", "eval.seed")
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
 
 
@@ -86,8 +86,10 @@ class MetricsLog:
 @dataclass
 class Stage:
     name: str
-    env_params: EnvParams
+    env_params: EnvParams  # with the template opponent; a self-play stage swaps in A's actor at its start
     env_steps: int  # budget
+    hyper: SACHyper
+    self_play: bool
 
 
 @dataclass
@@ -101,37 +103,50 @@ class Setup:
 
     @classmethod
     def create(cls, cfg: DictConfig) -> Setup:
-        env = config.make_env(cfg)
-        stages = [Stage(cfg.stage, config.make_env_params(cfg, env), cfg.train.total_env_steps)]
-        return cls(cfg=cfg, env=env, agent=config.make_agent(cfg, env), stages=stages)
+        agent = config.make_agent(cfg, config.make_env(cfg))
+        # Every run's env can take a policy B, so that any stage sequence shares one compiled chunk; a
+        # stage without self-play skips the network (its b_mix gives the policy no weight).
+        template = agent.init(jax.random.key(0)).actor_params
+        env = config.make_env(cfg, opponent=(agent.deterministic_action, template))
+        stages = [Stage(name=s.name, env_params=config.make_env_params(cfg, env, **s.env_overrides),
+                        env_steps=s.env_steps, hyper=config.make_hyper(cfg, env, s.target_entropy),
+                        self_play=s.self_play) for s in curriculum.specs(cfg)]
+        return cls(cfg=cfg, env=env, agent=agent, stages=stages)
 
     def make_train(self):
         t, s = self.cfg.train, self.cfg.sac
         return make_train(self.env, self.agent, num_envs=t.num_envs, buffer_size=t.buffer_size,
                           batch_size=s.batch_size, learning_starts=t.learning_starts, iters_per_chunk=t.iters_per_chunk)
 
-    def stored(self, runner: RunnerState) -> RunnerState:
-        """What a checkpoint holds: the runner, without the buffer unless train.checkpoint_buffer."""
-        return runner if self.cfg.train.checkpoint_buffer else runner.replace(buffer=None)
+    def stored(self, runner: RunnerState, opponent: Any) -> dict:
+        """What a checkpoint holds: the runner (without the buffer unless train.checkpoint_buffer) and
+        the current stage's opponent actor."""
+        if not self.cfg.train.checkpoint_buffer:
+            runner = runner.replace(buffer=None)
+        return {"runner": runner, "opponent": opponent}
 
 
-def _restore_runner(setup: Setup, init, ckpt: Checkpointer, step: int | None) -> tuple[RunnerState, dict]:
+def _restore(setup: Setup, init, ckpt: Checkpointer, step: int | None) -> tuple[RunnerState, Any, dict]:
+    """(runner, opponent actor params, host-loop meta) of checkpoint `step` (default: the latest)."""
     template = jax.eval_shape(init, jax.random.key(0), setup.stages[0].env_params)
-    runner, meta = ckpt.restore(setup.stored(template), step)
+    opponent = jax.eval_shape(lambda: setup.stages[0].env_params.opponent_params)
+    tree, meta = ckpt.restore(setup.stored(template, opponent), step)
+    runner = tree["runner"]
     if runner.buffer is None:  # saved without the buffer: refill from empty
-        empty = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), template.buffer)
-        runner = runner.replace(buffer=empty)
-    return runner, meta
+        runner = runner.replace(buffer=jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), template.buffer))
+    return runner, tree["opponent"], meta
 
 
 def load_actor(cfg: DictConfig, run_dir: Path, step: int | None = None):
-    """(env, env_params, agent, actor_params, step) from a run's checkpoint (default: the latest)."""
+    """(env, env_params, agent, actor_params, step) from a run's checkpoint (default: the latest); the
+    env params are those of the last stage the run trains, with its opponent."""
     setup = Setup.create(cfg)
     init, _ = setup.make_train()
     ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
-    runner, meta = _restore_runner(setup, init, ckpt, step)
+    runner, opponent, meta = _restore(setup, init, ckpt, step)
     ckpt.close()
-    return setup.env, setup.stages[0].env_params, setup.agent, runner.agent.actor_params, meta["chunk"]
+    params = setup.stages[-1].env_params.replace(opponent_params=opponent)
+    return setup.env, params, setup.agent, runner.agent.actor_params, meta["chunk"]
 
 
 def _resolve(argv: Sequence[str]) -> DictConfig:
@@ -180,7 +195,6 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     setup = Setup.create(cfg)
     t = cfg.train
     init, train_chunk = setup.make_train()
-    hyper = config.make_hyper(cfg, setup.env)
     updates_per_iter = jnp.int32(t.updates_per_iter)
     log = MetricsLog(run_dir / "metrics.jsonl")
 
@@ -195,8 +209,9 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
 
     state = {"chunk": 0, "stage_index": 0, "stage_chunks": 0, "stages": [], "train_s": 0.0, "compile_s": 0.0,
              "wall_s": 0.0, "compilations": 0}
+    opponent = setup.stages[0].env_params.opponent_params  # the template, until a self-play stage begins
     if has_ckpt:
-        runner, state = _restore_runner(setup, init, ckpt, None)
+        runner, opponent, state = _restore(setup, init, ckpt, None)
         log.truncate(state["chunk"])
         print(f"resumed {run_dir} at chunk {state['chunk']} ({int(runner.env_steps)} env steps)", file=sys.stderr)
     else:
@@ -212,7 +227,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                unit_scale=True, dynamic_ncols=True, disable=not progress, desc=cfg.run.name)
 
     def save() -> None:
-        ckpt.save(state["chunk"], setup.stored(runner), {
+        ckpt.save(state["chunk"], setup.stored(runner, opponent), {
             **state, "train_s": state["train_s"] + session["train_s"],
             "compile_s": state["compile_s"] + session["compile_s"],
             "wall_s": state["wall_s"] + time.perf_counter() - wall0,
@@ -222,17 +237,24 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     try:
         while state["stage_index"] < len(setup.stages) and not stopped:
             stage = setup.stages[state["stage_index"]]
+            if state["stage_chunks"] == 0:  # the stage begins (a resume mid-stage keeps the saved opponent)
+                if stage.self_play:  # B becomes a frozen copy of A as it is now
+                    opponent = jax.tree.map(jnp.copy, runner.agent.actor_params)
+                if cfg.curriculum.reset_buffer and state["stage_index"] > 0:
+                    zero = jnp.zeros((), jnp.int32)
+                    runner = runner.replace(buffer=runner.buffer.replace(pos=zero, size=zero))
+            params = stage.env_params.replace(opponent_params=opponent)
             while state["stage_chunks"] < chunks_per_stage[state["stage_index"]]:
                 if stop_after_chunks is not None and state["chunk"] >= stop_after_chunks:
                     stopped = True
                     break
                 t0 = time.perf_counter()
                 if not traces:  # compile ahead, timed apart; a Compiled refuses (never recompiles) a new shape
-                    lowered = chunk_fn.lower(runner, stage.env_params, hyper, updates_per_iter)
+                    lowered = chunk_fn.lower(runner, params, stage.hyper, updates_per_iter)
                     chunk_fn = lowered.compile()
                     session["compile_s"] += time.perf_counter() - t0
                     t0 = time.perf_counter()
-                runner, metrics = chunk_fn(runner, stage.env_params, hyper, updates_per_iter)
+                runner, metrics = chunk_fn(runner, params, stage.hyper, updates_per_iter)
                 metrics = jax.device_get(metrics)
                 seconds = time.perf_counter() - t0
                 session["train_s"] += seconds
@@ -250,7 +272,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                     save()
             if stopped:
                 break
-            per_episode = evaluator(runner.agent.actor_params, stage.env_params, jax.random.key(cfg.eval.seed))
+            per_episode = evaluator(runner.agent.actor_params, params, jax.random.key(cfg.eval.seed))
             record = evaluate.summarise(per_episode)
             state["stages"].append({"name": stage.name, "env_steps": int(runner.env_steps), "eval": record})
             bar.write(f"stage {stage.name} done at {int(runner.env_steps)} env steps: {evaluate.format_record(record)}")

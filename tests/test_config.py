@@ -28,8 +28,10 @@ def test_defaults_load_and_build():
     ("train.updates_per_iter=4", "train.updates_per_iter", 4), ("train.learning_starts=0", "train.learning_starts", 0),
     ("train.checkpoint_every=3", "train.checkpoint_every", 3), ("sac.batch_size=1024", "sac.batch_size", 1024),
     ("sac.hidden=[64,32,16]", "sac.hidden", [64, 32, 16]), ("sac.lr=1e-3", "sac.lr", 1e-3),
-    ("env.k1=2.0", "env.k1", 2.0), ("env.b_mix=[1,0,0,0]", "env.b_mix", [1.0, 0.0, 0.0, 0.0]),
-    ("env.max_obstacles=8", "env.max_obstacles", 8), ("env.n_obstacles_max=5", "env.n_obstacles_max", 5),
+    ("env.k1=2.0", "env.k1", 2.0), ("curriculum.stages.I.b_mix=[1,0,0,0]", "curriculum.stages.I.b_mix", [1, 0, 0, 0]),
+    ("env.max_obstacles=8", "env.max_obstacles", 8), ("env.b_speed_max=6", "env.b_speed_max", 6.0),
+    ("curriculum.stages.II.env_steps=1000", "curriculum.stages.II.env_steps", 1000),
+    ("curriculum.stage_env_steps=5000", "curriculum.stage_env_steps", 5000),
 ])
 def test_documented_keys_override(arg, path, value):
     cfg = config.load([arg])
@@ -42,11 +44,11 @@ def test_run_name_follows_stage_and_seed():
 
 
 def test_env_overrides_reach_env_and_params():
-    cfg = config.load(["env.max_obstacles=8", "env.n_rays=3", "env.d0=4.0", "env.n_obstacles_max=6"])
+    cfg = config.load(["env.max_obstacles=8", "env.n_rays=3", "env.d0=4.0", "env.b_speed_max=6"])
     env = config.make_env(cfg)
     params = config.make_env_params(cfg, env)
     assert (env.max_obstacles, env.n_rays) == (8, 3)
-    assert float(params.d0) == 4.0 and int(params.n_obstacles_max) == 6
+    assert float(params.d0) == 4.0 and float(params.b_speed_max) == 6.0
 
 
 @pytest.mark.parametrize("args, key", [
@@ -63,6 +65,12 @@ def test_env_overrides_reach_env_and_params():
     (["stage=IX"], "stage"), (["run.name=a/b"], "run.name"),
     (["env.dt=-0.1"], "env.dt"), (["env.n_obstacles_max=30"], "env.n_obstacles_max"),
     (["env.b_mix=[0,0,0,1]"], "env.b_mix"), (["env.b_mix=[1,0]"], "env.b_mix"),
+    (["env.max_obstacles=10", "stage=V"], "curriculum.stages.V"),  # V needs 17 obstacle slots
+    (["curriculum.stages.II.n_obstacles=[2,30]", "stage=II"], "curriculum.stages.II"),
+    (["curriculum.stages.II.n_obstacles=[2]", "stage=all"], "curriculum.stages.II.n_obstacles"),
+    (["curriculum.stages.III.b_mix=[1,0,0,-1]", "stage=II..III"], "curriculum.stages.III"),
+    (["stage=II..VII"], "stage"), (["stage=IV..II"], "stage"),
+    (["stage=all", "train.total_env_steps=1000"], "train.total_env_steps"),
     (["env.max_steps=0"], "env.max_steps"), (["env.obs_mode=pixels"], "obs_mode"), (["noequals"], "noequals"),
 ])
 def test_bad_input_names_the_key_without_compiling(args, key):
@@ -95,3 +103,25 @@ def test_static_options_match_the_env_constructor():
     cfg = config.load()
     assert set(config.static_env_options(cfg)) == sig
     assert set(config.env_param_values(cfg)) == set(DEFAULTS)
+
+
+def test_stage_selection_and_specs():
+    from jaxpursuit import curriculum
+
+    assert curriculum.select(config.load(["stage=all"])) == ["I", "II", "III", "IV", "V", "VI"]
+    assert curriculum.select(config.load(["stage=II..IV"])) == ["II", "III", "IV"]
+    cfg = config.load(["stage=IV..VI", "curriculum.stage_env_steps=1000", "train.learning_starts=0"])
+    specs = curriculum.specs(cfg)
+    assert [s.env_steps for s in specs] == [1000] * 3 and [s.self_play for s in specs] == [False, True, True]
+    assert specs[0].env_overrides == {"b_mix": (0.0, 0.0, 1.0, 0.0), "n_obstacles_min": 8, "n_obstacles_max": 15,
+                                      "obstacle_size_min": 4.0, "obstacle_size_max": 8.0, "start_size": 60.0}
+    assert curriculum.specs(config.load(["stage=III", "train.total_env_steps=7777"]))[0].env_steps == 7777
+
+
+def test_a_stage_can_be_added_by_config_alone():
+    extra = {"curriculum": {"stages": {"VII": {"b_mix": [0, 0, 0, 1], "n_obstacles": [12, 17], "obstacle_size": [6, 20],
+                                               "start_size": 80.0, "env_steps": 1000}}}}
+    cfg = config.load(["stage=VI..VII"], base=config.OmegaConf.merge(config._defaults(config.CONFIG_DIR), extra))
+    from jaxpursuit import curriculum
+
+    assert [s.name for s in curriculum.specs(cfg)] == ["VI", "VII"] and curriculum.specs(cfg)[1].self_play

@@ -10,7 +10,7 @@ import pytest
 from jaxpursuit import config, evaluate, train
 from jaxpursuit.checkpoint import Checkpointer
 
-TINY = ["env.max_obstacles=2", "env.max_steps=20", "env.n_obstacles_max=2", "train.num_envs=4",
+TINY = ["env.max_obstacles=2", "env.max_steps=20", "curriculum.stages.I.n_obstacles=[1,2]", "train.num_envs=4",
         "train.iters_per_chunk=8", "train.total_env_steps=128", "train.learning_starts=32", "train.buffer_size=512",
         "train.checkpoint_every=2", "sac.batch_size=16", "sac.hidden=[16,16]", "eval.episodes=4"]
 
@@ -35,7 +35,7 @@ def metric_lines(run_dir):
 def final_state(cfg, run_dir):
     setup = train.Setup.create(cfg)
     init, _ = setup.make_train()
-    runner, meta = train._restore_runner(setup, init, Checkpointer(run_dir / "checkpoints"), None)
+    runner, _, meta = train._restore(setup, init, Checkpointer(run_dir / "checkpoints"), None)
     return runner, meta
 
 

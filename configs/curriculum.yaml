@@ -1,0 +1,20 @@
+# The progressive curriculum: the paper's Table 1, one entry per stage, trained in this order by
+# `stage=all` (or a range `stage=II..IV`, or one stage `stage=III`). Override as
+# curriculum.stages.<name>.<key>=value; add a stage (VII, ...) by config alone.
+#   b_mix: per-episode probabilities of B's kinds (straight, circle, random, policy). A stage with
+#          policy weight > 0 is a self-play stage: B is driven by a frozen copy of A's actor as it
+#          was when the stage began (V: A after IV; VI: A after V; VII: A after VI, ...).
+#   n_obstacles, obstacle_size: Table 1's ranges (size = a circle's diameter or a box's side, m).
+#   start_size: side of the central square where both cars start; grows with the stages, as
+#          section III.D has "larger random initial areas" from II on (our values).
+#   env_steps: the stage's budget (curriculum.stage_env_steps overrides every stage's).
+#   target_entropy: the stage's H-bar (Algorithm 1 line 7); null = sac.target_entropy.
+stage_env_steps: null
+reset_buffer: false      # true empties the replay buffer at each stage change (Algorithm 1 keeps it)
+stages:
+  I:   {b_mix: [0.5, 0.5, 0.0, 0.0], n_obstacles: [1, 3],   obstacle_size: [1.0, 4.0],  start_size: 30.0, env_steps: 400000, target_entropy: null}
+  II:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [2, 5],   obstacle_size: [2.0, 5.0],  start_size: 40.0, env_steps: 600000, target_entropy: null}
+  III: {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [3, 10],  obstacle_size: [3.0, 6.0],  start_size: 50.0, env_steps: 800000, target_entropy: null}
+  IV:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [8, 15],  obstacle_size: [4.0, 8.0],  start_size: 60.0, env_steps: 900000, target_entropy: null}
+  V:   {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [10, 17], obstacle_size: [4.0, 9.0],  start_size: 70.0, env_steps: 800000, target_entropy: null}
+  VI:  {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [12, 15], obstacle_size: [6.0, 20.0], start_size: 80.0, env_steps: 800000, target_entropy: null}

@@ -1,0 +1,81 @@
+"""The progressive curriculum (Table 1; the loop over curricula j of Algorithm 1) as data.
+
+`configs/curriculum.yaml` lists the stages in training order. `select` turns `stage=` into the stages
+to train (`I`, `all`, or a range `II..IV`), and `specs` gives each one's env values (which replace
+the matching `env.*` values), budget, target entropy and whether B is A's frozen policy (self-play).
+Every stage changes values only, so a whole `stage=all` run uses one compiled training chunk.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from omegaconf import DictConfig
+
+from jaxpursuit.env.params import B_POLICY
+
+
+class CurriculumError(ValueError):
+    """A bad stage selection or stage entry; the message starts with the key."""
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    name: str
+    env_overrides: dict[str, Any]  # EnvParams field -> value
+    env_steps: int
+    target_entropy: float | None
+    self_play: bool
+
+
+def names(cfg: DictConfig) -> list[str]:
+    return list(cfg.curriculum.stages.keys())
+
+
+def select(cfg: DictConfig) -> list[str]:
+    """The stage names `cfg.stage` asks for, in curriculum order."""
+    order = names(cfg)
+    if cfg.stage == "all":
+        return order
+    first, sep, last = cfg.stage.partition("..")
+    for name in (first, last) if sep else (first,):
+        if name not in order:
+            raise CurriculumError(f"stage: unknown stage {name!r}; the curriculum has {order}, or use 'all' "
+                                  f"or a range like '{order[0]}..{order[-1]}'")
+    if not sep:
+        return [first]
+    i, j = order.index(first), order.index(last)
+    if i > j:
+        raise CurriculumError(f"stage: the range {cfg.stage!r} runs backwards (the order is {order})")
+    return order[i : j + 1]
+
+
+def env_overrides(cfg: DictConfig, name: str) -> dict[str, Any]:
+    """The EnvParams values stage `name` sets."""
+    stage = cfg.curriculum.stages[name]
+    for key, n in (("b_mix", 4), ("n_obstacles", 2), ("obstacle_size", 2)):
+        if len(stage[key]) != n:
+            raise CurriculumError(f"curriculum.stages.{name}.{key} must have {n} entries, got {list(stage[key])}")
+    return {"b_mix": tuple(stage.b_mix), "n_obstacles_min": stage.n_obstacles[0],
+            "n_obstacles_max": stage.n_obstacles[1], "obstacle_size_min": stage.obstacle_size[0],
+            "obstacle_size_max": stage.obstacle_size[1], "start_size": stage.start_size}
+
+
+def specs(cfg: DictConfig) -> list[StageSpec]:
+    """One spec per selected stage. A single stage's budget is train.total_env_steps when set; every
+    stage's is curriculum.stage_env_steps when set; otherwise each stage's own env_steps."""
+    chosen = select(cfg)
+    out = []
+    for name in chosen:
+        s = cfg.curriculum.stages[name]
+        budget = s.env_steps
+        if cfg.curriculum.stage_env_steps is not None:
+            budget = cfg.curriculum.stage_env_steps
+        if len(chosen) == 1 and cfg.train.total_env_steps is not None:
+            budget = cfg.train.total_env_steps
+        if budget < 1:
+            raise CurriculumError(f"curriculum.stages.{name}.env_steps must be >= 1, got {budget}")
+        out.append(StageSpec(name=name, env_overrides=env_overrides(cfg, name), env_steps=int(budget),
+                             target_entropy=s.target_entropy, self_play=bool(s.b_mix[B_POLICY] > 0)))
+    return out
