@@ -95,6 +95,21 @@ def format_record(record: dict) -> str:
             f"(P3 {b['episode_ratio']:.1%}), collisions A {a['collision_rate']:.1%} B {b['collision_rate']:.1%}")
 
 
+def results_markdown(stages: list[dict]) -> str:
+    """The stage records laid out like the paper's Tables 2-4: a Car A and a Car B row per stage."""
+    rows = ["| after stage | car | time ratio | episode ratio | collision rate | mean return |",
+            "|---|---|---:|---:|---:|---:|"]
+    for s in stages:
+        a, b, t = s["eval"]["A"], s["eval"]["B"], s["eval"]["ties"]
+        rows.append(f"| {s['name']} | Car A | {a['time_ratio']:.1%} | {a['episode_ratio']:.1%} | "
+                    f"{a['collision_rate']:.1%} | {a['mean_return']:.1f} |")
+        rows.append(f"| {s['name']} | Car B | {b['time_ratio']:.1%} | {b['episode_ratio']:.1%} | "
+                    f"{b['collision_rate']:.1%} | |")
+        if t["time_ratio"] or t["episode_ratio"]:
+            rows.append(f"| {s['name']} | ties | {t['time_ratio']:.1%} | {t['episode_ratio']:.1%} | | |")
+    return "\n".join(rows) + "\n"
+
+
 def _parse(argv: Sequence[str]) -> dict[str, str]:
     allowed = {"run", "episodes", "checkpoint", "seed"}
     out = {}

@@ -41,15 +41,18 @@ RESUMABLE_KEYS = ("resume", "train.total_env_steps", "curriculum.stage_env_steps
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
 
 
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON to a temporary file, fsync, then rename: readers see the old file or the new, never half."""
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write to a temporary file, fsync, then rename: readers see the old file or the new, never half."""
     tmp = path.with_name(f".{path.name}.tmp")
     with open(tmp, "w") as f:
-        json.dump(obj, f, indent=2)
-        f.write("\n")
+        f.write(text)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    write_text_atomic(path, json.dumps(obj, indent=2) + "\n")
 
 
 class MetricsLog:
@@ -276,6 +279,8 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
             record = evaluate.summarise(per_episode)
             state["stages"].append({"name": stage.name, "env_steps": int(runner.env_steps), "eval": record})
             bar.write(f"stage {stage.name} done at {int(runner.env_steps)} env steps: {evaluate.format_record(record)}")
+            write_json_atomic(run_dir / "results.json", state["stages"])
+            write_text_atomic(run_dir / "results.md", evaluate.results_markdown(state["stages"]))
             state["stage_index"] += 1
             state["stage_chunks"] = 0
             save()

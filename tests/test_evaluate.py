@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpursuit.evaluate import make_evaluator, summarise
+from jaxpursuit.evaluate import make_evaluator, results_markdown, summarise
 from tests.conftest import jitted, small_env
 
 
@@ -58,3 +58,13 @@ def test_batched_evaluator_equals_one_env_loop():
         assert got["return"][i] == pytest.approx(ret, rel=1e-4, abs=1e-3)
         assert (bool(got["collision_A"][i]), bool(got["collision_B"][i])) == (hit_a, hit_b)
     assert np.any(got["steps"] < env.max_steps) and np.any(got["steps"] == env.max_steps)
+
+
+def test_results_markdown_has_a_row_per_car_and_stage():
+    rec = {"A": {"time_ratio": 0.965, "episode_ratio": 1.0, "collision_rate": 0.02, "mean_return": 12.0},
+           "B": {"time_ratio": 0.035, "episode_ratio": 0.0, "collision_rate": 0.1},
+           "ties": {"time_ratio": 0.0, "episode_ratio": 0.0}}
+    md = results_markdown([{"name": "I", "eval": rec}, {"name": "II", "eval": rec}]).splitlines()
+    assert len(md) == 2 + 4 and "ties" not in "".join(md)
+    assert md[2] == "| I | Car A | 96.5% | 100.0% | 2.0% | 12.0 |"
+    assert md[5] == "| II | Car B | 3.5% | 0.0% | 10.0% | |"

@@ -54,6 +54,8 @@ def test_run_writes_its_directory_and_compiles_once(full_run):
     assert set(ev["B"]) == {"time_ratio", "episode_ratio", "collision_rate"}
     assert ev["A"]["time_ratio"] + ev["B"]["time_ratio"] + ev["ties"]["time_ratio"] == pytest.approx(1.0)
     assert json.loads((run_dir / "eval.json").read_text()) == ev
+    assert json.loads((run_dir / "results.json").read_text()) == summary["stages"]
+    assert "| I | Car A |" in (run_dir / "results.md").read_text()
     assert config.load(base=config.OmegaConf.load(run_dir / "config.yaml")) == cfg
     lines = metric_lines(run_dir)
     assert [r["chunk"] for r in lines] == [1, 2, 3, 4] and lines[-1]["env_steps"] == 128
