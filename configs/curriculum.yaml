@@ -9,6 +9,8 @@
 #          section III.D has "larger random initial areas" from II on (our values).
 #   env_steps: the stage's budget (curriculum.stage_env_steps overrides every stage's).
 #   target_entropy: the stage's H-bar (Algorithm 1 line 7); null = sac.target_entropy.
+progressive: true        # false: the non-progressive baseline - the selected stages' total budget spent
+                         # directly in the last one's scene against random B (the paper's Figure 6)
 stage_env_steps: null
 reset_buffer: false      # true empties the replay buffer at each stage change (Algorithm 1 keeps it)
 stages:

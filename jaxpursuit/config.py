@@ -80,6 +80,7 @@ class StageConfig:
 
 @dataclass
 class CurriculumConfig:
+    progressive: bool = MISSING
     stage_env_steps: int | None = MISSING
     reset_buffer: bool = MISSING
     stages: dict[str, StageConfig] = MISSING
@@ -163,7 +164,8 @@ def load(overrides: Sequence[str] = (), base: DictConfig | dict | None = None,
     if missing:
         raise ConfigError(f"{missing[0]}: no value given (missing keys: {missing})")
     if cfg.run.name is None:
-        cfg.run.name = f"stage{cfg.stage}-seed{cfg.seed}"
+        flat = "" if cfg.curriculum.progressive else "-baseline"
+        cfg.run.name = f"stage{cfg.stage}{flat}-seed{cfg.seed}"
     validate(cfg)
     return cfg
 

@@ -4,6 +4,7 @@
 to train (`I`, `all`, or a range `II..IV`), and `specs` gives each one's env values (which replace
 the matching `env.*` values), budget, target entropy and whether B is A's frozen policy (self-play).
 Every stage changes values only, so a whole `stage=all` run uses one compiled training chunk.
+`curriculum.progressive=false` gives the non-progressive baseline instead: one stage, "baseline".
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from typing import Any
 from omegaconf import DictConfig
 
 from jaxpursuit.env.params import B_POLICY
+
+BASELINE_B_MIX = (0.0, 0.0, 1.0, 0.0)  # random maneuvering
 
 
 class CurriculumError(ValueError):
@@ -78,4 +81,11 @@ def specs(cfg: DictConfig) -> list[StageSpec]:
             raise CurriculumError(f"curriculum.stages.{name}.env_steps must be >= 1, got {budget}")
         out.append(StageSpec(name=name, env_overrides=env_overrides(cfg, name), env_steps=int(budget),
                              target_entropy=s.target_entropy, self_play=bool(s.b_mix[B_POLICY] > 0)))
-    return out
+    if cfg.curriculum.progressive:
+        return out
+    # The non-progressive baseline (the paper's Figure 6): the same total budget spent directly in the
+    # last selected stage's scene, against B's random maneuvering (self-play from the start would pit A
+    # against its own untrained copy).
+    last = out[-1]
+    return [StageSpec(name="baseline", env_overrides={**last.env_overrides, "b_mix": BASELINE_B_MIX},
+                      env_steps=sum(s.env_steps for s in out), target_entropy=last.target_entropy, self_play=False)]

@@ -125,3 +125,14 @@ def test_a_stage_can_be_added_by_config_alone():
     from jaxpursuit import curriculum
 
     assert [s.name for s in curriculum.specs(cfg)] == ["VI", "VII"] and curriculum.specs(cfg)[1].self_play
+
+
+def test_non_progressive_baseline_spends_the_whole_budget_in_the_last_scene():
+    from jaxpursuit import curriculum
+
+    cfg = config.load(["stage=all", "curriculum.progressive=false"])
+    (spec,) = curriculum.specs(cfg)
+    assert spec.name == "baseline" and not spec.self_play and cfg.run.name == "stageall-baseline-seed0"
+    assert spec.env_steps == sum(s.env_steps for s in curriculum.specs(config.load(["stage=all"])))
+    assert spec.env_overrides == {"b_mix": (0.0, 0.0, 1.0, 0.0), "n_obstacles_min": 12, "n_obstacles_max": 15,
+                                  "obstacle_size_min": 6.0, "obstacle_size_max": 20.0, "start_size": 80.0}
