@@ -11,6 +11,8 @@
 #   target_entropy: the stage's H-bar (Algorithm 1 line 7); null = sac.target_entropy.
 progressive: true        # false: the non-progressive baseline - the selected stages' total budget spent
                          # directly in the last one's scene against random B (the paper's Figure 6)
+init_from: null          # a run directory: a run starting at a later stage (stage=III) continues from that
+                         # run's checkpoint at the end of the stage before (II): networks, optimisers, buffer
 stage_env_steps: null
 reset_buffer: false      # true empties the replay buffer at each stage change (Algorithm 1 keeps it)
 stages:

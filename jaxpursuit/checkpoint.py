@@ -39,15 +39,18 @@ def _from_storable(tree: Any, template: Any) -> Any:
 
 
 class Checkpointer:
-    """Numbered checkpoints under `directory`, keeping the `keep` most recent."""
+    """Numbered checkpoints under `directory`, keeping the `keep` most recent (None: all)."""
 
-    def __init__(self, directory: str | Path, keep: int = 2) -> None:
+    def __init__(self, directory: str | Path, keep: int | None = 2) -> None:
         self.directory = Path(directory).resolve()
         options = ocp.CheckpointManagerOptions(max_to_keep=keep, enable_async_checkpointing=False, create=True)
         self._manager = ocp.CheckpointManager(self.directory, options=options, item_names=("state", "meta"))
 
     def latest_step(self) -> int | None:
         return self._manager.latest_step()
+
+    def all_steps(self) -> list[int]:
+        return list(self._manager.all_steps())
 
     def save(self, step: int, state: Any, meta: dict) -> None:
         """Write `state` (a pytree of arrays) and `meta` (JSON) as checkpoint `step`; returns when durable."""

@@ -81,6 +81,7 @@ class StageConfig:
 @dataclass
 class CurriculumConfig:
     progressive: bool = MISSING
+    init_from: str | None = MISSING
     stage_env_steps: int | None = MISSING
     reset_buffer: bool = MISSING
     stages: dict[str, StageConfig] = MISSING
@@ -179,8 +180,14 @@ def validate(cfg: DictConfig) -> None:
     """Value checks beyond the types: each failure raises ConfigError naming the key."""
     try:
         stages = curriculum.specs(cfg)
+        previous = curriculum.previous_stage(cfg)
     except curriculum.CurriculumError as e:
         raise ConfigError(str(e)) from None
+    _need(previous is None or cfg.curriculum.init_from is not None, "curriculum.init_from",
+          f"is needed: stage {stages[0].name} continues from the end of stage {previous}; pass "
+          f"curriculum.init_from=<the run directory that trained {previous}>", cfg.curriculum.init_from)
+    _need(previous is not None or cfg.curriculum.init_from is None, "curriculum.init_from",
+          "applies only to a run that starts after the curriculum's first stage", cfg.curriculum.init_from)
     _need(bool(cfg.run.name) and "/" not in cfg.run.name and cfg.run.name not in (".", ".."), "run.name",
           "must be a plain directory name", cfg.run.name)
     t = cfg.train

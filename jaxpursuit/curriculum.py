@@ -54,6 +54,13 @@ def select(cfg: DictConfig) -> list[str]:
     return order[i : j + 1]
 
 
+def previous_stage(cfg: DictConfig) -> str | None:
+    """The stage a progressive run that starts later in the curriculum continues from, else None."""
+    order, first = names(cfg), select(cfg)[0]
+    i = order.index(first)
+    return order[i - 1] if cfg.curriculum.progressive and i > 0 else None
+
+
 def env_overrides(cfg: DictConfig, name: str) -> dict[str, Any]:
     """The EnvParams values stage `name` sets."""
     stage = cfg.curriculum.stages[name]

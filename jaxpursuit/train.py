@@ -140,6 +140,28 @@ def _restore(setup: Setup, init, ckpt: Checkpointer, step: int | None) -> tuple[
     return runner, tree["opponent"], meta
 
 
+def _continue_from(setup: Setup, init, cfg: DictConfig) -> tuple[RunnerState, Any]:
+    """The runner and opponent at the end of the stage before this run's first, from curriculum.init_from."""
+    previous = curriculum.previous_stage(cfg)
+    source = Path(cfg.curriculum.init_from)
+    step = curriculum.names(cfg).index(previous) + 1
+    ckpt = Checkpointer(source / "stage_checkpoints", keep=None)
+    try:
+        if step not in ckpt.all_steps():
+            raise config.ConfigError(f"curriculum.init_from: {source} has no checkpoint of the end of stage "
+                                     f"{previous} (expected {source / 'stage_checkpoints' / str(step)})")
+        try:
+            runner, opponent, meta = _restore(setup, init, ckpt, step)
+        except ValueError as e:
+            raise config.ConfigError(f"curriculum.init_from: {source}'s stage {previous} checkpoint does not fit "
+                                     f"this run's shapes (num_envs, buffer, networks, env): {e}") from None
+    finally:
+        ckpt.close()
+    print(f"continuing from {source}, end of stage {meta['stage']} ({int(runner.env_steps)} env steps)",
+          file=sys.stderr)
+    return runner, opponent
+
+
 def load_actor(cfg: DictConfig, run_dir: Path, step: int | None = None):
     """(env, env_params, agent, actor_params, step) from a run's checkpoint (default: the latest); the
     env params are those of the last stage the run trains, with its opponent."""
@@ -200,6 +222,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     init, train_chunk = setup.make_train()
     updates_per_iter = jnp.int32(t.updates_per_iter)
     log = MetricsLog(run_dir / "metrics.jsonl")
+    stage_ckpt = Checkpointer(run_dir / "stage_checkpoints", keep=None)  # each stage's end, kept for init_from
 
     traces = []
 
@@ -217,6 +240,11 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         runner, opponent, state = _restore(setup, init, ckpt, None)
         log.truncate(state["chunk"])
         print(f"resumed {run_dir} at chunk {state['chunk']} ({int(runner.env_steps)} env steps)", file=sys.stderr)
+    elif cfg.curriculum.init_from is not None:
+        runner, opponent = _continue_from(setup, init, cfg)
+        (run_dir / "config.yaml").write_text(config.to_yaml(cfg))
+        if log.path.exists():
+            log.path.unlink()
     else:
         runner = jax.jit(init)(jax.random.key(cfg.seed), setup.stages[0].env_params)
         (run_dir / "config.yaml").write_text(config.to_yaml(cfg))
@@ -279,6 +307,8 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
             record = evaluate.summarise(per_episode)
             state["stages"].append({"name": stage.name, "env_steps": int(runner.env_steps), "eval": record})
             bar.write(f"stage {stage.name} done at {int(runner.env_steps)} env steps: {evaluate.format_record(record)}")
+            stage_ckpt.save(curriculum.names(cfg).index(stage.name) + 1, setup.stored(runner, opponent),
+                            {"stage": stage.name, "run": str(run_dir)})
             write_json_atomic(run_dir / "results.json", state["stages"])
             write_text_atomic(run_dir / "results.md", evaluate.results_markdown(state["stages"]))
             state["stage_index"] += 1
@@ -293,6 +323,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         raise
     bar.close()
     ckpt.close()
+    stage_ckpt.close()
 
     train_s = state["train_s"] + session["train_s"]
     env_steps, updates = int(runner.env_steps), int(runner.agent.updates)

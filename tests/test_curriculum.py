@@ -3,6 +3,7 @@ unchanged at each self-play stage, and reports one record per stage."""
 
 import jax
 import numpy as np
+import pytest
 
 from jaxpursuit import config, train
 from jaxpursuit.checkpoint import Checkpointer
@@ -13,9 +14,15 @@ TINY_ALL = ["stage=all", "env.max_obstacles=17", "env.max_steps=20", "train.num_
             "eval.episodes=4"]
 
 
-def test_tiny_stage_all_compiles_once_and_hands_a_to_b(tmp_path):
-    cfg = config.load([*TINY_ALL, f"run.dir={tmp_path}", "run.name=all"])
-    summary = train.run(cfg, progress=False)
+@pytest.fixture(scope="module")
+def all_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    cfg = config.load([*TINY_ALL, f"run.dir={root}", "run.name=all"])
+    return cfg, train.run(cfg, progress=False), root
+
+
+def test_tiny_stage_all_compiles_once_and_hands_a_to_b(all_run):
+    cfg, summary, tmp_path = all_run
     assert summary["compilations"] == 1 and summary["complete"]
     assert [s["name"] for s in summary["stages"]] == ["I", "II", "III", "IV", "V", "VI"]
     assert [s["env_steps"] for s in summary["stages"]] == [32, 64, 96, 128, 160, 192]
@@ -34,6 +41,21 @@ def test_tiny_stage_all_compiles_once_and_hands_a_to_b(tmp_path):
     # V's B is A as it was after IV, VI's is A after V: copied unchanged, and different from each other.
     assert tree_equal(at(5)[1], at(4)[0]) and tree_equal(at(6)[1], at(5)[0])
     assert not tree_equal(at(5)[1], at(6)[1])
+
+
+def test_a_later_stage_continues_from_the_end_of_the_one_before(all_run, tmp_path):
+    cfg_all, summary_all, root = all_run
+    base = [*TINY_ALL[1:], f"run.dir={tmp_path}", "stage=III"]
+    with pytest.raises(config.ConfigError, match="curriculum.init_from.*stage II"):
+        config.load(base)
+    with pytest.raises(config.ConfigError, match="no checkpoint of the end of stage II"):
+        train.run(config.load([*base, f"curriculum.init_from={tmp_path / 'nothing'}"]), progress=False)
+    cfg = config.load([*base, f"curriculum.init_from={root / 'all'}", "run.name=three"])
+    summary = train.run(cfg, progress=False)
+    (stage,) = summary["stages"]
+    assert stage["name"] == "III" and stage["env_steps"] == 64 + 32  # counters continue from the end of II
+    # It started from II's end state: its result equals the stage=all run's stage III, bit for bit.
+    assert stage["eval"] == summary_all["stages"][2]["eval"]
 
 
 def tree_equal(a, b) -> bool:
