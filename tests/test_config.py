@@ -65,10 +65,11 @@ def test_env_overrides_reach_env_and_params():
     (["stage=IX"], "stage"), (["run.name=a/b"], "run.name"),
     (["env.dt=-0.1"], "env.dt"), (["env.n_obstacles_max=30"], "env.n_obstacles_max"),
     (["env.b_mix=[0,0,0,1]"], "env.b_mix"), (["env.b_mix=[1,0]"], "env.b_mix"),
-    (["env.max_obstacles=10", "stage=V"], "curriculum.stages.V"),  # V needs 17 obstacle slots
-    (["curriculum.stages.II.n_obstacles=[2,30]", "stage=II"], "curriculum.stages.II"),
+    (["env.max_obstacles=10", "stage=V", "curriculum.init_from=runs/x"], "curriculum.stages.V"),  # V needs 17
+    (["curriculum.stages.II.n_obstacles=[2,30]", "stage=I..II"], "curriculum.stages.II"),
+    (["stage=II"], "curriculum.init_from"), (["curriculum.init_from=runs/x"], "curriculum.init_from"),
     (["curriculum.stages.II.n_obstacles=[2]", "stage=all"], "curriculum.stages.II.n_obstacles"),
-    (["curriculum.stages.III.b_mix=[1,0,0,-1]", "stage=II..III"], "curriculum.stages.III"),
+    (["curriculum.stages.III.b_mix=[1,0,0,-1]", "stage=I..III"], "curriculum.stages.III"),
     (["stage=II..VII"], "stage"), (["stage=IV..II"], "stage"),
     (["stage=all", "train.total_env_steps=1000"], "train.total_env_steps"),
     (["env.max_steps=0"], "env.max_steps"), (["env.obs_mode=pixels"], "obs_mode"), (["noequals"], "noequals"),
@@ -109,19 +110,23 @@ def test_stage_selection_and_specs():
     from jaxpursuit import curriculum
 
     assert curriculum.select(config.load(["stage=all"])) == ["I", "II", "III", "IV", "V", "VI"]
-    assert curriculum.select(config.load(["stage=II..IV"])) == ["II", "III", "IV"]
-    cfg = config.load(["stage=IV..VI", "curriculum.stage_env_steps=1000", "train.learning_starts=0"])
+    assert curriculum.select(config.load(["stage=II..IV", "curriculum.init_from=runs/x"])) == ["II", "III", "IV"]
+    cfg = config.load(["stage=IV..VI", "curriculum.stage_env_steps=1000", "train.learning_starts=0",
+                       "curriculum.init_from=runs/x"])
+    assert curriculum.previous_stage(cfg) == "III"
     specs = curriculum.specs(cfg)
     assert [s.env_steps for s in specs] == [1000] * 3 and [s.self_play for s in specs] == [False, True, True]
     assert specs[0].env_overrides == {"b_mix": (0.0, 0.0, 1.0, 0.0), "n_obstacles_min": 8, "n_obstacles_max": 15,
                                       "obstacle_size_min": 4.0, "obstacle_size_max": 8.0, "start_size": 60.0}
-    assert curriculum.specs(config.load(["stage=III", "train.total_env_steps=7777"]))[0].env_steps == 7777
+    cfg = config.load(["stage=III", "train.total_env_steps=7777", "curriculum.init_from=runs/x"])
+    assert curriculum.specs(cfg)[0].env_steps == 7777
 
 
 def test_a_stage_can_be_added_by_config_alone():
     extra = {"curriculum": {"stages": {"VII": {"b_mix": [0, 0, 0, 1], "n_obstacles": [12, 17], "obstacle_size": [6, 20],
                                                "start_size": 80.0, "env_steps": 1000}}}}
-    cfg = config.load(["stage=VI..VII"], base=config.OmegaConf.merge(config._defaults(config.CONFIG_DIR), extra))
+    base = config.OmegaConf.merge(config._defaults(config.CONFIG_DIR), extra)
+    cfg = config.load(["stage=VI..VII", "curriculum.init_from=runs/x"], base=base)
     from jaxpursuit import curriculum
 
     assert [s.name for s in curriculum.specs(cfg)] == ["VI", "VII"] and curriculum.specs(cfg)[1].self_play
