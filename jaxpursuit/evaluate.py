@@ -13,6 +13,7 @@ for one episode each (no auto-reset) with a deterministic policy and returns per
 - A.mean_return: the mean undiscounted return of A, eq (25).
 
     python -m jaxpursuit.evaluate run=runs/<name> episodes=100 [checkpoint=<step>] [seed=<n>]
+    python -m jaxpursuit.evaluate run=RUN_A opponent_run=RUN_B episodes=100 out=FILE   # head to head
 """
 
 from __future__ import annotations
@@ -110,39 +111,61 @@ def results_markdown(stages: list[dict]) -> str:
     return "\n".join(rows) + "\n"
 
 
+USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [checkpoint=<step>] [seed=<n>] "
+         "[opponent_run=runs/<other> out=<file.json>]")
+
+
 def _parse(argv: Sequence[str]) -> dict[str, str]:
-    allowed = {"run", "episodes", "checkpoint", "seed"}
+    allowed = {"run", "episodes", "checkpoint", "seed", "opponent_run", "out"}
     out = {}
     for arg in argv:
         key, sep, value = arg.partition("=")
         if not sep or key not in allowed:
-            raise SystemExit(f"usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] "
-                             f"[checkpoint=<step>] [seed=<n>]; bad argument {arg!r}")
+            raise SystemExit(f"{USAGE}; bad argument {arg!r}")
         out[key] = value
     if "run" not in out:
         raise SystemExit("run: required (the run directory, e.g. run=runs/stageI-seed0)")
+    if ("opponent_run" in out) != ("out" in out):
+        raise SystemExit("opponent_run and out go together: the head-to-head record is written to out")
     return out
 
 
+def _run_config(run_dir: Path, overrides: list[str], key: str):
+    from jaxpursuit import config
+
+    if not (run_dir / "config.yaml").exists():
+        raise SystemExit(f"{key}: {run_dir} has no config.yaml (not a run directory)")
+    try:
+        return config.load(overrides, base=config.OmegaConf.load(run_dir / "config.yaml"))
+    except config.ConfigError as e:
+        raise SystemExit(f"config error in {run_dir}: {e}") from None
+
+
 def main(argv: Sequence[str] | None = None) -> dict:
-    from jaxpursuit import config, train  # host side only
+    """Evaluate a run's actor in its last stage's env; with opponent_run, against that run's actor as B
+    (head to head, among the first run's last-stage obstacles), written to `out`."""
+    from jaxpursuit import train  # host side only
 
     args = _parse(sys.argv[1:] if argv is None else argv)
     run_dir = Path(args["run"])
-    if not (run_dir / "config.yaml").exists():
-        raise SystemExit(f"run: {run_dir} has no config.yaml (not a run directory)")
-    overrides = [f"eval.{k}={args[k]}" for k in ("episodes", "seed") if k in args]
-    try:
-        cfg = config.load(overrides, base=config.OmegaConf.load(run_dir / "config.yaml"))
-    except config.ConfigError as e:
-        raise SystemExit(f"config error: {e}") from None
+    cfg = _run_config(run_dir, [f"eval.{k}={args[k]}" for k in ("episodes", "seed") if k in args], "run")
     step = int(args["checkpoint"]) if "checkpoint" in args else None
     env, env_params, agent, actor_params, step = train.load_actor(cfg, run_dir, step)
+    record = {"checkpoint": step, "seed": cfg.eval.seed}
+    if "opponent_run" in args:
+        opp_dir = Path(args["opponent_run"])
+        opp_cfg = _run_config(opp_dir, [], "opponent_run")
+        *_, opp_actor, opp_step = train.load_actor(opp_cfg, opp_dir)
+        shapes = [jax.tree.map(jnp.shape, p) for p in (opp_actor, actor_params)]
+        if shapes[0] != shapes[1]:
+            raise SystemExit(f"opponent_run: {opp_dir}'s actor has other shapes (sac.hidden, env obs) than {run_dir}'s")
+        policy_b = jnp.array([0.0, 0.0, 0.0, 1.0], jnp.float32)
+        env_params = env_params.replace(b_mix=policy_b, opponent_params=opp_actor)
+        record.update(run=str(run_dir), opponent_run=str(opp_dir), opponent_checkpoint=opp_step)
     evaluate = jax.jit(make_evaluator(env, agent.deterministic_action, cfg.eval.episodes))
-    record = summarise(evaluate(actor_params, env_params, jax.random.key(cfg.eval.seed)))
-    record = {"checkpoint": step, "seed": cfg.eval.seed, **record}
+    record.update(summarise(evaluate(actor_params, env_params, jax.random.key(cfg.eval.seed))))
     print(format_record(record))
-    train.write_json_atomic(run_dir / "eval.json", record)
+    train.write_json_atomic(Path(args["out"]) if "out" in args else run_dir / "eval.json", record)
     return record
 
 

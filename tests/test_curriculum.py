@@ -1,6 +1,8 @@
 """The curriculum end to end: a tiny stage=all trains I -> VI with one compilation, hands A's actor to B
 unchanged at each self-play stage, and reports one record per stage."""
 
+import json
+
 import jax
 import numpy as np
 import pytest
@@ -56,6 +58,19 @@ def test_a_later_stage_continues_from_the_end_of_the_one_before(all_run, tmp_pat
     assert stage["name"] == "III" and stage["env_steps"] == 64 + 32  # counters continue from the end of II
     # It started from II's end state: its result equals the stage=all run's stage III, bit for bit.
     assert stage["eval"] == summary_all["stages"][2]["eval"]
+
+
+def test_head_to_head_plays_one_runs_actor_against_anothers(all_run, tmp_path):
+    from jaxpursuit import evaluate
+
+    _, _, root = all_run
+    out = tmp_path / "h2h.json"
+    record = evaluate.main([f"run={root / 'all'}", f"opponent_run={root / 'all'}", "episodes=6", f"out={out}"])
+    assert json.loads(out.read_text()) == record and record["opponent_checkpoint"] == 6
+    a, b, ties = record["A"], record["B"], record["ties"]
+    assert a["time_ratio"] + b["time_ratio"] + ties["time_ratio"] == pytest.approx(1.0)
+    with pytest.raises(SystemExit, match="opponent_run and out"):
+        evaluate.main([f"run={root / 'all'}", f"opponent_run={root / 'all'}"])
 
 
 def tree_equal(a, b) -> bool:
