@@ -240,21 +240,18 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         runner, opponent, state = _restore(setup, init, ckpt, None)
         log.truncate(state["chunk"])
         print(f"resumed {run_dir} at chunk {state['chunk']} ({int(runner.env_steps)} env steps)", file=sys.stderr)
-    elif cfg.curriculum.init_from is not None:
-        runner, opponent = _continue_from(setup, init, cfg)
-        (run_dir / "config.yaml").write_text(config.to_yaml(cfg))
-        if log.path.exists():
-            log.path.unlink()
     else:
-        runner = jax.jit(init)(jax.random.key(cfg.seed), setup.stages[0].env_params)
-        (run_dir / "config.yaml").write_text(config.to_yaml(cfg))
-        if log.path.exists():
-            log.path.unlink()
+        if cfg.curriculum.init_from is not None:
+            runner, opponent = _continue_from(setup, init, cfg)
+        else:
+            runner = jax.jit(init)(jax.random.key(cfg.seed), setup.stages[0].env_params)
+        write_text_atomic(run_dir / "config.yaml", config.to_yaml(cfg))
+        log.path.unlink(missing_ok=True)
     session = {"train_s": 0.0, "compile_s": 0.0}
 
     steps_per_chunk = t.num_envs * t.iters_per_chunk
     chunks_per_stage = [math.ceil(s.env_steps / steps_per_chunk) for s in setup.stages]
-    bar = tqdm(total=sum(chunks_per_stage) * steps_per_chunk, initial=int(runner.env_steps), unit="step",
+    bar = tqdm(total=sum(chunks_per_stage) * steps_per_chunk, initial=state["chunk"] * steps_per_chunk, unit="step",
                unit_scale=True, dynamic_ncols=True, disable=not progress, desc=cfg.run.name)
 
     def save() -> None:
