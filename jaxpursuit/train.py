@@ -81,9 +81,7 @@ class MetricsLog:
     def truncate(self, chunks: int) -> None:
         """Keep the lines of the first `chunks` chunks (those the checkpoint being resumed has seen)."""
         kept = [r for r in self.read() if r["chunk"] <= chunks]
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
-        tmp.write_text("".join(json.dumps(r) + "\n" for r in kept))
-        os.replace(tmp, self.path)
+        write_text_atomic(self.path, "".join(json.dumps(r) + "\n" for r in kept))
 
 
 @dataclass
@@ -180,8 +178,8 @@ def _resolve(argv: Sequence[str]) -> DictConfig:
     if not cfg.resume or not saved.exists():
         return cfg
     # A resumed run keeps its saved config; the command line may only change the keys that are safe.
-    resumed = config.load(argv, base=OmegaConf.load(saved))
     old = OmegaConf.load(saved)
+    resumed = config.load(argv, base=old.copy())
     for key in _flat_keys(resumed):
         if key not in RESUMABLE_KEYS and OmegaConf.select(resumed, key) != OmegaConf.select(old, key):
             raise config.ConfigError(f"{key}: cannot change on resume (run has {OmegaConf.select(old, key)!r}, "
