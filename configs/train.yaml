@@ -3,10 +3,11 @@
 # (its static and params sections, flattened) and sac.<key> from configs/sac.yaml.
 stage: I               # the stage(s) to train: a name from configs/curriculum.yaml (Table 1), "all", or "II..IV"
 seed: 0                # seeds the networks, the envs and the exploration noise
+seeds: 1               # K > 1 trains seeds seed .. seed+K-1 side by side in one jitted program (vmap)
 resume: false          # continue runs/<name> from its last complete checkpoint
 
 run:
-  name: null           # null = "stage<stage>-seed<seed>"
+  name: null           # null = "stage<stage>-seed<seed>" ("-seeds<first>-<last>" for seeds > 1)
   dir: runs            # run directories live here: runs/<name>/{config.yaml, metrics.jsonl, checkpoints/, ...}
 
 train:
@@ -23,3 +24,5 @@ train:
 eval:
   episodes: 100        # end-of-stage evaluation: episodes with the deterministic policy (tanh of the mean)
   seed: 12345          # fixed evaluation seed, the same for every run, so runs compare on the same episodes
+  b_mix: null          # B's kinds (straight, circle, random, policy) in the evaluation; null = the stage's own
+  scene: null          # a stage name whose obstacles and start area the evaluation uses; null = the stage's own

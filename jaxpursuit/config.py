@@ -91,6 +91,8 @@ class CurriculumConfig:
 class EvalConfig:
     episodes: int = MISSING
     seed: int = MISSING
+    b_mix: list[float] | None = MISSING
+    scene: str | None = MISSING
 
 
 _STATIC_TYPES = {"max_obstacles": int, "n_rays": int, "max_steps": int, "obs_mode": str}
@@ -114,6 +116,7 @@ EnvConfig = dataclasses.make_dataclass(
 class Config:
     stage: str = MISSING
     seed: int = MISSING
+    seeds: int = MISSING
     resume: bool = MISSING
     run: RunConfig = field(default_factory=RunConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
@@ -166,7 +169,8 @@ def load(overrides: Sequence[str] = (), base: DictConfig | dict | None = None,
         raise ConfigError(f"{missing[0]}: no value given (missing keys: {missing})")
     if cfg.run.name is None:
         flat = "" if cfg.curriculum.progressive else "-baseline"
-        cfg.run.name = f"stage{cfg.stage}{flat}-seed{cfg.seed}"
+        seeds = f"seed{cfg.seed}" if cfg.seeds == 1 else f"seeds{cfg.seed}-{cfg.seed + cfg.seeds - 1}"
+        cfg.run.name = f"stage{cfg.stage}{flat}-{seeds}"
     validate(cfg)
     return cfg
 
@@ -190,6 +194,7 @@ def validate(cfg: DictConfig) -> None:
           "applies only to a run that starts after the curriculum's first stage", cfg.curriculum.init_from)
     _need(bool(cfg.run.name) and "/" not in cfg.run.name and cfg.run.name not in (".", ".."), "run.name",
           "must be a plain directory name", cfg.run.name)
+    _need(cfg.seeds >= 1, "seeds", "must be >= 1 (how many seeds train side by side)", cfg.seeds)
     t = cfg.train
     for k in ("num_envs", "updates_per_iter", "buffer_size", "iters_per_chunk", "checkpoint_every",
               "keep_checkpoints"):
@@ -228,6 +233,10 @@ def validate(cfg: DictConfig) -> None:
             make_env_params(cfg, env, **stage.env_overrides)
         except ConfigError as e:
             raise ConfigError(f"curriculum.stages.{stage.name}: {e}") from None
+        try:
+            make_env_params(cfg, env, **stage.eval_overrides)
+        except ConfigError as e:
+            raise ConfigError(f"eval.b_mix / eval.scene: {e}") from None
 
 
 def static_env_options(cfg: DictConfig) -> dict[str, Any]:

@@ -30,6 +30,7 @@ class StageSpec:
     env_steps: int
     target_entropy: float | None
     self_play: bool
+    eval_overrides: dict[str, Any]  # EnvParams field -> value of the end-of-stage evaluation
 
 
 def names(cfg: DictConfig) -> list[str]:
@@ -72,6 +73,26 @@ def env_overrides(cfg: DictConfig, name: str) -> dict[str, Any]:
             "obstacle_size_max": stage.obstacle_size[1], "start_size": stage.start_size}
 
 
+SCENE_FIELDS = ("n_obstacles_min", "n_obstacles_max", "obstacle_size_min", "obstacle_size_max", "start_size")
+
+
+def eval_overrides(cfg: DictConfig, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The env values of an evaluation after a stage whose own are `overrides`: eval.scene (a stage name)
+    replaces its obstacles and start area, eval.b_mix its opponent, where they are set."""
+    out = dict(overrides)
+    if cfg.eval.scene is not None:
+        if cfg.eval.scene not in names(cfg):
+            raise CurriculumError(f"eval.scene: unknown stage {cfg.eval.scene!r}; the curriculum has {names(cfg)}")
+        scene = env_overrides(cfg, cfg.eval.scene)
+        out.update({k: scene[k] for k in SCENE_FIELDS})
+    if cfg.eval.b_mix is not None:
+        if len(cfg.eval.b_mix) != 4:
+            raise CurriculumError(f"eval.b_mix must have 4 entries (straight, circle, random, policy), got "
+                                  f"{list(cfg.eval.b_mix)}")
+        out["b_mix"] = tuple(cfg.eval.b_mix)
+    return out
+
+
 def specs(cfg: DictConfig) -> list[StageSpec]:
     """One spec per selected stage. A single stage's budget is train.total_env_steps when set; every
     stage's is curriculum.stage_env_steps when set; otherwise each stage's own env_steps."""
@@ -86,13 +107,15 @@ def specs(cfg: DictConfig) -> list[StageSpec]:
             budget = cfg.train.total_env_steps
         if budget < 1:
             raise CurriculumError(f"curriculum.stages.{name}.env_steps must be >= 1, got {budget}")
-        out.append(StageSpec(name=name, env_overrides=env_overrides(cfg, name), env_steps=int(budget),
-                             target_entropy=s.target_entropy, self_play=bool(s.b_mix[B_POLICY] > 0)))
+        own = env_overrides(cfg, name)
+        out.append(StageSpec(name=name, env_overrides=own, env_steps=int(budget), target_entropy=s.target_entropy,
+                             self_play=bool(s.b_mix[B_POLICY] > 0), eval_overrides=eval_overrides(cfg, own)))
     if cfg.curriculum.progressive:
         return out
     # The non-progressive baseline (the paper's Figure 6): the same total budget spent directly in the
     # last selected stage's scene, against B's random maneuvering (self-play from the start would pit A
     # against its own untrained copy).
     last = out[-1]
-    return [StageSpec(name="baseline", env_overrides={**last.env_overrides, "b_mix": BASELINE_B_MIX},
-                      env_steps=sum(s.env_steps for s in out), target_entropy=last.target_entropy, self_play=False)]
+    own = {**last.env_overrides, "b_mix": BASELINE_B_MIX}
+    return [StageSpec(name="baseline", env_overrides=own, env_steps=sum(s.env_steps for s in out),
+                      target_entropy=last.target_entropy, self_play=False, eval_overrides=eval_overrides(cfg, own))]

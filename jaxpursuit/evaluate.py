@@ -13,6 +13,7 @@ for one episode each (no auto-reset) with a deterministic policy and returns per
 - A.mean_return: the mean undiscounted return of A, eq (25).
 
     python -m jaxpursuit.evaluate run=runs/<name> episodes=100 [checkpoint=<step>] [seed=<n>]
+    python -m jaxpursuit.evaluate run=runs/<name> b_mix=0,0,1,0 scene=IV   # another opponent / obstacles
     python -m jaxpursuit.evaluate run=RUN_A opponent_run=RUN_B episodes=100 out=FILE   # head to head
 """
 
@@ -34,6 +35,30 @@ from jaxpursuit.env.params import EnvParams
 Act = Callable[[Any, jax.Array], jax.Array]
 
 
+def empty_counts(episodes: int) -> dict:
+    """The per-episode counts before the first step."""
+    zeros_i = jnp.zeros(episodes, jnp.int32)
+    zeros_b = jnp.zeros(episodes, bool)
+    return {"steps": zeros_i, "m1": zeros_i, "m2": zeros_i, "m3": zeros_i, "advantage": jnp.zeros(episodes),
+            "return": jnp.zeros(episodes), "collision_A": zeros_b, "collision_B": zeros_b}
+
+
+def count_step(acc: dict, alive: jax.Array, delta: jax.Array, reward: jax.Array, collision_a: jax.Array,
+               collision_b: jax.Array) -> dict:
+    """Add one step to the counts of the episodes still `alive`: delta = Delta I1 (30) goes to m1/m2/m3
+    by its sign (31) and to the cumulative advantage (32)."""
+    live = alive.astype(jnp.int32)
+    return {
+        "steps": acc["steps"] + live,
+        "m1": acc["m1"] + live * (delta > 0), "m2": acc["m2"] + live * (delta == 0),
+        "m3": acc["m3"] + live * (delta < 0),
+        "advantage": acc["advantage"] + jnp.where(alive, delta, 0.0),
+        "return": acc["return"] + jnp.where(alive, reward, 0.0),
+        "collision_A": acc["collision_A"] | (alive & collision_a),
+        "collision_B": acc["collision_B"] | (alive & collision_b),
+    }
+
+
 def make_evaluator(env: PursuitEnv, act: Act, episodes: int) -> Callable[[Any, EnvParams, jax.Array], dict]:
     """A pure `evaluate(actor_params, env_params, key) -> per-episode arrays`; jit it."""
     vreset = jax.vmap(env.reset, in_axes=(0, None))
@@ -42,26 +67,13 @@ def make_evaluator(env: PursuitEnv, act: Act, episodes: int) -> Callable[[Any, E
     def evaluate(actor_params: Any, env_params: EnvParams, key: jax.Array) -> dict:
         keys = jax.random.split(key, episodes)
         obs, state = vreset(keys, env_params)
-        zeros_i = jnp.zeros(episodes, jnp.int32)
-        zeros_b = jnp.zeros(episodes, bool)
-        init = (obs, state, jnp.ones(episodes, bool), {
-            "steps": zeros_i, "m1": zeros_i, "m2": zeros_i, "m3": zeros_i, "advantage": jnp.zeros(episodes),
-            "return": jnp.zeros(episodes), "collision_A": zeros_b, "collision_B": zeros_b})
+        init = (obs, state, jnp.ones(episodes, bool), empty_counts(episodes))
 
         def step(carry, _):
             obs, state, alive, acc = carry
             obs, state, reward, done, info = vstep(keys, state, act(actor_params, obs), env_params)
-            delta = info["I1_A"] - info["I1_B"]
-            live = alive.astype(jnp.int32)
-            acc = {
-                "steps": acc["steps"] + live,
-                "m1": acc["m1"] + live * (delta > 0), "m2": acc["m2"] + live * (delta == 0),
-                "m3": acc["m3"] + live * (delta < 0),
-                "advantage": acc["advantage"] + jnp.where(alive, delta, 0.0),
-                "return": acc["return"] + jnp.where(alive, reward, 0.0),
-                "collision_A": acc["collision_A"] | (alive & info["collision_A"]),
-                "collision_B": acc["collision_B"] | (alive & info["collision_B"]),
-            }
+            acc = count_step(acc, alive, info["I1_A"] - info["I1_B"], reward, info["collision_A"],
+                             info["collision_B"])
             return (obs, state, alive & ~done, acc), None
 
         (_, _, _, acc), _ = jax.lax.scan(step, init, None, length=env.max_steps)
@@ -89,34 +101,58 @@ def summarise(per_episode: dict) -> dict:
     }
 
 
+def summarise_seeds(per_episode: dict) -> dict:
+    """The `eval` record of per-episode arrays with a leading seed axis: one seed's record, or for K > 1
+    seeds the mean of each figure over the seeds, with "spread" (their standard deviation, same layout),
+    "seeds" and "per_seed" (each seed's record)."""
+    e = {k: np.asarray(v) for k, v in jax.device_get(per_episode).items()}
+    seeds = len(e["steps"])
+    records = [summarise({k: v[i] for k, v in e.items()}) for i in range(seeds)]
+    if seeds == 1:
+        return records[0]
+    figures = [{k: v for k, v in r.items() if k != "episodes"} for r in records]
+    return {"episodes": records[0]["episodes"], "seeds": seeds,
+            **jax.tree.map(lambda *xs: float(np.mean(xs)), *figures),
+            "spread": jax.tree.map(lambda *xs: float(np.std(xs)), *figures), "per_seed": records}
+
+
 def format_record(record: dict) -> str:
     a, b, t = record["A"], record["B"], record["ties"]
-    return (f"{record['episodes']} episodes: A return {a['mean_return']:.1f}, time ratio p1 {a['time_ratio']:.1%} "
+    seeds = f", mean of {record['seeds']} seeds" if "seeds" in record else ""
+    return (f"{record['episodes']} episodes{seeds}: A return {a['mean_return']:.1f}, "
+            f"time ratio p1 {a['time_ratio']:.1%} "
             f"(B p3 {b['time_ratio']:.1%}, ties {t['time_ratio']:.1%}), episode ratio P1 {a['episode_ratio']:.1%} "
             f"(P3 {b['episode_ratio']:.1%}), collisions A {a['collision_rate']:.1%} B {b['collision_rate']:.1%}")
 
 
 def results_markdown(stages: list[dict]) -> str:
-    """The stage records laid out like the paper's Tables 2-4: a Car A and a Car B row per stage."""
+    """The stage records laid out like the paper's Tables 2-4: a Car A and a Car B row per stage; with
+    several seeds each cell is "mean ± standard deviation" over the seeds."""
     rows = ["| after stage | car | time ratio | episode ratio | collision rate | mean return |",
             "|---|---|---:|---:|---:|---:|"]
+    def cell(rec: dict, car: str, key: str, fmt: str = ".1%") -> str:
+        text = format(rec[car][key], fmt)
+        return f"{text} ± {format(rec['spread'][car][key], fmt)}" if "spread" in rec else text
+
     for s in stages:
-        a, b, t = s["eval"]["A"], s["eval"]["B"], s["eval"]["ties"]
-        rows.append(f"| {s['name']} | Car A | {a['time_ratio']:.1%} | {a['episode_ratio']:.1%} | "
-                    f"{a['collision_rate']:.1%} | {a['mean_return']:.1f} |")
-        rows.append(f"| {s['name']} | Car B | {b['time_ratio']:.1%} | {b['episode_ratio']:.1%} | "
-                    f"{b['collision_rate']:.1%} | |")
-        if t["time_ratio"] or t["episode_ratio"]:
-            rows.append(f"| {s['name']} | ties | {t['time_ratio']:.1%} | {t['episode_ratio']:.1%} | | |")
+        rec = s["eval"]
+
+        rows.append(f"| {s['name']} | Car A | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
+                    f"{cell(rec, 'A', 'collision_rate')} | {cell(rec, 'A', 'mean_return', '.1f')} |")
+        rows.append(f"| {s['name']} | Car B | {cell(rec, 'B', 'time_ratio')} | {cell(rec, 'B', 'episode_ratio')} | "
+                    f"{cell(rec, 'B', 'collision_rate')} | |")
+        if rec["ties"]["time_ratio"] or rec["ties"]["episode_ratio"]:
+            rows.append(f"| {s['name']} | ties | {cell(rec, 'ties', 'time_ratio')} | "
+                        f"{cell(rec, 'ties', 'episode_ratio')} | | |")
     return "\n".join(rows) + "\n"
 
 
 USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [checkpoint=<step>] [seed=<n>] "
-         "[opponent_run=runs/<other> out=<file.json>]")
+         "[b_mix=<straight>,<circle>,<random>,<policy>] [scene=<stage>] [opponent_run=runs/<other> out=<file.json>]")
 
 
 def _parse(argv: Sequence[str]) -> dict[str, str]:
-    allowed = {"run", "episodes", "checkpoint", "seed", "opponent_run", "out"}
+    allowed = {"run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out"}
     out = {}
     for arg in argv:
         key, sep, value = arg.partition("=")
@@ -127,6 +163,8 @@ def _parse(argv: Sequence[str]) -> dict[str, str]:
         raise SystemExit("run: required (the run directory, e.g. run=runs/stageI-seed0)")
     if ("opponent_run" in out) != ("out" in out):
         raise SystemExit("opponent_run and out go together: the head-to-head record is written to out")
+    if "opponent_run" in out and "b_mix" in out:
+        raise SystemExit("b_mix: not with opponent_run (there B is always opponent_run's actor)")
     return out
 
 
@@ -142,28 +180,37 @@ def _run_config(run_dir: Path, overrides: list[str], key: str):
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    """Evaluate a run's actor in its last stage's env; with opponent_run, against that run's actor as B
-    (head to head, among the first run's last-stage obstacles), written to `out`."""
+    """Evaluate a run's actor (every seed of it) in its last stage's env, or with b_mix / scene in another;
+    with opponent_run, against that run's actor as B (head to head, seed i against seed i, among the first
+    run's last-stage obstacles), written to `out`."""
     from jaxpursuit import train  # host side only
 
     args = _parse(sys.argv[1:] if argv is None else argv)
     run_dir = Path(args["run"])
-    cfg = _run_config(run_dir, [f"eval.{k}={args[k]}" for k in ("episodes", "seed") if k in args], "run")
+    overrides = [f"eval.{k}={args[k]}" for k in ("episodes", "seed", "scene") if k in args]
+    if "b_mix" in args:
+        overrides.append(f"eval.b_mix=[{args['b_mix']}]")
+    cfg = _run_config(run_dir, overrides, "run")
     step = int(args["checkpoint"]) if "checkpoint" in args else None
-    env, env_params, agent, actor_params, step = train.load_actor(cfg, run_dir, step)
+    setup, env_params, actor_params, opponent, step = train.load_actor(cfg, run_dir, step)
     record = {"checkpoint": step, "seed": cfg.eval.seed}
     if "opponent_run" in args:
         opp_dir = Path(args["opponent_run"])
         opp_cfg = _run_config(opp_dir, [], "opponent_run")
-        *_, opp_actor, opp_step = train.load_actor(opp_cfg, opp_dir)
-        shapes = [jax.tree.map(jnp.shape, p) for p in (opp_actor, actor_params)]
+        _, _, opponent, _, opp_step = train.load_actor(opp_cfg, opp_dir)
+        k_a, k_b = (jax.tree.leaves(p)[0].shape[0] for p in (actor_params, opponent))
+        if k_b == 1 and k_a > 1:  # one opponent for every seed of A
+            opponent = jax.tree.map(lambda x: jnp.broadcast_to(x, (k_a, *x.shape[1:])), opponent)
+        elif k_b != k_a:
+            raise SystemExit(f"opponent_run: {opp_dir} has {k_b} seeds and {run_dir} {k_a}; pair equal counts or "
+                             "use a one-seed opponent")
+        shapes = [jax.tree.map(jnp.shape, p) for p in (opponent, actor_params)]
         if shapes[0] != shapes[1]:
             raise SystemExit(f"opponent_run: {opp_dir}'s actor has other shapes (sac.hidden, env obs) than {run_dir}'s")
-        policy_b = jnp.array([0.0, 0.0, 0.0, 1.0], jnp.float32)
-        env_params = env_params.replace(b_mix=policy_b, opponent_params=opp_actor)
+        env_params = env_params.replace(b_mix=jnp.array([0.0, 0.0, 0.0, 1.0], jnp.float32))
         record.update(run=str(run_dir), opponent_run=str(opp_dir), opponent_checkpoint=opp_step)
-    evaluate = jax.jit(make_evaluator(env, agent.deterministic_action, cfg.eval.episodes))
-    record.update(summarise(evaluate(actor_params, env_params, jax.random.key(cfg.eval.seed))))
+    evaluate = jax.jit(setup.make_evaluator(cfg.eval.episodes))
+    record.update(summarise_seeds(evaluate(actor_params, opponent, env_params, jax.random.key(cfg.eval.seed))))
     print(format_record(record))
     train.write_json_atomic(Path(args["out"]) if "out" in args else run_dir / "eval.json", record)
     return record

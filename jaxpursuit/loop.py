@@ -125,3 +125,17 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
         return runner, metrics
 
     return init, train_chunk
+
+
+def over_seeds(fn: Callable, num_seeds: int, in_axes: tuple[int | None, ...]) -> Callable:
+    """`fn` over a leading seed axis of the arguments whose in_axes entry is 0 (None: shared by all
+    seeds), as PureJaxRL trains many seeds: `jax.vmap` for several; for one seed the axis is dropped
+    and put back, so that a single seed runs exactly the unbatched program."""
+    if num_seeds > 1:
+        return jax.vmap(fn, in_axes=in_axes)
+
+    def one(*args):
+        args = [a if ax is None else jax.tree.map(lambda x: x[0], a) for a, ax in zip(args, in_axes, strict=True)]
+        return jax.tree.map(lambda x: x[None], fn(*args))
+
+    return one

@@ -33,11 +33,11 @@ from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.checkpoint import Checkpointer
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
-from jaxpursuit.loop import RunnerState, make_train
+from jaxpursuit.loop import RunnerState, make_train, over_seeds
 
 # Keys a resumed run may change; any other difference from the saved config.yaml is refused.
 RESUMABLE_KEYS = ("resume", "train.total_env_steps", "curriculum.stage_env_steps", "train.checkpoint_every",
-                  "train.keep_checkpoints", "eval.episodes", "eval.seed")
+                  "train.keep_checkpoints", "eval.episodes", "eval.seed", "eval.b_mix", "eval.scene")
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
 
 
@@ -88,6 +88,7 @@ class MetricsLog:
 class Stage:
     name: str
     env_params: EnvParams  # with the template opponent; a self-play stage swaps in A's actor at its start
+    eval_params: EnvParams  # of the end-of-stage evaluation (the stage's own unless eval.b_mix / eval.scene)
     env_steps: int  # budget
     hyper: SACHyper
     self_play: bool
@@ -95,7 +96,8 @@ class Stage:
 
 @dataclass
 class Setup:
-    """Everything a run builds from its config before compiling."""
+    """Everything a run builds from its config before compiling. Every per-seed array of a run (runner,
+    opponent, evaluation counts) has a leading axis of `cfg.seeds` entries, also for one seed."""
 
     cfg: DictConfig
     env: PursuitEnv
@@ -110,14 +112,47 @@ class Setup:
         template = agent.init(jax.random.key(0)).actor_params
         env = config.make_env(cfg, opponent=(agent.deterministic_action, template))
         stages = [Stage(name=s.name, env_params=config.make_env_params(cfg, env, **s.env_overrides),
-                        env_steps=s.env_steps, hyper=config.make_hyper(cfg, env, s.target_entropy),
+                        eval_params=config.make_env_params(cfg, env, **s.eval_overrides), env_steps=s.env_steps,
+                        hyper=config.make_hyper(cfg, env, s.target_entropy),
                         self_play=s.self_play) for s in curriculum.specs(cfg)]
         return cls(cfg=cfg, env=env, agent=agent, stages=stages)
 
+    @property
+    def seeds(self) -> int:
+        return self.cfg.seeds
+
+    def keys(self) -> jax.Array:
+        """One PRNG key per seed: seed, seed + 1, ..."""
+        data = [jax.random.key_data(jax.random.key(self.cfg.seed + i)) for i in range(self.seeds)]
+        return jax.random.wrap_key_data(jnp.stack(data))
+
+    def opponent_template(self) -> Any:
+        """The opponent slot of a stage without self-play, one copy per seed."""
+        template = self.stages[0].env_params.opponent_params
+        return jax.tree.map(lambda x: jnp.broadcast_to(x, (self.seeds, *x.shape)), template)
+
     def make_train(self):
+        """(init(keys, env_params), train_chunk(runner, env_params, opponent, hyper, updates_per_iter)) over
+        the seed axis: each seed has its own runner and its own opponent actor; the rest is shared."""
         t, s = self.cfg.train, self.cfg.sac
-        return make_train(self.env, self.agent, num_envs=t.num_envs, buffer_size=t.buffer_size,
-                          batch_size=s.batch_size, learning_starts=t.learning_starts, iters_per_chunk=t.iters_per_chunk)
+        init, train_chunk = make_train(self.env, self.agent, num_envs=t.num_envs, buffer_size=t.buffer_size,
+                                       batch_size=s.batch_size, learning_starts=t.learning_starts,
+                                       iters_per_chunk=t.iters_per_chunk)
+
+        def chunk(runner, env_params, opponent, hyper, updates_per_iter):
+            return train_chunk(runner, env_params.replace(opponent_params=opponent), hyper, updates_per_iter)
+
+        return (over_seeds(init, self.seeds, (0, None)),
+                over_seeds(chunk, self.seeds, (0, None, 0, None, None)))
+
+    def make_evaluator(self, episodes: int):
+        """evaluate(actor_params, opponent, env_params, key) -> per-episode counts, per seed (jit it)."""
+        evaluator = evaluate.make_evaluator(self.env, self.agent.deterministic_action, episodes)
+
+        def one(actor_params, opponent, env_params, key):
+            return evaluator(actor_params, env_params.replace(opponent_params=opponent), key)
+
+        return over_seeds(one, self.seeds, (0, 0, None, None))
 
     def stored(self, runner: RunnerState, opponent: Any) -> dict:
         """What a checkpoint holds: the runner (without the buffer unless train.checkpoint_buffer) and
@@ -129,8 +164,8 @@ class Setup:
 
 def _restore(setup: Setup, init, ckpt: Checkpointer, step: int | None) -> tuple[RunnerState, Any, dict]:
     """(runner, opponent actor params, host-loop meta) of checkpoint `step` (default: the latest)."""
-    template = jax.eval_shape(init, jax.random.key(0), setup.stages[0].env_params)
-    opponent = jax.eval_shape(lambda: setup.stages[0].env_params.opponent_params)
+    template = jax.eval_shape(init, setup.keys(), setup.stages[0].env_params)
+    opponent = jax.eval_shape(setup.opponent_template)
     tree, meta = ckpt.restore(setup.stored(template, opponent), step)
     runner = tree["runner"]
     if runner.buffer is None:  # saved without the buffer: refill from empty
@@ -152,24 +187,23 @@ def _continue_from(setup: Setup, init, cfg: DictConfig) -> tuple[RunnerState, An
             runner, opponent, meta = _restore(setup, init, ckpt, step)
         except ValueError as e:
             raise config.ConfigError(f"curriculum.init_from: {source}'s stage {previous} checkpoint does not fit "
-                                     f"this run's shapes (num_envs, buffer, networks, env): {e}") from None
+                                     f"this run's shapes (seeds, num_envs, buffer, networks, env): {e}") from None
     finally:
         ckpt.close()
-    print(f"continuing from {source}, end of stage {meta['stage']} ({int(runner.env_steps)} env steps)",
+    print(f"continuing from {source}, end of stage {meta['stage']} ({int(runner.env_steps[0])} env steps)",
           file=sys.stderr)
     return runner, opponent
 
 
 def load_actor(cfg: DictConfig, run_dir: Path, step: int | None = None):
-    """(env, env_params, agent, actor_params, step) from a run's checkpoint (default: the latest); the
-    env params are those of the last stage the run trains, with its opponent."""
+    """(setup, env_params, actor_params, opponent, step) from a run's checkpoint (default: the latest):
+    the evaluation env params of the last stage the run trains, and A's and B's actors, one per seed."""
     setup = Setup.create(cfg)
     init, _ = setup.make_train()
     ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
     runner, opponent, meta = _restore(setup, init, ckpt, step)
     ckpt.close()
-    params = setup.stages[-1].env_params.replace(opponent_params=opponent)
-    return setup.env, params, setup.agent, runner.agent.actor_params, meta["chunk"]
+    return setup, setup.stages[-1].eval_params, runner.agent.actor_params, opponent, meta["chunk"]
 
 
 def _resolve(argv: Sequence[str]) -> DictConfig:
@@ -195,11 +229,29 @@ def _flat_keys(cfg: DictConfig, prefix: str = "") -> list[str]:
     return keys
 
 
+COUNT_KEYS = ("env_steps", "updates", "episodes", "collisions_A", "collisions_B")
+
+
 def _chunk_record(m: dict, chunk: int, stage: str) -> dict:
+    """A metrics.jsonl line from the chunk's per-seed metrics: the values of one seed, or for several
+    their mean and, under "per_seed", each seed's."""
     rec = {"chunk": chunk, "stage": stage}
+    seeds = len(m["env_steps"])
     for k, v in m.items():
-        rec[k] = int(v) if k in ("env_steps", "updates", "episodes", "collisions_A", "collisions_B") else float(v)
+        rec[k] = int(v[0]) if k in COUNT_KEYS and seeds == 1 or k == "env_steps" else float(v.mean())
+    if seeds > 1:
+        rec["per_seed"] = {k: [int(x) if k in COUNT_KEYS else float(x) for x in v] for k, v in m.items()
+                           if k != "env_steps"}
     return rec
+
+
+def _plot_learning_curve(run_dir: Path, bar: tqdm) -> None:
+    from jaxpursuit import plotting  # matplotlib is imported only when a stage ends
+
+    try:
+        plotting.learning_curves([run_dir], run_dir / "plots" / "learning_curve.png", labels=[run_dir.name])
+    except Exception as e:  # noqa: BLE001 - a figure must never cost the run; say so and go on
+        bar.write(f"warning: could not draw {run_dir / 'plots' / 'learning_curve.png'}: {e}")
 
 
 def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = True) -> dict:
@@ -218,6 +270,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     setup = Setup.create(cfg)
     t = cfg.train
     init, train_chunk = setup.make_train()
+    keys = setup.keys()
     updates_per_iter = jnp.int32(t.updates_per_iter)
     log = MetricsLog(run_dir / "metrics.jsonl")
     stage_ckpt = Checkpointer(run_dir / "stage_checkpoints", keep=None)  # each stage's end, kept for init_from
@@ -229,20 +282,21 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         return train_chunk(*args)
 
     chunk_fn = jax.jit(counted, donate_argnums=0)
-    evaluator = jax.jit(evaluate.make_evaluator(setup.env, setup.agent.deterministic_action, cfg.eval.episodes))
+    evaluator = jax.jit(setup.make_evaluator(cfg.eval.episodes))
 
     state = {"chunk": 0, "stage_index": 0, "stage_chunks": 0, "stages": [], "train_s": 0.0, "compile_s": 0.0,
              "wall_s": 0.0, "compilations": 0}
-    opponent = setup.stages[0].env_params.opponent_params  # the template, until a self-play stage begins
+    opponent = setup.opponent_template()  # until a self-play stage begins
     if has_ckpt:
         runner, opponent, state = _restore(setup, init, ckpt, None)
         log.truncate(state["chunk"])
-        print(f"resumed {run_dir} at chunk {state['chunk']} ({int(runner.env_steps)} env steps)", file=sys.stderr)
+        print(f"resumed {run_dir} at chunk {state['chunk']} ({int(runner.env_steps[0])} env steps)",
+              file=sys.stderr)
     else:
         if cfg.curriculum.init_from is not None:
             runner, opponent = _continue_from(setup, init, cfg)
         else:
-            runner = jax.jit(init)(jax.random.key(cfg.seed), setup.stages[0].env_params)
+            runner = jax.jit(init)(keys, setup.stages[0].env_params)
         write_text_atomic(run_dir / "config.yaml", config.to_yaml(cfg))
         log.path.unlink(missing_ok=True)
     session = {"train_s": 0.0, "compile_s": 0.0}
@@ -267,28 +321,28 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                 if stage.self_play:  # B becomes a frozen copy of A as it is now
                     opponent = jax.tree.map(jnp.copy, runner.agent.actor_params)
                 if cfg.curriculum.reset_buffer and state["stage_index"] > 0:
-                    zero = jnp.zeros((), jnp.int32)
+                    zero = jnp.zeros_like(runner.buffer.pos)
                     runner = runner.replace(buffer=runner.buffer.replace(pos=zero, size=zero))
-            params = stage.env_params.replace(opponent_params=opponent)
+            params = stage.env_params
             while state["stage_chunks"] < chunks_per_stage[state["stage_index"]]:
                 if stop_after_chunks is not None and state["chunk"] >= stop_after_chunks:
                     stopped = True
                     break
                 t0 = time.perf_counter()
                 if not traces:  # compile ahead, timed apart; a Compiled refuses (never recompiles) a new shape
-                    lowered = chunk_fn.lower(runner, params, stage.hyper, updates_per_iter)
+                    lowered = chunk_fn.lower(runner, params, opponent, stage.hyper, updates_per_iter)
                     chunk_fn = lowered.compile()
                     session["compile_s"] += time.perf_counter() - t0
                     t0 = time.perf_counter()
-                runner, metrics = chunk_fn(runner, params, stage.hyper, updates_per_iter)
+                runner, metrics = chunk_fn(runner, params, opponent, stage.hyper, updates_per_iter)
                 metrics = jax.device_get(metrics)
                 seconds = time.perf_counter() - t0
                 session["train_s"] += seconds
                 state["chunk"] += 1
                 state["stage_chunks"] += 1
                 rec = _chunk_record(metrics, state["chunk"], stage.name)
-                rec.update(time_s=seconds, env_steps_per_s=steps_per_chunk / seconds,
-                           updates_per_s=rec["updates"] / seconds)
+                rec.update(time_s=seconds, env_steps_per_s=setup.seeds * steps_per_chunk / seconds,  # all seeds
+                           updates_per_s=setup.seeds * rec["updates"] / seconds)
                 log.append(rec)
                 bar.update(steps_per_chunk)
                 bar.set_postfix(ep=rec["episodes"], ret=f"{rec['mean_return']:.1f}", p1=f"{rec['time_ratio_A']:.2f}",
@@ -298,14 +352,17 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                     save()
             if stopped:
                 break
-            per_episode = evaluator(runner.agent.actor_params, params, jax.random.key(cfg.eval.seed))
-            record = evaluate.summarise(per_episode)
-            state["stages"].append({"name": stage.name, "env_steps": int(runner.env_steps), "eval": record})
-            bar.write(f"stage {stage.name} done at {int(runner.env_steps)} env steps: {evaluate.format_record(record)}")
+            per_episode = evaluator(runner.agent.actor_params, opponent, stage.eval_params,
+                                    jax.random.key(cfg.eval.seed))
+            record = evaluate.summarise_seeds(per_episode)
+            env_steps = int(runner.env_steps[0])
+            state["stages"].append({"name": stage.name, "env_steps": env_steps, "eval": record})
+            bar.write(f"stage {stage.name} done at {env_steps} env steps: {evaluate.format_record(record)}")
             stage_ckpt.save(curriculum.names(cfg).index(stage.name) + 1, setup.stored(runner, opponent),
                             {"stage": stage.name, "run": str(run_dir)})
             write_json_atomic(run_dir / "results.json", state["stages"])
             write_text_atomic(run_dir / "results.md", evaluate.results_markdown(state["stages"]))
+            _plot_learning_curve(run_dir, bar)
             state["stage_index"] += 1
             state["stage_chunks"] = 0
             save()
@@ -321,15 +378,16 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     stage_ckpt.close()
 
     train_s = state["train_s"] + session["train_s"]
-    env_steps, updates = int(runner.env_steps), int(runner.agent.updates)
+    env_steps, updates = int(runner.env_steps[0]), int(runner.agent.updates[0])  # per seed
     summary = {
+        "seeds": setup.seeds,
         "compilations": state["compilations"] + len(traces),
         "compile_s": state["compile_s"] + session["compile_s"],
         "wall_time_s": state["wall_s"] + time.perf_counter() - wall0,
         "env_steps": env_steps,
         "updates": updates,
-        "env_steps_per_s": env_steps / train_s if train_s else 0.0,
-        "updates_per_s": updates / train_s if train_s else 0.0,
+        "env_steps_per_s": setup.seeds * env_steps / train_s if train_s else 0.0,  # all seeds together
+        "updates_per_s": setup.seeds * updates / train_s if train_s else 0.0,
         "complete": not stopped,
         "stages": state["stages"],
     }

@@ -37,7 +37,7 @@ def test_tiny_stage_all_compiles_once_and_hands_a_to_b(all_run):
         runner, opponent, meta = train._restore(setup, init, ckpt, chunk)
         return runner.agent.actor_params, opponent
 
-    template = setup.stages[0].env_params.opponent_params
+    template = setup.opponent_template()
     for chunk in (1, 2, 3, 4):  # I-IV: B is scripted or random; the opponent slot holds the template
         assert tree_equal(at(chunk)[1], template)
     # V's B is A as it was after IV, VI's is A after V: copied unchanged, and different from each other.

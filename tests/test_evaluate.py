@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpursuit.evaluate import make_evaluator, results_markdown, summarise
+from jaxpursuit.evaluate import count_step, empty_counts, make_evaluator, results_markdown, summarise, summarise_seeds
 from tests.conftest import jitted, small_env
 
 
@@ -22,6 +22,53 @@ def test_summarise_hand_values():
     assert (r["A"]["episode_ratio"], r["B"]["episode_ratio"], r["ties"]["episode_ratio"]) == (0.5, 0.5, 0.0)
     assert r["A"]["collision_rate"] == 0.5 and r["B"]["collision_rate"] == 0.0
     assert r["A"]["mean_return"] == pytest.approx(1.0) and r["episodes"] == 2
+
+
+def tally(deltas, alive=None):
+    """The eval record of hand-made Delta I1 sequences, one row per episode, through count_step."""
+    deltas = jnp.asarray(deltas, jnp.float32)
+    alive = jnp.ones(deltas.shape, bool) if alive is None else jnp.asarray(alive)
+    acc = empty_counts(deltas.shape[0])
+    no = jnp.zeros(deltas.shape[0], bool)
+    for t in range(deltas.shape[1]):
+        acc = count_step(acc, alive[:, t], deltas[:, t], jnp.ones(deltas.shape[0]), no, no)
+    return summarise(acc), jax.device_get(acc)
+
+
+def test_hand_made_delta_sequences():
+    ties, _ = tally([[0.0] * 5])
+    assert ties["ties"] == {"time_ratio": 1.0, "episode_ratio": 1.0}
+    assert ties["A"]["time_ratio"] == ties["B"]["time_ratio"] == ties["A"]["episode_ratio"] == 0.0
+    ahead, _ = tally([[0.1, 0.2, 0.05, 0.3]])
+    assert (ahead["A"]["time_ratio"], ahead["A"]["episode_ratio"], ahead["B"]["episode_ratio"]) == (1.0, 1.0, 0.0)
+    behind, _ = tally([[-0.1, -0.2, -0.05, -0.3]])
+    assert (behind["B"]["time_ratio"], behind["B"]["episode_ratio"], behind["A"]["time_ratio"]) == (1.0, 1.0, 0.0)
+    # More steps ahead, but a larger advantage behind: p1 counts steps (31), P1 sums Delta (32), (33).
+    mixed, acc = tally([[0.1, 0.1, 0.1, -0.5]])
+    assert mixed["A"]["time_ratio"] == 0.75 and mixed["B"]["episode_ratio"] == 1.0
+    assert acc["advantage"][0] == pytest.approx(-0.2)
+    # An episode that ends after 2 steps: later steps do not count, M = 2.
+    cut, acc = tally([[0.1, -0.1, -0.9, -0.9]], alive=[[True, True, False, False]])
+    assert acc["steps"][0] == 2 and cut["A"]["time_ratio"] == 0.5 and cut["A"]["mean_return"] == 2.0
+    assert acc["advantage"][0] == pytest.approx(0.0) and cut["ties"]["episode_ratio"] == 1.0
+    # Two episodes at once, and their records per seed.
+    both, _ = tally([[0.1, 0.1], [-0.1, 0.0]])
+    assert both["A"]["time_ratio"] == 0.5 and both["ties"]["time_ratio"] == 0.25
+    assert (both["A"]["episode_ratio"], both["B"]["episode_ratio"]) == (0.5, 0.5)
+
+
+def test_summarise_seeds_gives_mean_and_spread():
+    one = {"steps": [10, 4], "m1": [7, 1], "m2": [1, 0], "m3": [2, 3], "advantage": [0.5, -0.25],
+           "return": [3.0, -1.0], "collision_A": [False, True], "collision_B": [False, False]}
+    two = {**one, "m1": [10, 4], "m2": [0, 0], "m3": [0, 0], "advantage": [1.0, 1.0]}
+    stacked = {k: np.stack([np.asarray(one[k]), np.asarray(two[k])]) for k in one}
+    rec = summarise_seeds(stacked)
+    assert rec["seeds"] == 2 and rec["episodes"] == 2
+    assert rec["per_seed"] == [summarise(one), summarise(two)]
+    assert rec["A"]["time_ratio"] == pytest.approx((0.475 + 1.0) / 2)
+    assert rec["spread"]["A"]["time_ratio"] == pytest.approx((1.0 - 0.475) / 2)
+    assert rec["A"]["episode_ratio"] == 0.75 and rec["spread"]["A"]["collision_rate"] == 0.0
+    assert summarise_seeds({k: v[:1] for k, v in stacked.items()}) == summarise(one)
 
 
 def constant_act(action, obs):

@@ -128,3 +128,49 @@ LEARN = ["env.max_obstacles=4", "sac.hidden=[64,64]", "sac.batch_size=128", "tra
          "train.buffer_size=40000", "train.checkpoint_every=100", "eval.episodes=50"]
 LEARN_RETURN_MARGIN = 20.0
 LEARN_P1_MARGIN = 0.1
+
+
+def test_seeds_train_side_by_side_in_one_program(full_run, tmp_path):
+    """seeds=2 runs seeds 0 and 1 as one vmapped program: one compilation, per-seed metrics and a record
+    of mean and spread; seed 0 follows the one-seed run of seed 0 and seed 1 a one-seed run of seed 1."""
+    _, summary_0, dir_0 = full_run
+    cfg = tiny(tmp_path, "seeds=2")
+    assert cfg.run.name == "stageI-seeds0-1"
+    summary = train.run(cfg, progress=False)
+    assert summary["compilations"] == 1 and summary["seeds"] == 2 and summary["env_steps"] == 128
+    ev = summary["stages"][0]["eval"]
+    assert ev["seeds"] == 2 and len(ev["per_seed"]) == 2 and ev["episodes"] == 4
+    ratios = [r["A"]["time_ratio"] for r in ev["per_seed"]]
+    assert ev["A"]["time_ratio"] == pytest.approx(np.mean(ratios))
+    assert ev["spread"]["A"]["time_ratio"] == pytest.approx(np.std(ratios))
+    assert "±" in (tmp_path / cfg.run.name / "results.md").read_text()
+    summary_1 = train.run(tiny(tmp_path, "seed=1"), progress=False)
+    lines = metric_lines(tmp_path / cfg.run.name)
+    for i, single in enumerate((metric_lines(dir_0), metric_lines(tmp_path / "stageI-seed1"))):
+        for rec, one in zip(lines, single, strict=True):
+            for k in ("episodes", "collisions_A", "mean_return", "critic_loss", "alpha"):
+                assert rec["per_seed"][k][i] == pytest.approx(one[k], rel=1e-3, abs=1e-4), (i, rec["chunk"], k)
+    for i, s in enumerate((summary_0, summary_1)):
+        assert ev["per_seed"][i]["A"]["time_ratio"] == pytest.approx(s["stages"][0]["eval"]["A"]["time_ratio"],
+                                                                     abs=1e-6)
+    record = evaluate.main([f"run={tmp_path / cfg.run.name}", "episodes=4"])
+    assert record["per_seed"] == ev["per_seed"]
+
+
+def test_evaluation_takes_another_opponent_and_scene(full_run):
+    cfg, _, run_dir = full_run
+    wide = [*TINY, "env.max_obstacles=20"]
+    with pytest.raises(config.ConfigError, match="eval.scene"):
+        config.load([*wide, "eval.scene=IX"])
+    with pytest.raises(config.ConfigError, match="eval.b_mix"):
+        config.load([*wide, "eval.b_mix=[0,0,1]"])
+    with pytest.raises(config.ConfigError, match="eval.*n_obstacles_max must be <= max_obstacles=2"):
+        config.load([*TINY, "eval.scene=IV"])  # IV's up to 15 obstacles do not fit 2 slots
+    setup = train.Setup.create(config.load([*wide, "eval.scene=IV", "eval.b_mix=[0,0,1,0]"]))
+    p = setup.stages[0].eval_params
+    assert (int(p.n_obstacles_min), int(p.n_obstacles_max)) == (8, 15) and float(p.start_size) == 60.0
+    np.testing.assert_array_equal(np.asarray(p.b_mix), [0, 0, 1, 0])
+    assert float(setup.stages[0].env_params.start_size) == 30.0  # training keeps the stage's own
+    own = evaluate.main([f"run={run_dir}", "episodes=4"])
+    other = evaluate.main([f"run={run_dir}", "episodes=4", "b_mix=0,0,1,0"])
+    assert own["A"] != other["A"]

@@ -1,0 +1,121 @@
+"""Figures from run directories (host side, headless): learning curves like the paper's Figure 6.
+
+    python -m jaxpursuit.plotting runs=runs/stageall-seed0,runs/stageall-baseline-seed0 out=figure6.png
+
+`learning_curves` reads each run's `metrics.jsonl` (one line per chunk: the mean return of the episodes
+that ended in it, and how many) and draws the return per episode against episodes (or env steps), one
+line per run on one axis: the raw per-chunk values faint, a moving average over about 5% of the run
+on top, a band of one standard deviation over the seeds for a `seeds=K` run, and the stage boundaries
+of a curriculum run as dotted lines named by stage.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: no display needed, the same output everywhere
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+X_AXES = ("episodes", "env_steps")
+
+
+def read_metrics(run_dir: Path) -> list[dict]:
+    """The chunk records of a run; a line cut by a kill ends the list."""
+    out = []
+    path = Path(run_dir) / "metrics.jsonl"
+    for line in path.read_text().splitlines() if path.exists() else []:
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return out
+
+
+def smooth(y: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average that keeps the length (shorter windows at the ends)."""
+    if window <= 1 or len(y) < 2:
+        return y.astype(float)
+    kernel = np.ones(window)
+    num = np.convolve(y, kernel, mode="same")
+    den = np.convolve(np.ones(len(y)), kernel, mode="same")
+    return num / den
+
+
+def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | None = None, x: str = "episodes",
+                    title: str = "Return per episode during training") -> Path:
+    """Write a PNG of the runs' learning curves on one axis (the paper's Figure 6); returns `out`."""
+    if x not in X_AXES:
+        raise ValueError(f"x must be one of {X_AXES}, got {x!r}")
+    labels = list(labels) if labels is not None else [Path(r).name for r in runs]
+    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=120)
+    for i, (run, label) in enumerate(zip(runs, labels, strict=True)):
+        lines = [r for r in read_metrics(Path(run)) if r["episodes"] > 0]
+        if not lines:
+            raise ValueError(f"{run}: no finished episodes in metrics.jsonl to plot")
+        color = f"C{i}"
+        xs = np.cumsum([r["episodes"] for r in lines]) if x == "episodes" else np.array([r["env_steps"] for r in lines])
+        ys = np.array([r["mean_return"] for r in lines])
+        window = max(1, len(ys) // 20)
+        ax.plot(xs, ys, color=color, alpha=0.2, linewidth=0.8)
+        ax.plot(xs, smooth(ys, window), color=color, linewidth=2.0, label=label)
+        if "per_seed" in lines[0]:
+            sd = smooth(np.array([np.std(r["per_seed"]["mean_return"]) for r in lines]), window)
+            ax.fill_between(xs, smooth(ys, window) - sd, smooth(ys, window) + sd, color=color, alpha=0.15, linewidth=0)
+        for j in range(1, len(lines)):
+            if lines[j]["stage"] != lines[j - 1]["stage"]:
+                ax.axvline(xs[j - 1], color=color, linestyle=":", linewidth=1.0)
+                ax.text(xs[j - 1], 0.99 - 0.05 * i, f" {lines[j]['stage']}", color=color, va="top", fontsize=8,
+                        transform=ax.get_xaxis_transform())
+        if len({r["stage"] for r in lines}) > 1:
+            ax.text(xs[0], 0.99 - 0.05 * i, f" {lines[0]['stage']}", color=color, va="top", fontsize=8,
+                    transform=ax.get_xaxis_transform())
+    ax.set_xlabel("episodes" if x == "episodes" else "env steps")
+    ax.set_ylabel("return per episode")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")  # readers never see a half-written image
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(out)
+    return out
+
+
+USAGE = "usage: python -m jaxpursuit.plotting runs=RUN[,RUN...] out=FILE.png [labels=A,B] [x=episodes|env_steps]"
+
+
+def main(argv: Sequence[str] | None = None) -> Path:
+    args = {}
+    for arg in sys.argv[1:] if argv is None else argv:
+        key, sep, value = arg.partition("=")
+        if not sep or key not in ("runs", "out", "labels", "x"):
+            raise SystemExit(f"{USAGE}; bad argument {arg!r}")
+        args[key] = value
+    if "runs" not in args or "out" not in args:
+        raise SystemExit(f"{USAGE}; runs and out are required")
+    runs = [Path(r) for r in args["runs"].split(",")]
+    for r in runs:
+        if not (r / "metrics.jsonl").exists():
+            raise SystemExit(f"runs: {r} has no metrics.jsonl (not a run directory)")
+    labels = args["labels"].split(",") if "labels" in args else None
+    if labels is not None and len(labels) != len(runs):
+        raise SystemExit(f"labels: {len(labels)} labels for {len(runs)} runs")
+    try:
+        path = learning_curves(runs, Path(args["out"]), labels=labels, x=args.get("x", "episodes"))
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
+    print(path)
+    return path
+
+
+if __name__ == "__main__":
+    main()
