@@ -5,7 +5,7 @@
 
 static:
   max_obstacles: 20       # obstacle slots per env (Table 1 uses at most 17)
-  n_rays: 1               # lidar rays per car; ray 0 is the paper's single front ray along psi
+  n_rays: 9               # lidar rays per car: ray 0 is the paper's front ray along psi (the one I2 uses), 8 more fan out in front
   max_steps: 500          # episode length M (50 s at dt = 0.1)
   obs_mode: egocentric    # or "paper" for eq (22); see docs in jaxpursuit/env/observation.py
 
@@ -18,7 +18,7 @@ params:
   k1: 2.5                 # I1 weight: at most 1.0 reward per step from the attack index
   k2: 0.5                 # I2 weight: -1.0 per step when at full speed onto an obstacle
   k3: 0.5                 # penalty weight
-  collision_penalty: 10.0 # subtracted when A collides; 0 reproduces the paper exactly
+  collision_penalty: 50.0 # subtracted when A collides (about a trailing A's discounted future); 0 = the paper
   attack_angle: 0.5235987755982988  # alpha = 30 deg: half-angle of the attack sector (info and plots only)
   attack_dist: 5.0        # best attack point p0 lies this far behind the target along its psi
   # Kinematic bicycle, eqs (1)-(5), both cars: a car 2.5 m between axles, 3 m across its disc.
@@ -38,7 +38,7 @@ params:
   y_min: -50.0
   y_max: 50.0
   lidar_range: 25.0       # beyond this a ray reads inf (I2 = 0)
-  lidar_fov: 6.283185307179586  # fan of the extra rays when n_rays > 1 (2 pi = all round)
+  lidar_fov: 3.141592653589793  # fan of the extra rays when n_rays > 1: the half plane in front (2 pi = all round)
   # Scene (Table 1, curriculum I). Size = a circle's diameter or a box's side (each side drawn apart).
   n_obstacles_min: 1
   n_obstacles_max: 3

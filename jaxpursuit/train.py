@@ -403,6 +403,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
     except config.ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
     summary = run(cfg)
+    if summary["stages"]:  # the stage records laid out like the paper's Tables 2-4
+        print(evaluate.results_markdown(summary["stages"]), end="")
     print(json.dumps({k: v for k, v in summary.items() if k != "stages"}))
     return summary
 

@@ -32,10 +32,10 @@ def test_api_shapes_and_info(env, params):
 def test_default_env_and_params():
     env = PursuitEnv()
     p = env.default_params
-    assert env.max_obstacles == 20 and env.n_rays == 1 and env.max_steps == 500
+    assert env.max_obstacles == 20 and env.n_rays == 9 and env.max_steps == 500
     assert p.d0.dtype == jnp.float32 and p.n_obstacles_max.dtype == jnp.int32 and p.b_mix.shape == (4,)
     obs, state = jax.jit(env.reset)(jax.random.key(0), p)
-    assert obs.shape == (13,) and np.all(np.isfinite(np.asarray(obs)))
+    assert obs.shape == (12 + 9,) and np.all(np.isfinite(np.asarray(obs)))
 
 
 def put_cars(state, a=(0.0, 0.0, 0.0, 5.0), b=(10.0, 0.0, 0.0, 5.0)):
@@ -195,7 +195,8 @@ def linear_actor(params, obs):
 @pytest.fixture(scope="module")
 def selfplay_env():
     template = {"w": jnp.zeros((13, 2)), "b": jnp.zeros(2)}
-    return PursuitEnv(max_obstacles=K_SMALL, max_steps=20, opponent_apply=linear_actor, opponent_params=template)
+    return PursuitEnv(max_obstacles=K_SMALL, n_rays=1, max_steps=20, opponent_apply=linear_actor,
+                      opponent_params=template)
 
 
 def test_policy_opponent_follows_its_params_without_recompiling(selfplay_env):

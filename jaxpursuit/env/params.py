@@ -32,7 +32,7 @@ DEFAULTS: dict[str, Any] = {
     "k1": 2.5,
     "k2": 0.5,
     "k3": 0.5,
-    "collision_penalty": 10.0,
+    "collision_penalty": 50.0,
     "attack_angle": math.pi / 6.0,
     "attack_dist": 5.0,
     # Kinematic bicycle, eqs (1)-(5), shared by both cars.
@@ -52,7 +52,7 @@ DEFAULTS: dict[str, Any] = {
     "y_min": -50.0,
     "y_max": 50.0,
     "lidar_range": 25.0,
-    "lidar_fov": 2.0 * math.pi,
+    "lidar_fov": math.pi,
     # Scene: Table 1 curriculum I, start area, initial speeds.
     "n_obstacles_min": 1,
     "n_obstacles_max": 3,

@@ -54,7 +54,7 @@ class PursuitEnv:
     def __init__(
         self,
         max_obstacles: int = 20,
-        n_rays: int = 1,
+        n_rays: int = 9,
         max_steps: int = 500,
         obs_mode: str = "egocentric",
         opponent_apply: OpponentApply | None = None,
