@@ -16,9 +16,9 @@ init_from: null          # a run directory: a run starting at a later stage (sta
 stage_env_steps: null
 reset_buffer: false      # true empties the replay buffer at each stage change (Algorithm 1 keeps it)
 stages:
-  I:   {b_mix: [0.5, 0.5, 0.0, 0.0], n_obstacles: [1, 3],   obstacle_size: [1.0, 4.0],  start_size: 30.0, env_steps: 300000, target_entropy: null}
+  I:   {b_mix: [0.5, 0.5, 0.0, 0.0], n_obstacles: [1, 3],   obstacle_size: [1.0, 4.0],  start_size: 30.0, env_steps: 400000, target_entropy: null}
   II:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [2, 5],   obstacle_size: [2.0, 5.0],  start_size: 40.0, env_steps: 500000, target_entropy: null}
   III: {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [3, 10],  obstacle_size: [3.0, 6.0],  start_size: 50.0, env_steps: 600000, target_entropy: null}
   IV:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [8, 15],  obstacle_size: [4.0, 8.0],  start_size: 60.0, env_steps: 800000, target_entropy: null}
-  V:   {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [10, 17], obstacle_size: [4.0, 9.0],  start_size: 70.0, env_steps: 900000, target_entropy: null}
+  V:   {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [10, 17], obstacle_size: [4.0, 9.0],  start_size: 70.0, env_steps: 800000, target_entropy: null}
   VI:  {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [12, 15], obstacle_size: [6.0, 20.0], start_size: 80.0, env_steps: 1000000, target_entropy: null}

@@ -5,7 +5,7 @@
 `learning_curves` reads each run's `metrics.jsonl` (one line per chunk: the mean return of the episodes
 that ended in it, and how many) and draws the return per episode against episodes (or env steps), one
 line per run on one axis: the raw per-chunk values faint, a moving average over about 5% of the run
-on top, a band of one standard deviation over the seeds for a `seeds=K` run, and the stage boundaries
+on top (within each stage), a band of one standard deviation over the seeds for a `seeds=K` run, and the stage boundaries
 of a curriculum run as dotted lines named by stage.
 """
 
@@ -39,12 +39,24 @@ def read_metrics(run_dir: Path) -> list[dict]:
 
 def smooth(y: np.ndarray, window: int) -> np.ndarray:
     """Centred moving average that keeps the length (shorter windows at the ends)."""
-    if window <= 1 or len(y) < 2:
+    window = min(window, len(y))  # np.convolve's "same" output is as long as the longer input
+    if window <= 1:
         return y.astype(float)
     kernel = np.ones(window)
     num = np.convolve(y, kernel, mode="same")
     den = np.convolve(np.ones(len(y)), kernel, mode="same")
     return num / den
+
+
+def smooth_stages(y: np.ndarray, stages: Sequence[str], window: int) -> np.ndarray:
+    """`smooth` within each run of equal stage names, so that a stage change is not averaged away."""
+    out = np.empty(len(y))
+    start = 0
+    for end in range(1, len(y) + 1):
+        if end == len(y) or stages[end] != stages[start]:
+            out[start:end] = smooth(y[start:end], window)
+            start = end
+    return out
 
 
 def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | None = None, x: str = "episodes",
@@ -61,12 +73,14 @@ def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | Non
         color = f"C{i}"
         xs = np.cumsum([r["episodes"] for r in lines]) if x == "episodes" else np.array([r["env_steps"] for r in lines])
         ys = np.array([r["mean_return"] for r in lines])
+        stages = [r["stage"] for r in lines]
         window = max(1, len(ys) // 20)
+        mean = smooth_stages(ys, stages, window)
         ax.plot(xs, ys, color=color, alpha=0.2, linewidth=0.8)
-        ax.plot(xs, smooth(ys, window), color=color, linewidth=2.0, label=label)
+        ax.plot(xs, mean, color=color, linewidth=2.0, label=label)
         if "per_seed" in lines[0]:
-            sd = smooth(np.array([np.std(r["per_seed"]["mean_return"]) for r in lines]), window)
-            ax.fill_between(xs, smooth(ys, window) - sd, smooth(ys, window) + sd, color=color, alpha=0.15, linewidth=0)
+            sd = smooth_stages(np.array([np.std(r["per_seed"]["mean_return"]) for r in lines]), stages, window)
+            ax.fill_between(xs, mean - sd, mean + sd, color=color, alpha=0.15, linewidth=0)
         for j in range(1, len(lines)):
             if lines[j]["stage"] != lines[j - 1]["stage"]:
                 ax.axvline(xs[j - 1], color=color, linestyle=":", linewidth=1.0)

@@ -41,6 +41,9 @@ def test_smooth_keeps_length_and_constants():
     y = np.array([1.0, 1.0, 1.0, 1.0, 1.0])
     np.testing.assert_allclose(plotting.smooth(y, 3), y)
     np.testing.assert_allclose(plotting.smooth(np.array([0.0, 3.0, 0.0]), 3), [1.5, 1.0, 1.5])
+    # Within each stage only: the step between stages stays a step.
+    got = plotting.smooth_stages(np.array([0.0, 0.0, 0.0, 9.0, 9.0]), ["I", "I", "I", "II", "II"], 3)
+    np.testing.assert_allclose(got, [0.0, 0.0, 0.0, 9.0, 9.0])
 
 
 def test_bad_input_is_refused(tmp_path):
