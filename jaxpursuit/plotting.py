@@ -5,8 +5,8 @@
 `learning_curves` reads each run's `metrics.jsonl` (one line per chunk: the mean return of the episodes
 that ended in it, and how many) and draws the return per episode against episodes (or env steps), one
 line per run on one axis: the raw per-chunk values faint, a moving average over about 5% of the run
-on top (within each stage), a band of one standard deviation over the seeds for a `seeds=K` run, and the stage boundaries
-of a curriculum run as dotted lines named by stage.
+on top (within each stage), a band of one standard deviation over the seeds for a `seeds=K` run,
+and the stage boundaries of a curriculum run as dotted lines named by stage.
 """
 
 from __future__ import annotations

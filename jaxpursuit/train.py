@@ -358,8 +358,9 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
             env_steps = int(runner.env_steps[0])
             state["stages"].append({"name": stage.name, "env_steps": env_steps, "eval": record})
             bar.write(f"stage {stage.name} done at {env_steps} env steps: {evaluate.format_record(record)}")
-            stage_ckpt.save(curriculum.names(cfg).index(stage.name) + 1, setup.stored(runner, opponent),
-                            {"stage": stage.name, "run": str(run_dir)})
+            if stage.name in curriculum.names(cfg):  # the baseline's one stage is no curriculum stage to continue
+                stage_ckpt.save(curriculum.names(cfg).index(stage.name) + 1, setup.stored(runner, opponent),
+                                {"stage": stage.name, "run": str(run_dir)})
             write_json_atomic(run_dir / "results.json", state["stages"])
             write_text_atomic(run_dir / "results.md", evaluate.results_markdown(state["stages"]))
             _plot_learning_curve(run_dir, bar)

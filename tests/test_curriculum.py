@@ -76,3 +76,16 @@ def test_head_to_head_plays_one_runs_actor_against_anothers(all_run, tmp_path):
 def tree_equal(a, b) -> bool:
     la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
     return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb, strict=True))
+
+
+def test_tiny_baseline_run_trains_the_last_scene_for_the_whole_budget(tmp_path):
+    cfg = config.load([*TINY_ALL, f"run.dir={tmp_path}", "curriculum.progressive=false"])
+    assert cfg.run.name == "stageall-baseline-seed0"
+    summary = train.run(cfg, progress=False)
+    assert summary["complete"] and summary["compilations"] == 1
+    (stage,) = summary["stages"]
+    assert stage["name"] == "baseline" and stage["env_steps"] == 6 * 32
+    run_dir = tmp_path / cfg.run.name
+    assert Checkpointer(run_dir / "checkpoints").latest_step() == 6
+    assert Checkpointer(run_dir / "stage_checkpoints").all_steps() == []  # no curriculum stage to continue from
+    assert "| baseline | Car A |" in (run_dir / "results.md").read_text()
