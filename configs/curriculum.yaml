@@ -9,6 +9,9 @@
 #          section III.D has "larger random initial areas" from II on (our values).
 #   env_steps: the stage's budget (curriculum.stage_env_steps overrides every stage's).
 #   target_entropy: the stage's H-bar (Algorithm 1 line 7); null = sac.target_entropy.
+#   collision_penalty: the stage's own (optional; absent = env.collision_penalty). Stage I keeps 10:
+#          with 50 from the start A learns caution before pursuit (stage I alone, seed 0: p1 85.7%
+#          with 50, 96.4% with 10).
 progressive: true        # false: the non-progressive baseline - the selected stages' total budget spent
                          # directly in the last one's scene against random B (the paper's Figure 6)
 init_from: null          # a run directory: a run starting at a later stage (stage=III) continues from that
@@ -16,7 +19,7 @@ init_from: null          # a run directory: a run starting at a later stage (sta
 stage_env_steps: null
 reset_buffer: false      # true empties the replay buffer at each stage change (Algorithm 1 keeps it)
 stages:
-  I:   {b_mix: [0.5, 0.5, 0.0, 0.0], n_obstacles: [1, 3],   obstacle_size: [1.0, 4.0],  start_size: 30.0, env_steps: 400000, target_entropy: null}
+  I:   {b_mix: [0.5, 0.5, 0.0, 0.0], n_obstacles: [1, 3],   obstacle_size: [1.0, 4.0],  start_size: 30.0, env_steps: 400000, target_entropy: null, collision_penalty: 10.0}
   II:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [2, 5],   obstacle_size: [2.0, 5.0],  start_size: 40.0, env_steps: 500000, target_entropy: null}
   III: {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [3, 10],  obstacle_size: [3.0, 6.0],  start_size: 50.0, env_steps: 600000, target_entropy: null}
   IV:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [8, 15],  obstacle_size: [4.0, 8.0],  start_size: 60.0, env_steps: 800000, target_entropy: null}

@@ -76,6 +76,7 @@ class StageConfig:
     start_size: float = MISSING
     env_steps: int = MISSING
     target_entropy: float | None = None
+    collision_penalty: float | None = None  # the stage's own; None = env.collision_penalty
 
 
 @dataclass

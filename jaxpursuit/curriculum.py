@@ -68,9 +68,12 @@ def env_overrides(cfg: DictConfig, name: str) -> dict[str, Any]:
     for key, n in (("b_mix", 4), ("n_obstacles", 2), ("obstacle_size", 2)):
         if len(stage[key]) != n:
             raise CurriculumError(f"curriculum.stages.{name}.{key} must have {n} entries, got {list(stage[key])}")
-    return {"b_mix": tuple(stage.b_mix), "n_obstacles_min": stage.n_obstacles[0],
-            "n_obstacles_max": stage.n_obstacles[1], "obstacle_size_min": stage.obstacle_size[0],
-            "obstacle_size_max": stage.obstacle_size[1], "start_size": stage.start_size}
+    out = {"b_mix": tuple(stage.b_mix), "n_obstacles_min": stage.n_obstacles[0],
+           "n_obstacles_max": stage.n_obstacles[1], "obstacle_size_min": stage.obstacle_size[0],
+           "obstacle_size_max": stage.obstacle_size[1], "start_size": stage.start_size}
+    if stage.get("collision_penalty") is not None:
+        out["collision_penalty"] = stage.collision_penalty
+    return out
 
 
 SCENE_FIELDS = ("n_obstacles_min", "n_obstacles_max", "obstacle_size_min", "obstacle_size_max", "start_size")

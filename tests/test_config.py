@@ -141,3 +141,15 @@ def test_non_progressive_baseline_spends_the_whole_budget_in_the_last_scene():
     assert spec.env_steps == sum(s.env_steps for s in curriculum.specs(config.load(["stage=all"])))
     assert spec.env_overrides == {"b_mix": (0.0, 0.0, 1.0, 0.0), "n_obstacles_min": 12, "n_obstacles_max": 15,
                                   "obstacle_size_min": 6.0, "obstacle_size_max": 20.0, "start_size": 80.0}
+
+
+def test_a_stage_may_set_its_own_collision_penalty():
+    from jaxpursuit import curriculum, train
+
+    cfg = config.load(["stage=all", "curriculum.stages.III.collision_penalty=20"])
+    penalties = [s.env_overrides.get("collision_penalty") for s in curriculum.specs(cfg)]
+    assert penalties == [10.0, None, 20.0, None, None, None]  # I's default, III's override, the rest env's
+    setup = train.Setup.create(cfg)
+    assert [float(s.env_params.collision_penalty) for s in setup.stages] == [10.0, 50.0, 20.0, 50.0, 50.0, 50.0]
+    with pytest.raises(config.ConfigError, match="curriculum.stages.II.*collision_penalty"):
+        config.load(["stage=all", "curriculum.stages.II.collision_penalty=-1"])
