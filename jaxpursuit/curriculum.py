@@ -37,6 +37,12 @@ def names(cfg: DictConfig) -> list[str]:
     return list(cfg.curriculum.stages.keys())
 
 
+def number(cfg: DictConfig, name: str) -> int | None:
+    """Stage `name`'s 1-based place in the curriculum (its stage_checkpoints step), None for the baseline."""
+    order = names(cfg)
+    return order.index(name) + 1 if name in order else None
+
+
 def select(cfg: DictConfig) -> list[str]:
     """The stage names `cfg.stage` asks for, in curriculum order."""
     order = names(cfg)

@@ -130,13 +130,13 @@ def results_markdown(stages: list[dict]) -> str:
     several seeds each cell is "mean ± standard deviation" over the seeds."""
     rows = ["| after stage | car | time ratio | episode ratio | collision rate | mean return |",
             "|---|---|---:|---:|---:|---:|"]
+
     def cell(rec: dict, car: str, key: str, fmt: str = ".1%") -> str:
         text = format(rec[car][key], fmt)
         return f"{text} ± {format(rec['spread'][car][key], fmt)}" if "spread" in rec else text
 
     for s in stages:
         rec = s["eval"]
-
         rows.append(f"| {s['name']} | Car A | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
                     f"{cell(rec, 'A', 'collision_rate')} | {cell(rec, 'A', 'mean_return', '.1f')} |")
         rows.append(f"| {s['name']} | Car B | {cell(rec, 'B', 'time_ratio')} | {cell(rec, 'B', 'episode_ratio')} | "

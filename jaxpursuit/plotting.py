@@ -11,30 +11,16 @@ and the stage boundaries of a curriculum run as dotted lines named by stage.
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure  # not pyplot: no global backend or figure state, so headless anywhere
 
-matplotlib.use("Agg")  # headless: no display needed, the same output everywhere
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from jaxpursuit.train import MetricsLog
 
 X_AXES = ("episodes", "env_steps")
-
-
-def read_metrics(run_dir: Path) -> list[dict]:
-    """The chunk records of a run; a line cut by a kill ends the list."""
-    out = []
-    path = Path(run_dir) / "metrics.jsonl"
-    for line in path.read_text().splitlines() if path.exists() else []:
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            break
-    return out
 
 
 def smooth(y: np.ndarray, window: int) -> np.ndarray:
@@ -65,9 +51,10 @@ def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | Non
     if x not in X_AXES:
         raise ValueError(f"x must be one of {X_AXES}, got {x!r}")
     labels = list(labels) if labels is not None else [Path(r).name for r in runs]
-    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=120)
+    fig = Figure(figsize=(8, 4.5), dpi=120)
+    ax = fig.subplots()
     for i, (run, label) in enumerate(zip(runs, labels, strict=True)):
-        lines = [r for r in read_metrics(Path(run)) if r["episodes"] > 0]
+        lines = [r for r in MetricsLog(Path(run) / "metrics.jsonl").read() if r["episodes"] > 0]
         if not lines:
             raise ValueError(f"{run}: no finished episodes in metrics.jsonl to plot")
         color = f"C{i}"
@@ -81,13 +68,12 @@ def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | Non
         if "per_seed" in lines[0]:
             sd = smooth_stages(np.array([np.std(r["per_seed"]["mean_return"]) for r in lines]), stages, window)
             ax.fill_between(xs, mean - sd, mean + sd, color=color, alpha=0.15, linewidth=0)
-        for j in range(1, len(lines)):
-            if lines[j]["stage"] != lines[j - 1]["stage"]:
-                ax.axvline(xs[j - 1], color=color, linestyle=":", linewidth=1.0)
-                ax.text(xs[j - 1], 0.99 - 0.05 * i, f" {lines[j]['stage']}", color=color, va="top", fontsize=8,
-                        transform=ax.get_xaxis_transform())
-        if len({r["stage"] for r in lines}) > 1:
-            ax.text(xs[0], 0.99 - 0.05 * i, f" {lines[0]['stage']}", color=color, va="top", fontsize=8,
+        starts = [j for j in range(len(stages)) if j == 0 or stages[j] != stages[j - 1]]
+        for j in starts if len(starts) > 1 else []:  # a one-stage run has no boundaries to name
+            at = xs[max(j - 1, 0)]
+            if j > 0:
+                ax.axvline(at, color=color, linestyle=":", linewidth=1.0)
+            ax.text(at, 0.99 - 0.05 * i, f" {stages[j]}", color=color, va="top", fontsize=8,
                     transform=ax.get_xaxis_transform())
     ax.set_xlabel("episodes" if x == "episodes" else "env steps")
     ax.set_ylabel("return per episode")
@@ -99,7 +85,6 @@ def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | Non
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")  # readers never see a half-written image
     fig.savefig(tmp)
-    plt.close(fig)
     tmp.replace(out)
     return out
 

@@ -177,7 +177,7 @@ def _continue_from(setup: Setup, init, cfg: DictConfig) -> tuple[RunnerState, An
     """The runner and opponent at the end of the stage before this run's first, from curriculum.init_from."""
     previous = curriculum.previous_stage(cfg)
     source = Path(cfg.curriculum.init_from)
-    step = curriculum.names(cfg).index(previous) + 1
+    step = curriculum.number(cfg, previous)
     ckpt = Checkpointer(source / "stage_checkpoints", keep=None)
     try:
         if step not in ckpt.all_steps():
@@ -238,7 +238,8 @@ def _chunk_record(m: dict, chunk: int, stage: str) -> dict:
     rec = {"chunk": chunk, "stage": stage}
     seeds = len(m["env_steps"])
     for k, v in m.items():
-        rec[k] = int(v[0]) if k in COUNT_KEYS and seeds == 1 or k == "env_steps" else float(v.mean())
+        one_count = k == "env_steps" or (k in COUNT_KEYS and seeds == 1)  # env_steps is the same for all seeds
+        rec[k] = int(v[0]) if one_count else float(v.mean())
     if seeds > 1:
         rec["per_seed"] = {k: [int(x) if k in COUNT_KEYS else float(x) for x in v] for k, v in m.items()
                            if k != "env_steps"}
@@ -250,7 +251,7 @@ def _plot_learning_curve(run_dir: Path, bar: tqdm) -> None:
 
     try:
         plotting.learning_curves([run_dir], run_dir / "plots" / "learning_curve.png", labels=[run_dir.name])
-    except Exception as e:  # noqa: BLE001 - a figure must never cost the run; say so and go on
+    except Exception as e:  # a figure must never cost the run: say so and go on
         bar.write(f"warning: could not draw {run_dir / 'plots' / 'learning_curve.png'}: {e}")
 
 
@@ -323,18 +324,17 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                 if cfg.curriculum.reset_buffer and state["stage_index"] > 0:
                     zero = jnp.zeros_like(runner.buffer.pos)
                     runner = runner.replace(buffer=runner.buffer.replace(pos=zero, size=zero))
-            params = stage.env_params
             while state["stage_chunks"] < chunks_per_stage[state["stage_index"]]:
                 if stop_after_chunks is not None and state["chunk"] >= stop_after_chunks:
                     stopped = True
                     break
                 t0 = time.perf_counter()
                 if not traces:  # compile ahead, timed apart; a Compiled refuses (never recompiles) a new shape
-                    lowered = chunk_fn.lower(runner, params, opponent, stage.hyper, updates_per_iter)
+                    lowered = chunk_fn.lower(runner, stage.env_params, opponent, stage.hyper, updates_per_iter)
                     chunk_fn = lowered.compile()
                     session["compile_s"] += time.perf_counter() - t0
                     t0 = time.perf_counter()
-                runner, metrics = chunk_fn(runner, params, opponent, stage.hyper, updates_per_iter)
+                runner, metrics = chunk_fn(runner, stage.env_params, opponent, stage.hyper, updates_per_iter)
                 metrics = jax.device_get(metrics)
                 seconds = time.perf_counter() - t0
                 session["train_s"] += seconds
@@ -358,9 +358,9 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
             env_steps = int(runner.env_steps[0])
             state["stages"].append({"name": stage.name, "env_steps": env_steps, "eval": record})
             bar.write(f"stage {stage.name} done at {env_steps} env steps: {evaluate.format_record(record)}")
-            if stage.name in curriculum.names(cfg):  # the baseline's one stage is no curriculum stage to continue
-                stage_ckpt.save(curriculum.names(cfg).index(stage.name) + 1, setup.stored(runner, opponent),
-                                {"stage": stage.name, "run": str(run_dir)})
+            number = curriculum.number(cfg, stage.name)
+            if number is not None:  # the baseline's one stage is no curriculum stage to continue from
+                stage_ckpt.save(number, setup.stored(runner, opponent), {"stage": stage.name, "run": str(run_dir)})
             write_json_atomic(run_dir / "results.json", state["stages"])
             write_text_atomic(run_dir / "results.md", evaluate.results_markdown(state["stages"]))
             _plot_learning_curve(run_dir, bar)
