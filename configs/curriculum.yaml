@@ -12,6 +12,9 @@
 #   collision_penalty: the stage's own (optional; absent = env.collision_penalty). Stage I keeps 10:
 #          with 50 from the start A learns caution before pursuit (stage I alone, seed 0: p1 85.7%
 #          with 50, 96.4% with 10).
+#   reset_buffer: the stage's own (optional; absent = curriculum.reset_buffer). VI starts empty: V's
+#          transitions show B as A after IV, not the new B (VI from the same end of V, seed 0: P1 60%
+#          with the reset, 43% without).
 progressive: true        # false: the non-progressive baseline - the selected stages' total budget spent
                          # directly in the last one's scene against random B (the paper's Figure 6)
 init_from: null          # a run directory: a run starting at a later stage (stage=III) continues from that
@@ -24,4 +27,4 @@ stages:
   III: {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [3, 10],  obstacle_size: [3.0, 6.0],  start_size: 50.0, env_steps: 600000, target_entropy: null}
   IV:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [8, 15],  obstacle_size: [4.0, 8.0],  start_size: 60.0, env_steps: 800000, target_entropy: null}
   V:   {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [10, 17], obstacle_size: [4.0, 9.0],  start_size: 70.0, env_steps: 800000, target_entropy: null}
-  VI:  {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [12, 15], obstacle_size: [6.0, 20.0], start_size: 80.0, env_steps: 1000000, target_entropy: null}
+  VI:  {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [12, 15], obstacle_size: [6.0, 20.0], start_size: 80.0, env_steps: 1000000, target_entropy: null, reset_buffer: true}

@@ -77,6 +77,7 @@ class StageConfig:
     env_steps: int = MISSING
     target_entropy: float | None = None
     collision_penalty: float | None = None  # the stage's own; None = env.collision_penalty
+    reset_buffer: bool | None = None  # the stage's own; None = curriculum.reset_buffer
 
 
 @dataclass

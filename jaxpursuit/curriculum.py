@@ -31,6 +31,7 @@ class StageSpec:
     target_entropy: float | None
     self_play: bool
     eval_overrides: dict[str, Any]  # EnvParams field -> value of the end-of-stage evaluation
+    reset_buffer: bool = False  # the replay buffer is emptied when this stage begins
 
 
 def names(cfg: DictConfig) -> list[str]:
@@ -117,8 +118,11 @@ def specs(cfg: DictConfig) -> list[StageSpec]:
         if budget < 1:
             raise CurriculumError(f"curriculum.stages.{name}.env_steps must be >= 1, got {budget}")
         own = env_overrides(cfg, name)
+        reset = s.get("reset_buffer")
+        reset = cfg.curriculum.reset_buffer if reset is None else reset
         out.append(StageSpec(name=name, env_overrides=own, env_steps=int(budget), target_entropy=s.target_entropy,
-                             self_play=bool(s.b_mix[B_POLICY] > 0), eval_overrides=eval_overrides(cfg, own)))
+                             self_play=bool(s.b_mix[B_POLICY] > 0), eval_overrides=eval_overrides(cfg, own),
+                             reset_buffer=reset))
     if cfg.curriculum.progressive:
         return out
     # The non-progressive baseline (the paper's Figure 6): the same total budget spent directly in the

@@ -92,6 +92,7 @@ class Stage:
     env_steps: int  # budget
     hyper: SACHyper
     self_play: bool
+    reset_buffer: bool  # empty the replay buffer when the stage begins
 
 
 @dataclass
@@ -114,7 +115,7 @@ class Setup:
         stages = [Stage(name=s.name, env_params=config.make_env_params(cfg, env, **s.env_overrides),
                         eval_params=config.make_env_params(cfg, env, **s.eval_overrides), env_steps=s.env_steps,
                         hyper=config.make_hyper(cfg, env, s.target_entropy),
-                        self_play=s.self_play) for s in curriculum.specs(cfg)]
+                        self_play=s.self_play, reset_buffer=s.reset_buffer) for s in curriculum.specs(cfg)]
         return cls(cfg=cfg, env=env, agent=agent, stages=stages)
 
     @property
@@ -296,6 +297,8 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     else:
         if cfg.curriculum.init_from is not None:
             runner, opponent = _continue_from(setup, init, cfg)
+            # the counters go on from the earlier run; its steps are not this run's throughput
+            state.update(start_env_steps=int(runner.env_steps[0]), start_updates=int(runner.agent.updates[0]))
         else:
             runner = jax.jit(init)(keys, setup.stages[0].env_params)
         write_text_atomic(run_dir / "config.yaml", config.to_yaml(cfg))
@@ -321,9 +324,10 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
             if state["stage_chunks"] == 0:  # the stage begins (a resume mid-stage keeps the saved opponent)
                 if stage.self_play:  # B becomes a frozen copy of A as it is now
                     opponent = jax.tree.map(jnp.copy, runner.agent.actor_params)
-                if cfg.curriculum.reset_buffer and state["stage_index"] > 0:
-                    zero = jnp.zeros_like(runner.buffer.pos)
-                    runner = runner.replace(buffer=runner.buffer.replace(pos=zero, size=zero))
+                if stage.reset_buffer and (state["stage_index"] > 0 or cfg.curriculum.init_from is not None):
+                    buffer = runner.buffer  # fresh arrays each: the chunk donates its inputs, one buffer twice fails
+                    runner = runner.replace(buffer=buffer.replace(pos=jnp.zeros_like(buffer.pos),
+                                                                  size=jnp.zeros_like(buffer.size)))
             while state["stage_chunks"] < chunks_per_stage[state["stage_index"]]:
                 if stop_after_chunks is not None and state["chunk"] >= stop_after_chunks:
                     stopped = True
@@ -387,8 +391,8 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         "wall_time_s": state["wall_s"] + time.perf_counter() - wall0,
         "env_steps": env_steps,
         "updates": updates,
-        "env_steps_per_s": setup.seeds * env_steps / train_s if train_s else 0.0,  # all seeds together
-        "updates_per_s": setup.seeds * updates / train_s if train_s else 0.0,
+        "env_steps_per_s": setup.seeds * (env_steps - state.get("start_env_steps", 0)) / train_s if train_s else 0.0,
+        "updates_per_s": setup.seeds * (updates - state.get("start_updates", 0)) / train_s if train_s else 0.0,
         "complete": not stopped,
         "stages": state["stages"],
     }

@@ -60,6 +60,25 @@ def test_a_later_stage_continues_from_the_end_of_the_one_before(all_run, tmp_pat
     assert stage["eval"] == summary_all["stages"][2]["eval"]
 
 
+def test_reset_buffer_empties_it_at_stage_changes_also_when_continuing(all_run, tmp_path):
+    _, _, root = all_run
+    base = [*TINY_ALL[1:], f"run.dir={tmp_path}"]
+
+    def buffer_size(name, cfg):
+        setup = train.Setup.create(cfg)
+        runner, _, _ = train._restore(setup, setup.make_train()[0], Checkpointer(tmp_path / name / "checkpoints"),
+                                      None)
+        return int(np.asarray(runner.buffer.size).ravel()[0])
+
+    two = config.load([*base, "stage=I..II", "curriculum.reset_buffer=true", "run.name=two"])
+    assert train.run(two, progress=False)["complete"]
+    assert buffer_size("two", two) == 32  # II's 32 steps only; I's were dropped (256 would hold both: 64)
+    later = config.load([*base, "stage=III", "curriculum.stages.III.reset_buffer=true",  # a stage's own option
+                         f"curriculum.init_from={root / 'all'}", "run.name=later"])
+    assert train.run(later, progress=False)["complete"]
+    assert buffer_size("later", later) == 32  # the buffer carried over from I-II (64) is emptied too
+
+
 def test_head_to_head_plays_one_runs_actor_against_anothers(all_run, tmp_path):
     from jaxpursuit import evaluate
 
