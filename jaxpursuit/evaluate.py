@@ -15,6 +15,15 @@ for one episode each (no auto-reset) with a deterministic policy and returns per
     python -m jaxpursuit.evaluate run=runs/<name> episodes=100 [checkpoint=<step>] [seed=<n>]
     python -m jaxpursuit.evaluate run=runs/<name> b_mix=0,0,1,0 scene=IV   # another opponent / obstacles
     python -m jaxpursuit.evaluate run=RUN_A opponent_run=RUN_B episodes=100 out=FILE   # head to head
+    python -m jaxpursuit.evaluate run=runs/<name> plots=true   # + figures of the first episodes
+
+The record goes to `out` when given, else to runs/<name>/eval.json.
+
+`run=` also takes a policy directory (`jaxpursuit.policy`), and `run=shipped` the policy shipped in the
+package (A after the default stage=all); their record and plots go to runs/<policy name>/.
+`plots=true` writes the trajectory and time-series figures of the first `plot_episodes` (3) evaluation
+episodes, an animation of the first and the learning curve into runs/<name>/plots/ (for a head to
+head, next to `out`: <out stem>_plots/).
 """
 
 from __future__ import annotations
@@ -148,11 +157,13 @@ def results_markdown(stages: list[dict]) -> str:
 
 
 USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [checkpoint=<step>] [seed=<n>] "
-         "[b_mix=<straight>,<circle>,<random>,<policy>] [scene=<stage>] [opponent_run=runs/<other> out=<file.json>]")
+         "[b_mix=<straight>,<circle>,<random>,<policy>] [scene=<stage>] [opponent_run=runs/<other> out=<file.json>] "
+         "[plots=true [plot_episodes=3]]")
 
 
 def _parse(argv: Sequence[str]) -> dict[str, str]:
-    allowed = {"run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out"}
+    allowed = {"run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out", "plots",
+               "plot_episodes"}
     out = {}
     for arg in argv:
         key, sep, value = arg.partition("=")
@@ -161,10 +172,14 @@ def _parse(argv: Sequence[str]) -> dict[str, str]:
         out[key] = value
     if "run" not in out:
         raise SystemExit("run: required (the run directory, e.g. run=runs/stageI-seed0)")
-    if ("opponent_run" in out) != ("out" in out):
-        raise SystemExit("opponent_run and out go together: the head-to-head record is written to out")
+    if "opponent_run" in out and "out" not in out:
+        raise SystemExit("opponent_run needs out: the head-to-head record is written to out")
     if "opponent_run" in out and "b_mix" in out:
         raise SystemExit("b_mix: not with opponent_run (there B is always opponent_run's actor)")
+    if out.get("plots", "false") not in ("true", "false"):
+        raise SystemExit(f"plots: true or false, got {out['plots']!r}")
+    if not out.get("plot_episodes", "1").isdigit() or int(out.get("plot_episodes", "1")) < 1:
+        raise SystemExit(f"plot_episodes: a whole number >= 1, got {out['plot_episodes']!r}")
     return out
 
 
@@ -183,10 +198,13 @@ def main(argv: Sequence[str] | None = None) -> dict:
     """Evaluate a run's actor (every seed of it) in its last stage's env, or with b_mix / scene in another;
     with opponent_run, against that run's actor as B (head to head, seed i against seed i, among the first
     run's last-stage obstacles), written to `out`."""
-    from jaxpursuit import train  # host side only
+    from jaxpursuit import policy, train  # host side only
 
     args = _parse(sys.argv[1:] if argv is None else argv)
-    run_dir = Path(args["run"])
+    run_dir = policy.SHIPPED if args["run"] == "shipped" else Path(args["run"])
+    # A policy directory (maybe inside the installed package) is not written to: its record and plots
+    # go to runs/<its name>/ unless out says otherwise.
+    results_dir = Path("runs") / run_dir.name if policy.is_policy_dir(run_dir) else run_dir
     overrides = [f"eval.{k}={args[k]}" for k in ("episodes", "seed", "scene") if k in args]
     if "b_mix" in args:
         overrides.append(f"eval.b_mix=[{args['b_mix']}]")
@@ -212,7 +230,17 @@ def main(argv: Sequence[str] | None = None) -> dict:
     evaluate = jax.jit(setup.make_evaluator(cfg.eval.episodes))
     record.update(summarise_seeds(evaluate(actor_params, opponent, env_params, jax.random.key(cfg.eval.seed))))
     print(format_record(record))
-    train.write_json_atomic(Path(args["out"]) if "out" in args else run_dir / "eval.json", record)
+    out = Path(args["out"]) if "out" in args else results_dir / "eval.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    train.write_json_atomic(out, record)
+    if args.get("plots") == "true":
+        from jaxpursuit.viz.run_figures import episode_figures
+
+        plot_dir = out.with_name(f"{out.stem}_plots") if "out" in args else results_dir / "plots"
+        paths = episode_figures(setup, env_params, actor_params, opponent, jax.random.key(cfg.eval.seed),
+                                cfg.eval.episodes, plot_dir, n=int(args.get("plot_episodes", 3)),
+                                run_dir=run_dir if "opponent_run" not in args else None)
+        print(f"plots: {len(paths)} files in {plot_dir}")
     return record
 
 

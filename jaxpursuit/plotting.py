@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.figure import Figure  # not pyplot: no global backend or figure state, so headless anywhere
 
 from jaxpursuit.train import MetricsLog
+from jaxpursuit.viz.figures import save
 
 X_AXES = ("episodes", "env_steps")
 
@@ -81,12 +82,7 @@ def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | Non
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")  # readers never see a half-written image
-    fig.savefig(tmp)
-    tmp.replace(out)
-    return out
+    return save(fig, out)
 
 
 USAGE = "usage: python -m jaxpursuit.plotting runs=RUN[,RUN...] out=FILE.png [labels=A,B] [x=episodes|env_steps]"

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from jaxpursuit import config, curriculum, evaluate
+from jaxpursuit import config, curriculum, evaluate, policy
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.checkpoint import Checkpointer
 from jaxpursuit.env import PursuitEnv
@@ -197,10 +197,19 @@ def _continue_from(setup: Setup, init, cfg: DictConfig) -> tuple[RunnerState, An
 
 
 def load_actor(cfg: DictConfig, run_dir: Path, step: int | None = None):
-    """(setup, env_params, actor_params, opponent, step) from a run's checkpoint (default: the latest):
-    the evaluation env params of the last stage the run trains, and A's and B's actors, one per seed."""
+    """(setup, env_params, actor_params, opponent, step) from a run's checkpoint (default: the latest),
+    or from a policy directory (`jaxpursuit.policy`): the evaluation env params of the last stage the run
+    trains, and A's and B's actors, one per seed."""
     setup = Setup.create(cfg)
     init, _ = setup.make_train()
+    if policy.is_policy_dir(run_dir) and not (run_dir / "checkpoints").exists():
+        if step is not None:
+            raise config.ConfigError(f"checkpoint: {run_dir} is a policy directory; it holds one policy, no steps")
+        template = {"actor": jax.eval_shape(init, setup.keys(), setup.stages[0].env_params).agent.actor_params,
+                    "opponent": jax.eval_shape(setup.opponent_template)}
+        actor, opponent, step = policy.load(run_dir, template)
+        actor, opponent = jax.tree.map(jnp.asarray, (actor, opponent))
+        return setup, setup.stages[-1].eval_params, actor, opponent, step
     ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
     runner, opponent, meta = _restore(setup, init, ckpt, step)
     ckpt.close()

@@ -88,8 +88,36 @@ def test_head_to_head_plays_one_runs_actor_against_anothers(all_run, tmp_path):
     assert json.loads(out.read_text()) == record and record["opponent_checkpoint"] == 6
     a, b, ties = record["A"], record["B"], record["ties"]
     assert a["time_ratio"] + b["time_ratio"] + ties["time_ratio"] == pytest.approx(1.0)
-    with pytest.raises(SystemExit, match="opponent_run and out"):
+    with pytest.raises(SystemExit, match="opponent_run needs out"):
         evaluate.main([f"run={root / 'all'}", f"opponent_run={root / 'all'}"])
+
+
+def test_a_policy_directory_evaluates_like_its_run_and_plots_are_written(all_run, tmp_path):
+    from jaxpursuit import evaluate, policy
+
+    _, _, root = all_run
+    pol = policy.main([f"run={root / 'all'}", f"out={tmp_path / 'pol'}", "command=python -m jaxpursuit.train ..."])
+    assert sum(f.stat().st_size for f in pol.iterdir()) < 1_000_000  # actors only
+    info = json.loads((pol / "policy.json").read_text())
+    assert info["checkpoint"] == 6 and [s["name"] for s in info["stages"]][-1] == "VI"
+    args = ["episodes=6", "seed=3"]
+    from_run = evaluate.main([f"run={root / 'all'}", *args, f"out={tmp_path / 'run.json'}"])
+    from_policy = evaluate.main([f"run={pol}", *args, f"out={tmp_path / 'pol.json'}"])
+    assert from_policy == from_run  # the same actors and opponent, bit for bit
+    with pytest.raises(config.ConfigError, match="policy directory"):
+        evaluate.main([f"run={pol}", "checkpoint=3", f"out={tmp_path / 'x.json'}"])
+    other = config.OmegaConf.load(pol / "config.yaml")
+    other.sac.hidden = [8, 8]  # another network than the one stored
+    config.OmegaConf.save(other, pol / "config.yaml")
+    with pytest.raises(ValueError, match="does not fit"):
+        evaluate.main([f"run={pol}", f"out={tmp_path / 'x.json'}"])
+
+    evaluate.main([f"run={root / 'all'}", "episodes=4", "plots=true", "plot_episodes=2", f"out={tmp_path / 'e.json'}"])
+    names = sorted(p.name for p in (tmp_path / "e_plots").iterdir())
+    assert names == ["episode_0.gif", "learning_curve.png", "timeseries_0.png", "timeseries_1.png",
+                     "trajectory_0.png", "trajectory_1.png"]
+    with pytest.raises(SystemExit, match="plots: true or false"):
+        evaluate.main([f"run={root / 'all'}", "plots=yes"])
 
 
 def tree_equal(a, b) -> bool:
