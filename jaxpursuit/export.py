@@ -1,0 +1,87 @@
+"""Export a run's actor (or a policy directory's) to an .npz that `jaxpursuit.numpy_policy` runs without JAX.
+
+    python -m jaxpursuit.export run=runs/stageall-seed0 out=policy.npz [checkpoint=<step>] [seed=<i>]
+    python -m jaxpursuit.export run=shipped out=policy.npz
+
+The file holds the actor's hidden layers and mean head (float32), the physical action bounds, and
+how to build its observation (obs_mode, n_rays); `seed` picks one of a `seeds=K` run's actors.
+"""
+
+from __future__ import annotations
+
+import io
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxpursuit.numpy_policy import FORMAT
+
+
+def arrays(actor_params: dict) -> dict[str, np.ndarray]:
+    """The npz entries of one actor's flax parameters (the layout of `agents.networks.Actor`)."""
+    p = jax.device_get(actor_params)["params"]
+    mlp = p["MLP_0"]
+    out = {"n_hidden": np.array(len(mlp))}
+    for i in range(len(mlp)):
+        out[f"hidden_{i}/kernel"] = np.asarray(mlp[f"Dense_{i}"]["kernel"], np.float32)
+        out[f"hidden_{i}/bias"] = np.asarray(mlp[f"Dense_{i}"]["bias"], np.float32)
+    out["mean/kernel"] = np.asarray(p["Dense_0"]["kernel"], np.float32)  # Dense_1 is the log-std head
+    out["mean/bias"] = np.asarray(p["Dense_0"]["bias"], np.float32)
+    return out
+
+
+def export(run: Path, out: Path, step: int | None = None, seed: int = 0) -> Path:
+    from jaxpursuit import config, policy, train
+
+    run = policy.SHIPPED if str(run) == "shipped" else Path(run)
+    if not (run / "config.yaml").exists():
+        raise ValueError(f"run: {run} has no config.yaml (not a run or policy directory)")
+    cfg = config.load([], base=config.OmegaConf.load(run / "config.yaml"))
+    _, env_params, actor, _, step = train.load_actor(cfg, run, step)
+    seeds = jax.tree.leaves(actor)[0].shape[0]
+    if not 0 <= seed < seeds:
+        raise ValueError(f"seed: {run} has {seeds} seed(s) (0..{seeds - 1}), got {seed}")
+    entries = arrays(jax.tree.map(lambda x: x[seed], actor))
+    entries.update(
+        format=np.array(FORMAT),
+        action_low=np.array([float(env_params.a_min), float(env_params.delta_min)], np.float32),
+        action_high=np.array([float(env_params.a_max), float(env_params.delta_max)], np.float32),
+        **{f"meta/{k}": np.array(str(v)) for k, v in {"obs_mode": cfg.env.obs_mode, "n_rays": cfg.env.n_rays,
+                                                      "run": run, "checkpoint": step, "seed": cfg.seed + seed}.items()},
+    )
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    buf = io.BytesIO()
+    np.savez(buf, **entries)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_bytes(buf.getvalue())
+    tmp.replace(out)  # never a half-written file under the final name
+    return out
+
+
+USAGE = "usage: python -m jaxpursuit.export run=runs/<name>|shipped out=policy.npz [checkpoint=<step>] [seed=<i>]"
+
+
+def main(argv: Sequence[str] | None = None) -> Path:
+    args = {}
+    for arg in sys.argv[1:] if argv is None else argv:
+        key, sep, value = arg.partition("=")
+        if not sep or key not in ("run", "out", "checkpoint", "seed"):
+            raise SystemExit(f"{USAGE}; bad argument {arg!r}")
+        args[key] = value
+    if "run" not in args or "out" not in args:
+        raise SystemExit(f"{USAGE}; run and out are required")
+    try:
+        path = export(Path(args["run"]), Path(args["out"]), int(args["checkpoint"]) if "checkpoint" in args else None,
+                      int(args.get("seed", 0)))
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
+    print(f"{path}: {path.stat().st_size / 1e6:.2f} MB")
+    return path
+
+
+if __name__ == "__main__":
+    main()

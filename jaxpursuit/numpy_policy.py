@@ -1,0 +1,62 @@
+"""A trained actor in plain NumPy, for deployment where JAX is absent (this module imports only NumPy).
+
+    from jaxpursuit import numpy_policy
+    policy = numpy_policy.load("policy.npz")      # written by python -m jaxpursuit.export
+    action = policy.act(obs)                      # (..., obs_size) -> (..., 2) in [-1, 1]: tanh of the mean
+    accel, steer = policy.physical(action)        # m/s^2 and rad, as the env maps them
+
+`act` is the deterministic policy the evaluation and self-play use: the actor MLP (ReLU hidden
+layers), its mean head, tanh; it matches the JAX actor to float32 rounding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+FORMAT = "jaxpursuit-actor-v1"
+
+
+@dataclass(frozen=True)
+class NumpyPolicy:
+    hidden: tuple[tuple[np.ndarray, np.ndarray], ...]  # (kernel (in, out), bias (out,)) per ReLU layer
+    mean: tuple[np.ndarray, np.ndarray]  # the mean head
+    action_low: np.ndarray  # (2,) physical (acceleration m/s^2, steering rad) at action -1
+    action_high: np.ndarray  # (2,) ... at action +1
+    meta: dict[str, str]  # obs_mode, n_rays, run, checkpoint, seed: how the observation must be built
+
+    @property
+    def obs_size(self) -> int:
+        return self.hidden[0][0].shape[0] if self.hidden else self.mean[0].shape[0]
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """(..., obs_size) observations -> (..., 2) normalised actions tanh(mean), float32."""
+        x = np.asarray(obs, np.float32)
+        if x.shape[-1] != self.obs_size:
+            raise ValueError(f"obs: last axis must be {self.obs_size} (obs_mode {self.meta.get('obs_mode')}, "
+                             f"{self.meta.get('n_rays')} rays), got shape {x.shape}")
+        for kernel, bias in self.hidden:
+            x = np.maximum(x @ kernel + bias, 0.0)
+        return np.tanh(x @ self.mean[0] + self.mean[1])
+
+    def physical(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalised actions -> (acceleration, steering) in physical units, clipped as the env does."""
+        u = np.clip(np.asarray(action, np.float32), -1.0, 1.0)
+        p = self.action_low + 0.5 * (u + 1.0) * (self.action_high - self.action_low)
+        return p[..., 0], p[..., 1]
+
+
+def load(path: Path | str) -> NumpyPolicy:
+    """The policy in an .npz file from `python -m jaxpursuit.export`."""
+    with np.load(Path(path), allow_pickle=False) as z:
+        if str(z.get("format", "")) != FORMAT:
+            raise ValueError(f"{path}: not a {FORMAT} file (write one with python -m jaxpursuit.export)")
+        n = int(z["n_hidden"])
+        hidden = tuple((z[f"hidden_{i}/kernel"].astype(np.float32), z[f"hidden_{i}/bias"].astype(np.float32))
+                       for i in range(n))
+        mean = (z["mean/kernel"].astype(np.float32), z["mean/bias"].astype(np.float32))
+        meta = {k[5:]: str(z[k]) for k in z.files if k.startswith("meta/")}
+        return NumpyPolicy(hidden=hidden, mean=mean, action_low=z["action_low"].astype(np.float32),
+                           action_high=z["action_high"].astype(np.float32), meta=meta)
