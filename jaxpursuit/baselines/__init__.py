@@ -1,0 +1,1 @@
+"""Classical baselines beside the learned policies: pursuit controllers and an evasive B (`controllers`)."""
