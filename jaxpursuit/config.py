@@ -146,6 +146,11 @@ def _normalise(arg: str) -> str:
     if "=" not in arg:
         raise ConfigError(f"{arg!r}: overrides are key=value (e.g. train.num_envs=64)")
     key, value = arg.split("=", 1)
+    if key == "curriculum":  # the spelling of the baseline; `curriculum` is otherwise a config group
+        if value != "none":
+            raise ConfigError(f"curriculum: only curriculum=none (the non-progressive baseline) is a value; set "
+                              f"its keys as curriculum.<key>=..., got {value!r}")
+        return "curriculum.progressive=false"
     if _INTEGRAL_FLOAT.match(value) and float(value) == int(float(value)):
         value = str(int(float(value)))
     return f"{key}={value}"

@@ -141,6 +141,9 @@ def test_non_progressive_baseline_spends_the_whole_budget_in_the_last_scene():
     assert spec.env_steps == sum(s.env_steps for s in curriculum.specs(config.load(["stage=all"])))
     assert spec.env_overrides == {"b_mix": (0.0, 0.0, 1.0, 0.0), "n_obstacles_min": 12, "n_obstacles_max": 15,
                                   "obstacle_size_min": 6.0, "obstacle_size_max": 20.0, "start_size": 80.0}
+    assert config.load(["stage=all", "curriculum=none"]) == cfg  # the spelling, the same config
+    with pytest.raises(config.ConfigError, match="curriculum: only curriculum=none"):
+        config.load(["curriculum=progressive"])
 
 
 def test_a_stage_may_set_its_own_collision_penalty():

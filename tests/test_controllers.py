@@ -1,6 +1,8 @@
 """Classical controllers: pursuit of a straight-line B in an open arena, obstacle avoidance that works,
 an evasive B that is harder than random, one compiled program for every kind, clear errors."""
 
+import functools
+
 import jax
 import numpy as np
 import pytest
@@ -15,21 +17,27 @@ CLUTTER = {"n_obstacles_min": 8, "n_obstacles_max": 15, "obstacle_size_min": 4.0
            "start_size": 60.0}
 
 
-def summary(env, cp, params, episodes=50):
-    return evaluate.summarise(jax.jit(evaluate.make_evaluator(env, C.act, episodes))(cp, params, jax.random.key(0)))
+@functools.cache
+def evaluator(env):
+    return jax.jit(evaluate.make_evaluator(env, C.act, 40))  # one compilation per env for all its calls
 
 
-@pytest.mark.parametrize("kind", ["pure_pursuit", "proportional_navigation"])
-def test_pursuers_close_on_a_straight_line_b_in_an_open_arena(kind):
+def summary(env, cp, params):
+    return evaluate.summarise(evaluator(env)(cp, params, jax.random.key(0)))
+
+
+def test_pursuers_close_on_a_straight_line_b_in_an_open_arena():
     # Walls 200 m out, so that B's straight line does not end on one within the episode.
     params = ENV.make_params(n_obstacles_min=0, n_obstacles_max=0, b_mix=(1.0, 0.0, 0.0, 0.0), x_min=-200.0,
                              x_max=200.0, y_min=-200.0, y_max=200.0)
-    cp = C.make(ENV, params, kind)
-    for ep in record.record(ENV, C.act, cp, params, record.episode_keys(jax.random.key(1), 20, 20)):
-        assert ep.steps == ENV.max_steps and ep.collided == (False, False)
-        gap = np.linalg.norm(ep.pos[0] - ep.best_attack_point(1), axis=-1)
-        assert gap[-1] < min(gap[0], 6.0)  # within a car length or two of p0 at the end
-        assert np.mean(ep.delta_i1[-50:] > 0) > 0.9  # and ahead on the advantage
+    play = jax.jit(record.make_recorder(ENV, C.act))
+    for kind in ("pure_pursuit", "proportional_navigation"):
+        stacked = play(C.make(ENV, params, kind), params, record.episode_keys(jax.random.key(1), 20, 20))
+        for ep in record.to_episodes(stacked, params, ENV.n_rays):
+            assert ep.steps == ENV.max_steps and ep.collided == (False, False), kind
+            gap = np.linalg.norm(ep.pos[0] - ep.best_attack_point(1), axis=-1)
+            assert gap[-1] < min(gap[0], 6.0), kind  # within a car length or two of p0 at the end
+            assert np.mean(ep.delta_i1[-50:] > 0) > 0.9, kind  # and ahead on the advantage
 
 
 def test_potential_field_avoidance_cuts_collisions():

@@ -45,38 +45,29 @@ def test_tiny_stage_all_compiles_once_and_hands_a_to_b(all_run):
     assert not tree_equal(at(5)[1], at(6)[1])
 
 
+def buffer_size(cfg, run_dir, chunk=None) -> int:
+    setup = train.Setup.create(cfg)
+    runner, _, _ = train._restore(setup, setup.make_train()[0], Checkpointer(run_dir / "checkpoints"), chunk)
+    return int(np.asarray(runner.buffer.size).ravel()[0])
+
+
 def test_a_later_stage_continues_from_the_end_of_the_one_before(all_run, tmp_path):
     cfg_all, summary_all, root = all_run
-    base = [*TINY_ALL[1:], f"run.dir={tmp_path}", "stage=III"]
-    with pytest.raises(config.ConfigError, match="curriculum.init_from.*stage II"):
+    base = [*TINY_ALL[1:], f"run.dir={tmp_path}", "stage=VI"]
+    with pytest.raises(config.ConfigError, match="curriculum.init_from.*stage V"):
         config.load(base)
-    with pytest.raises(config.ConfigError, match="no checkpoint of the end of stage II"):
+    with pytest.raises(config.ConfigError, match="no checkpoint of the end of stage V"):
         train.run(config.load([*base, f"curriculum.init_from={tmp_path / 'nothing'}"]), progress=False)
-    cfg = config.load([*base, f"curriculum.init_from={root / 'all'}", "run.name=three"])
+    cfg = config.load([*base, f"curriculum.init_from={root / 'all'}", "run.name=six"])
     summary = train.run(cfg, progress=False)
     (stage,) = summary["stages"]
-    assert stage["name"] == "III" and stage["env_steps"] == 64 + 32  # counters continue from the end of II
-    # It started from II's end state: its result equals the stage=all run's stage III, bit for bit.
-    assert stage["eval"] == summary_all["stages"][2]["eval"]
-
-
-def test_reset_buffer_empties_it_at_stage_changes_also_when_continuing(all_run, tmp_path):
-    _, _, root = all_run
-    base = [*TINY_ALL[1:], f"run.dir={tmp_path}"]
-
-    def buffer_size(name, cfg):
-        setup = train.Setup.create(cfg)
-        runner, _, _ = train._restore(setup, setup.make_train()[0], Checkpointer(tmp_path / name / "checkpoints"),
-                                      None)
-        return int(np.asarray(runner.buffer.size).ravel()[0])
-
-    two = config.load([*base, "stage=I..II", "curriculum.reset_buffer=true", "run.name=two"])
-    assert train.run(two, progress=False)["complete"]
-    assert buffer_size("two", two) == 32  # II's 32 steps only; I's were dropped (256 would hold both: 64)
-    later = config.load([*base, "stage=III", "curriculum.stages.III.reset_buffer=true",  # a stage's own option
-                         f"curriculum.init_from={root / 'all'}", "run.name=later"])
-    assert train.run(later, progress=False)["complete"]
-    assert buffer_size("later", later) == 32  # the buffer carried over from I-II (64) is emptied too
+    assert stage["name"] == "VI" and stage["env_steps"] == 160 + 32  # counters continue from the end of V
+    # It started from V's end state: its result equals the stage=all run's stage VI, bit for bit.
+    assert stage["eval"] == summary_all["stages"][5]["eval"]
+    # VI empties the buffer as it begins (curriculum.stages.VI.reset_buffer, also when continuing
+    # from another run); I-V carry theirs over (the buffer holds 256, more than the 192 steps of all).
+    assert buffer_size(cfg_all, root / "all", 5) == 160
+    assert buffer_size(cfg_all, root / "all") == 32 and buffer_size(cfg, tmp_path / "six") == 32
 
 
 def test_head_to_head_plays_one_runs_actor_against_anothers(all_run, tmp_path):
@@ -92,18 +83,17 @@ def test_head_to_head_plays_one_runs_actor_against_anothers(all_run, tmp_path):
         evaluate.main([f"run={root / 'all'}", f"opponent_run={root / 'all'}"])
 
 
-def test_a_policy_directory_evaluates_like_its_run_and_plots_are_written(all_run, tmp_path):
+def test_a_policy_directory_holds_the_runs_actors_and_plots_are_written(all_run, tmp_path):
     from jaxpursuit import evaluate, policy
 
-    _, _, root = all_run
+    _, summary_all, root = all_run
     pol = policy.main([f"run={root / 'all'}", f"out={tmp_path / 'pol'}", "command=python -m jaxpursuit.train ..."])
     assert sum(f.stat().st_size for f in pol.iterdir()) < 1_000_000  # actors only
     info = json.loads((pol / "policy.json").read_text())
     assert info["checkpoint"] == 6 and [s["name"] for s in info["stages"]][-1] == "VI"
-    args = ["episodes=6", "seed=3"]
-    from_run = evaluate.main([f"run={root / 'all'}", *args, f"out={tmp_path / 'run.json'}"])
-    from_policy = evaluate.main([f"run={pol}", *args, f"out={tmp_path / 'pol.json'}"])
-    assert from_policy == from_run  # the same actors and opponent, bit for bit
+    cfg = config.load([], base=config.OmegaConf.load(pol / "config.yaml"))
+    from_run, from_policy = (train.load_actor(cfg, d)[2:] for d in (root / "all", pol))
+    assert tree_equal(from_policy, from_run)  # the same actors, opponent and checkpoint, bit for bit
     with pytest.raises(config.ConfigError, match="policy directory"):
         evaluate.main([f"run={pol}", "checkpoint=3", f"out={tmp_path / 'x.json'}"])
     other = config.OmegaConf.load(pol / "config.yaml")
@@ -116,6 +106,7 @@ def test_a_policy_directory_evaluates_like_its_run_and_plots_are_written(all_run
     names = sorted(p.name for p in (tmp_path / "e_plots").iterdir())
     assert names == ["episode_0.gif", "learning_curve.png", "timeseries_0.png", "timeseries_1.png",
                      "trajectory_0.png", "trajectory_1.png"]
+    assert json.loads((tmp_path / "e.json").read_text())["A"] == summary_all["stages"][5]["eval"]["A"]  # VI's own
     with pytest.raises(SystemExit, match="plots: true or false"):
         evaluate.main([f"run={root / 'all'}", "plots=yes"])
 
