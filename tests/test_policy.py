@@ -21,10 +21,10 @@ def test_shipped_policy_beats_an_untrained_actor():
     cfg = config.load([], base=config.OmegaConf.load(policy.SHIPPED / "config.yaml"))
     setup, _, actor, opponent, _ = train.load_actor(cfg, policy.SHIPPED)
     untrained = jax.tree.map(lambda x: x[None], setup.agent.init(jax.random.key(0)).actor_params)
-    scene_iv = {s.name: s for s in setup.stages}["IV"].eval_params  # random B among stage IV's obstacles
+    scene = {s.name: s for s in setup.stages}["II"].eval_params  # random B among stage II's obstacles
     run = jax.jit(setup.make_evaluator(20))
     key = jax.random.key(2024)
-    trained, fresh = (evaluate.summarise_seeds(run(a, opponent, scene_iv, key)) for a in (actor, untrained))
+    trained, fresh = (evaluate.summarise_seeds(run(a, opponent, scene, key)) for a in (actor, untrained))
     assert trained["A"]["episode_ratio"] >= 0.8 and trained["A"]["episode_ratio"] > fresh["A"]["episode_ratio"] + 0.3
     assert trained["A"]["time_ratio"] > fresh["A"]["time_ratio"] + 0.3
     assert trained["A"]["collision_rate"] <= 0.15

@@ -4,7 +4,7 @@ seeds: 1
 resume: false
 run:
   name: stageall-seed0
-  dir: /work/scratch/final2
+  dir: /work/scratch/final4
 train:
   num_envs: 16
   total_env_steps: null
@@ -53,7 +53,7 @@ curriculum:
       start_size: 30.0
       env_steps: 400000
       target_entropy: null
-      collision_penalty: null
+      collision_penalty: 10.0
       reset_buffer: null
     II:
       b_mix:
@@ -139,7 +139,7 @@ curriculum:
       env_steps: 1000000
       target_entropy: null
       collision_penalty: null
-      reset_buffer: null
+      reset_buffer: true
 env:
   max_obstacles: 20
   n_rays: 9
