@@ -69,7 +69,7 @@ def test_figures_write_pngs(episodes, tmp_path, kind):
     data = out.read_bytes()
     assert data.startswith(PNG) and len(data) > 20_000
     with Image.open(out) as im:
-        assert im.size[0] > 500 and len(set(im.convert("L").getdata())) > 20  # drawn on, not blank
+        assert im.size[0] > 500 and len(np.unique(np.asarray(im.convert("L")))) > 20  # drawn on, not blank
     assert not list(out.parent.glob(".*"))  # no temporary file left behind
 
 
