@@ -56,9 +56,7 @@ def export(run: Path, out: Path, step: int | None = None, seed: int = 0) -> Path
     out.parent.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     np.savez(buf, **entries)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_bytes(buf.getvalue())
-    tmp.replace(out)  # never a half-written file under the final name
+    train.write_bytes_atomic(out, buf.getvalue())  # never a half-written file under the final name
     return out
 
 

@@ -42,9 +42,7 @@ def save(run_dir: Path, out: Path, step: int | None = None, command: str | None 
     _, _, actor, opponent, step = train.load_actor(cfg, run_dir, step)
     out.mkdir(parents=True, exist_ok=True)
     data = serialization.to_bytes({"actor": jax.device_get(actor), "opponent": jax.device_get(opponent)})
-    tmp = out / f".{POLICY_FILE}.tmp"
-    tmp.write_bytes(data)
-    tmp.replace(out / POLICY_FILE)
+    train.write_bytes_atomic(out / POLICY_FILE, data)
     train.write_text_atomic(out / "config.yaml", config.to_yaml(cfg))
     summary = run_dir / "summary.json"
     info = {"run": str(run_dir), "checkpoint": step, "command": command,

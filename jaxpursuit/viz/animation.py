@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 from jaxpursuit.viz import draw
-from jaxpursuit.viz.figures import outcome, view_box
+from jaxpursuit.viz.figures import frame, outcome
 from jaxpursuit.viz.record import Episode
 
 WRITERS = (".gif", ".mp4")
@@ -44,10 +44,7 @@ def animate(ep: Episode, out: Path | str, stride: int = 2, fps: int | None = Non
     ax = fig.subplots()
     draw.arena(ax, ep.params)
     draw.obstacles(ax, ep.obstacles)
-    x0, x1, y0, y1 = view_box(ep)
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
-    ax.set_aspect("equal")
+    frame(ax, ep, labels=False)
     ax.set_title(outcome(ep), fontsize=8)
     reach = ep.params["lidar_range"]
     hit0 = np.isfinite(ep.lidar[0, 0])
@@ -60,6 +57,8 @@ def animate(ep: Episode, out: Path | str, stride: int = 2, fps: int | None = Non
     clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=8)
     fig.tight_layout()
 
+    p0_b = ep.best_attack_point(1)
+
     def update(i: int):
         first = 0 if trail is None else max(0, i - trail)
         for c in (0, 1):
@@ -69,10 +68,10 @@ def animate(ep: Episode, out: Path | str, stride: int = 2, fps: int | None = Non
         ray_lines.set_segments(draw.ray_segments(ep.pos[0, i], ep.psi[0, i], ep.lidar[0, i], ep.ray_offsets, reach))
         ray_lines.set_linestyles(["solid" if h else "dotted" for h in hit])
         sector.set_center(tuple(ep.pos[1, i]))
-        sector.set_theta1(draw.sector_angles(ep.psi[1, i], ep.params)[0])
-        sector.set_theta2(draw.sector_angles(ep.psi[1, i], ep.params)[1])
-        sector_p0.set_data(*(ep.pos[1, i] - ep.params["attack_dist"] * np.array([np.cos(ep.psi[1, i]),
-                                                                                     np.sin(ep.psi[1, i])]))[:, None])
+        theta1, theta2 = draw.sector_angles(ep.psi[1, i], ep.params)
+        sector.set_theta1(theta1)
+        sector.set_theta2(theta2)
+        sector_p0.set_data(*p0_b[i][:, None])
         adv = "A ahead" if i > 0 and ep.delta_i1[i - 1] > 0 else "B ahead" if i > 0 and ep.delta_i1[i - 1] < 0 else ""
         clock.set_text(f"t = {ep.t[i]:.1f} s  {adv}")
         return [*trails, *cars, ray_lines, sector, sector_p0, clock]

@@ -42,6 +42,17 @@ def view_box(ep: Episode, margin: float = 12.0) -> tuple[float, float, float, fl
     return x0, x1, y0, y1
 
 
+def frame(ax, ep: Episode, labels: bool = True) -> None:
+    """Square axes in metres around both paths (`view_box`)."""
+    x0, x1, y0, y1 = view_box(ep)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    if labels:
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+
+
 def instants(ep: Episode, marks: int) -> np.ndarray:
     """`marks` state indices evenly spread from the start to the end of the episode."""
     return np.unique(np.linspace(0, ep.steps, max(marks, 1)).round().astype(int))
@@ -70,12 +81,7 @@ def trajectory(ep: Episode, out: Path | str, marks: int = 6, title: str | None =
     for car in (0, 1):
         if ep.collided[car]:
             ax.plot(*ep.pos[car, -1], marker="X", color="black", markersize=10, zorder=7)
-    x0, x1, y0, y1 = view_box(ep)
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    frame(ax, ep)
     ax.set_title(title or outcome(ep), fontsize=9)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
@@ -128,12 +134,7 @@ def snapshot(ep: Episode, out: Path | str, i: int = 0, title: str | None = None)
     for car in (0, 1):
         ax.plot(*ep.pos[car, : i + 1].T, color=draw.COLORS[car], linewidth=1.2, label=("Car A", "Car B")[car])
         draw.car(ax, ep.pos[car, i], ep.phi[car, i], draw.COLORS[car])
-    x0, x1, y0, y1 = view_box(ep)
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    frame(ax, ep)
     seen = ", ".join("-" if not np.isfinite(d) else f"{d:.1f}" for d in lidar)
     ax.set_title(title or f"t = {ep.t[i]:.1f} s; A's lidar (m): {seen}", fontsize=8)
     ax.legend(loc="upper right", fontsize=8)

@@ -17,8 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxpursuit.env import EnvParams, PursuitEnv, dynamics, scene
-
-Act = Callable[[Any, jax.Array], jax.Array]  # act(actor_params, obs) -> action in [-1, 1]^2
+from jaxpursuit.evaluate import Act
 
 
 @dataclass(frozen=True)
