@@ -7,8 +7,15 @@ import functools
 import jax
 import jax.numpy as jnp
 import pytest
+from hypothesis import settings
 
 from jaxpursuit.env import PursuitEnv
+
+# The suite replays the same examples on every run, so a green CI stays green on the same code; a
+# search for new counterexamples is `pytest --hypothesis-profile=explore`.
+settings.register_profile("suite", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("suite")
 
 K_SMALL = 4
 

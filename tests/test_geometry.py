@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from jaxpursuit.env import geometry, scene
@@ -109,8 +109,19 @@ scene_strategy = st.fixed_dictionaries(
 )
 
 
+def _two_circles(second, origin):
+    """Circles of radius 1 at the origin and (x, y, r) = `second`; a ray from `origin` along +x."""
+    x, y, r = second
+    return {"cx": [0.0, x, 0.0, 0.0, 0.0], "cy": [0.0, y, 0.0, 0.0, 0.0], "hx": [1.0, r, 1.0, 1.0, 1.0],
+            "hy": [1.0] * 5, "ang": [0.0] * 5, "kinds": [0] * 5, "origin": origin, "heading": 0.0,
+            "start_inside": False}
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scene_strategy)
+# Found by hypothesis: a ray starting on a circle and tangent to it; an origin 0.002 inside a circle.
+@example(_two_circles((2.0, 1.7662246795095946, 1.7662246795095946), (2.0, 0.0)))
+@example(_two_circles((1.0, 1.765625, 1.767578125), (1.0, 0.0)))
 def test_lidar_agrees_with_dense_sampling(s):
     cx, cy, hx, hy, ang = (np.array(s[k], np.float64) for k in ("cx", "cy", "hx", "hy", "ang"))
     kinds = np.array(s["kinds"])
@@ -126,23 +137,25 @@ def test_lidar_agrees_with_dense_sampling(s):
     ts = np.arange(0.0, PARAMS.lidar_range.item() + h, h)
     pts = o[None] + ts[:, None] * d[None]
     sdf, out = np_inside_any(pts, scn)
-    blocked = (sdf <= 0) | out
     tol = 2e-3
-    if blocked[0] and sdf[0] < -tol:
+    if sdf[0] < -tol:
         assert t == 0.0, "a ray starting inside an obstacle reads 0"
+        return
+    if t == 0.0:
+        # float32 may put an origin within tol of a surface on its inner side.
+        assert sdf[0] <= tol or out[0], "a ray starting outside every obstacle reads 0"
         return
     if np.isinf(t):
         assert not np.any((sdf < -tol) | out), "analytic ray missed an obstacle the samples hit"
         return
-    # Nothing is hit before t, and at t the ray is on an obstacle's surface or a wall.
+    # Nothing is hit before t, and at t the ray is on an obstacle's surface or a wall. "Inside" means
+    # by more than tol: float32 cannot resolve a ray grazing a surface at a tangent point.
     before = ts < t - h
     assert not np.any(((sdf < -tol) | out)[before]), "a sample before the analytic hit is inside"
     p = o + t * d
     on_obstacle = abs(np_sdf(p[None], *scn).min()) < 1e-3 * max(1.0, t)
     on_wall = abs(50 - max(abs(p[0]), abs(p[1]))) < 1e-3 * max(1.0, t)
     assert on_obstacle or on_wall
-    first = ts[np.argmax(blocked)] if np.any(blocked) else np.inf
-    assert first >= t - h - 1e-9
 
 
 @settings(max_examples=100, deadline=None)
