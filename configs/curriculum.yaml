@@ -15,6 +15,8 @@
 #   reset_buffer: the stage's own (optional; absent = curriculum.reset_buffer). VI starts empty: V's
 #          transitions show B as A after IV, not the new B (VI from the same end of V, seed 0: P1 60%
 #          with the reset, 43% without).
+#   env: the stage's own values of any other traced env.* field (optional), e.g.
+#          curriculum.stages.V.env.v_min=2.0; shapes (max_obstacles, n_rays, ...) stay run-wide.
 progressive: true        # false: the non-progressive baseline - the selected stages' total budget spent
                          # directly in the last one's scene against random B (the paper's Figure 6)
 init_from: null          # a run directory: a run starting at a later stage (stage=III) continues from that

@@ -78,6 +78,7 @@ class StageConfig:
     target_entropy: float | None = None
     collision_penalty: float | None = None  # the stage's own; None = env.collision_penalty
     reset_buffer: bool | None = None  # the stage's own; None = curriculum.reset_buffer
+    env: dict[str, Any] = field(default_factory=dict)  # the stage's own env.* values (traced fields only)
 
 
 @dataclass

@@ -9,12 +9,13 @@ Every stage changes values only, so a whole `stage=all` run uses one compiled tr
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from omegaconf import DictConfig
 
-from jaxpursuit.env.params import B_POLICY
+from jaxpursuit.env.params import B_POLICY, DEFAULTS
 
 BASELINE_B_MIX = (0.0, 0.0, 1.0, 0.0)  # random maneuvering
 
@@ -80,6 +81,13 @@ def env_overrides(cfg: DictConfig, name: str) -> dict[str, Any]:
            "obstacle_size_max": stage.obstacle_size[1], "start_size": stage.start_size}
     if stage.get("collision_penalty") is not None:
         out["collision_penalty"] = stage.collision_penalty
+    for key, value in (stage.get("env") or {}).items():
+        if key not in DEFAULTS or key in out:
+            why = ("is set by the stage's b_mix, n_obstacles, obstacle_size, start_size or collision_penalty"
+                   if key in out else "is not a traced env value (a stage's env takes values such as v_min, w1 "
+                   "or attack_angle, not shapes such as max_obstacles)")
+            raise CurriculumError(f"curriculum.stages.{name}.env.{key} {why}")
+        out[key] = tuple(value) if isinstance(value, Sequence) and not isinstance(value, str) else value
     return out
 
 

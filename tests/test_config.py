@@ -156,3 +156,20 @@ def test_a_stage_may_set_its_own_collision_penalty():
     assert [float(s.env_params.collision_penalty) for s in setup.stages] == [10.0, 50.0, 20.0, 50.0, 50.0, 50.0]
     with pytest.raises(config.ConfigError, match="curriculum.stages.II.*collision_penalty"):
         config.load(["stage=all", "curriculum.stages.II.collision_penalty=-1"])
+
+
+def test_a_stage_may_set_any_traced_env_value():
+    from jaxpursuit import train
+
+    cfg = config.load(["stage=all", "curriculum.stages.V.env.v_min=2.0", "curriculum.stages.V.env.v_init_min=2.0",
+                       "curriculum.stages.VI.env.attack_angle=0.4"])
+    stages = train.Setup.create(cfg).stages
+    assert [float(s.env_params.v_min) for s in stages] == [0.0] * 4 + [2.0, 0.0]
+    assert [float(s.eval_params.v_min) for s in stages] == [0.0] * 4 + [2.0, 0.0]  # its evaluation plays by its rules
+    assert float(stages[5].env_params.attack_angle) == pytest.approx(0.4)
+    for key, match in (("v_min=2.0", "curriculum.stages.V.*v_init_min must be >= v_min"),
+                       ("max_obstacles=3", "curriculum.stages.V.env.max_obstacles is not"),
+                       ("start_size=3", "curriculum.stages.V.env.start_size is set by"),
+                       ("nonsense=1", "curriculum.stages.V.env.nonsense is not")):
+        with pytest.raises(config.ConfigError, match=match):
+            config.load(["stage=all", f"curriculum.stages.V.env.{key}"])
