@@ -144,3 +144,36 @@ def test_observe_refuses_an_unknown_mode():
     u = (jnp.float32(1.0), jnp.float32(0.0))
     with pytest.raises(ValueError, match="obs_mode"):
         observation.observe("pixels", car, u, car, u, jnp.full((1,), jnp.inf), p)
+
+
+@pytest.mark.parametrize("mode", observation.OBS_MODES)
+def test_bounds_hold_for_every_observation_of_random_rollouts(mode):
+    """observation.bounds (the wrappers' Box spaces) contains every observation of bang-bang random
+    driving, collisions with walls and obstacles included, in an off-centre, non-square arena."""
+    env = PursuitEnv(max_obstacles=4, n_rays=3, max_steps=80, obs_mode=mode)
+    params = env.make_params(x_min=-20.0, x_max=80.0, y_min=-10.0, y_max=30.0, start_size=35.0,
+                             n_obstacles_min=2, n_obstacles_max=4, v_init_max=10.0, b_mix=(0.3, 0.3, 0.4, 0.0))
+    low, high = observation.bounds(mode, env.n_rays, params)
+
+    @jax.jit
+    def extremes(key):
+        keys = jax.random.split(key, 128)
+        obs, state = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+
+        def step(carry, k):
+            obs, state, lo, hi = carry
+            act = jnp.sign(jax.random.uniform(k, (128, 2), minval=-1.0, maxval=1.0))  # bang-bang
+            obs, state, _, _, _, final = jax.vmap(env.step_transition, in_axes=(0, 0, 0, None))(
+                jax.random.split(k, 128), state, act, params)
+            lo = jnp.minimum(lo, jnp.minimum(obs, final).min(0))
+            hi = jnp.maximum(hi, jnp.maximum(obs, final).max(0))
+            return (obs, state, lo, hi), None
+
+        init = (obs, state, obs.min(0), obs.max(0))
+        (_, _, lo, hi), _ = jax.lax.scan(step, init, jax.random.split(key, 300))
+        return lo, hi
+
+    lo, hi = (np.asarray(x) for x in extremes(jax.random.key(3)))
+    assert np.all(lo >= low) and np.all(hi <= high), (lo - low, high - hi)
+    assert lo[-3:].min() < 0.2  # rays did see obstacles and walls up close
+    assert np.all(high - low < 3.0)  # finite and of the order of the normalised values

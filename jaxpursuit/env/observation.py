@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxpursuit.env import geometry
 
@@ -75,3 +76,27 @@ def observe(
         _scaled_position(me, params), jnp.stack([c, s]), lidar_n,
     ]
     return jnp.concatenate(parts).astype(jnp.float32)
+
+
+def bounds(mode: str, n_rays: int, params: EnvParams) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32 of every observation entry for the values in `params` (host side, for
+    Box spaces). A car is inside the arena at the start of a step and moves at most v_max * dt in it,
+    so positions stay within the arena grown by that much; a 1e-4 margin covers float32 rounding."""
+    p = {k: float(np.asarray(getattr(params, k))) for k in ("x_min", "x_max", "y_min", "y_max", "v_min", "v_max",
+                                                             "dt", "attack_dist")}
+    reach = abs(p["v_max"]) * p["dt"]
+    half_w, half_h = 0.5 * (p["x_max"] - p["x_min"]), 0.5 * (p["y_max"] - p["y_min"])
+    pos = [1.0 + reach / half_w, 1.0 + reach / half_h]
+    speed = (p["v_min"] / p["v_max"], 1.0)
+    ones = [1.0] * n_rays
+    if mode == "paper":
+        low = [-pos[0], -pos[1], -1.0, speed[0]] * 2 + [0.0] * n_rays
+        high = [pos[0], pos[1], 1.0, speed[1]] * 2 + ones
+    else:
+        diagonal = float(np.hypot(2 * half_w, 2 * half_h))
+        rel = np.hypot(2 * (half_w + reach), 2 * (half_h + reach)) / diagonal
+        p0 = rel + p["attack_dist"] / diagonal
+        high = [rel, rel, p0, p0, 1.0, 1.0, speed[1], speed[1], pos[0], pos[1], 1.0, 1.0] + ones
+        low = [-rel, -rel, -p0, -p0, -1.0, -1.0, speed[0], speed[0], -pos[0], -pos[1], -1.0, -1.0] + [0.0] * n_rays
+    assert len(low) == len(high) == obs_size(mode, n_rays)
+    return np.asarray(low, np.float32) - 1e-4, np.asarray(high, np.float32) + 1e-4

@@ -1,0 +1,65 @@
+"""What the wrappers share: spaces from the env's limits, B's reward from its own side, and an env whose
+B is a trained actor (self-play against a given policy)."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxpursuit.env import EnvParams, PursuitEnv, dynamics, observation, rewards, scene
+from jaxpursuit.env.pursuit import EnvState
+
+RENDER_FPS = 10  # 1 / dt of the default params
+
+
+def env_and_params(env: PursuitEnv | None, params: EnvParams | None) -> tuple[PursuitEnv, EnvParams]:
+    """`env` (default: `PursuitEnv()`) and its validated `params` (default: the env's defaults)."""
+    env = PursuitEnv() if env is None else env
+    return env, env.validate(env.default_params if params is None else params)
+
+
+@functools.cache
+def jitted_reset_and_step(env: PursuitEnv) -> tuple[Any, Any]:
+    """`env.reset` and `env.step_env` jitted once per env, shared by every wrapper of it (a
+    SyncVectorEnv of N PursuitGymEnvs compiles once, not N times)."""
+    return jax.jit(env.reset), jax.jit(env.step_env)
+
+
+def box_bounds(env: PursuitEnv, params: EnvParams) -> tuple[np.ndarray, np.ndarray]:
+    """One car's observation bounds (A's and B's are the same function of the state)."""
+    return observation.bounds(env.obs_mode, env.n_rays, params)
+
+
+def reward_b(env: PursuitEnv, state: EnvState, info: dict, params: EnvParams) -> jax.Array:
+    """B's reward (25) from its own side: its attack index on A (I1_B), its obstacle index from its own
+    front ray and speed, the same distance penalty, and the collision penalty where B hit something."""
+    car = state.car_b
+    c, s = dynamics.heading_vector(car, params.l_r, params.l_f)
+    front = scene.cast_lidar(car.x, car.y, c, s, 1, state.obstacles, params)[0]
+    i2_b = rewards.obstacle_index(car.v, front, params.d0)
+    return rewards.reward(info["I1_B"], i2_b, info["penalty"], info["collision_B"], params).astype(jnp.float32)
+
+
+def policy_env(run: str | Path = "shipped", seed_index: int = 0) -> tuple[PursuitEnv, EnvParams, Any]:
+    """The env and evaluation params of `run`'s last stage (a run or policy directory; "shipped" is the
+    package's policy) with B driven by that run's final actor A, and the actor's parameters."""
+    from jaxpursuit import config, policy, train
+
+    run_dir = policy.SHIPPED if str(run) == "shipped" else Path(run)
+    if not (run_dir / "config.yaml").exists():
+        raise ValueError(f"run: {run_dir} has no config.yaml (not a run or policy directory)")
+    cfg = config.load([], base=config.OmegaConf.load(run_dir / "config.yaml"))
+    setup, params, actor, _, _ = train.load_actor(cfg, run_dir)
+    actor = jax.tree.map(lambda x: x[seed_index], actor)
+    params = params.replace(opponent_params=actor, b_mix=jnp.array([0.0, 0.0, 0.0, 1.0], jnp.float32))
+    return setup.env, setup.env.validate(params), actor
+
+
+def host_info(info: dict) -> dict[str, Any]:
+    """An info dict of scalars as Python numbers and bools."""
+    return {k: np.asarray(v).item() for k, v in jax.device_get(info).items()}
