@@ -16,6 +16,7 @@ for one episode each (no auto-reset) with a deterministic policy and returns per
     python -m jaxpursuit.evaluate run=runs/<name> b_mix=0,0,1,0 scene=IV   # another opponent / obstacles
     python -m jaxpursuit.evaluate run=RUN_A opponent_run=RUN_B episodes=100 out=FILE   # head to head
     python -m jaxpursuit.evaluate run=runs/<name> plots=true   # + figures of the first episodes
+    python -m jaxpursuit.evaluate matrix=true run=runs/<name> extra=runs/<baseline>   # cross-play (crossplay.py)
 
 The record goes to `out` when given, else to runs/<name>/eval.json.
 
@@ -158,18 +159,27 @@ def results_markdown(stages: list[dict]) -> str:
 
 USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [checkpoint=<step>] [seed=<n>] "
          "[b_mix=<straight>,<circle>,<random>,<policy>] [scene=<stage>] [opponent_run=runs/<other> out=<file.json>] "
-         "[plots=true [plot_episodes=3]]")
+         "[plots=true [plot_episodes=3]] | matrix=true [run=...] [extra=<run>,...] [episodes=100] [out=<dir>]")
 
 
 def _parse(argv: Sequence[str]) -> dict[str, str]:
     allowed = {"run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out", "plots",
-               "plot_episodes"}
+               "plot_episodes", "matrix", "extra"}
     out = {}
     for arg in argv:
         key, sep, value = arg.partition("=")
         if not sep or key not in allowed:
             raise SystemExit(f"{USAGE}; bad argument {arg!r}")
         out[key] = value
+    if out.get("matrix", "false") not in ("true", "false"):
+        raise SystemExit(f"matrix: true or false, got {out['matrix']!r}")
+    if out.get("matrix") == "true":
+        clash = sorted(set(out) - {"matrix", "run", "extra", "episodes", "seed", "out"})
+        if clash:
+            raise SystemExit(f"{clash[0]}: not with matrix=true (it takes run, extra, episodes, seed, out)")
+        return out
+    if "extra" in out:
+        raise SystemExit("extra: only with matrix=true")
     if "run" not in out:
         raise SystemExit("run: required (the run directory, e.g. run=runs/stageI-seed0)")
     if "opponent_run" in out and "out" not in out:
@@ -201,6 +211,10 @@ def main(argv: Sequence[str] | None = None) -> dict:
     from jaxpursuit import policy, train  # host side only
 
     args = _parse(sys.argv[1:] if argv is None else argv)
+    if args.get("matrix") == "true":
+        from jaxpursuit import crossplay
+
+        return crossplay.main(args)
     run_dir = policy.SHIPPED if args["run"] == "shipped" else Path(args["run"])
     # A policy directory (maybe inside the installed package) is not written to: its record and plots
     # go to runs/<its name>/ unless out says otherwise.

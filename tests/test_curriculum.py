@@ -127,3 +127,44 @@ def test_tiny_baseline_run_trains_the_last_scene_for_the_whole_budget(tmp_path):
     assert Checkpointer(run_dir / "checkpoints").latest_step() == 6
     assert Checkpointer(run_dir / "stage_checkpoints").all_steps() == []  # no curriculum stage to continue from
     assert "| baseline | Car A |" in (run_dir / "results.md").read_text()
+
+
+def test_cross_play_matrix_plays_every_pairing_in_one_program(all_run, tmp_path):
+    from jaxpursuit import evaluate, policy
+    from jaxpursuit.baselines import controllers
+
+    cfg, _, root = all_run
+    pol = policy.main([f"run={root / 'all'}", f"out={tmp_path / 'pol'}"])
+    out = tmp_path / "mx"
+    rec = evaluate.main(["matrix=true", f"run={root / 'all'}", f"extra={pol}", "episodes=6", f"out={out}"])
+    names = ["I", "II", "III", "IV", "V", "VI", "pol", "pure pursuit", "prop. navigation", "evasive", "random"]
+    assert rec["players"] == names and rec["compilations"] == 1 and rec["final"] == "VI"
+    p1_a, p1_b = np.array(rec["P1_A"]), np.array(rec["P1_B"])
+    assert p1_a.shape == (11, 11) and np.all(p1_a + p1_b <= 1 + 1e-9)
+    vi, pol_i = names.index("VI"), names.index("pol")  # the same actor twice: same rows, same columns
+    np.testing.assert_array_equal(p1_a[vi], p1_a[pol_i])
+    np.testing.assert_array_equal(p1_a[:, vi], p1_a[:, pol_i])
+    # An actor pairing is the head-to-head evaluation of the same two actors.
+    h2h = evaluate.main([f"run={root / 'all'}", f"opponent_run={root / 'all'}", "episodes=6",
+                         f"out={tmp_path / 'h2h.json'}"])
+    assert (rec["P1_A"][vi][vi], rec["collision_A"][vi][vi]) == (h2h["A"]["episode_ratio"],
+                                                                 h2h["A"]["collision_rate"])
+    # A controller pairing is an evaluation with the controllers driving both cars.
+    setup = train.Setup.create(cfg)
+    params = setup.stages[-1].eval_params
+    pp, pn = (controllers.make(setup.env, params, k) for k in ("pure_pursuit", "proportional_navigation"))
+    env = config.make_env(cfg, opponent=(controllers.act, pp))
+    direct = evaluate.summarise(jax.jit(evaluate.make_evaluator(env, controllers.act, 6))(
+        pp, env.validate(params.replace(opponent_params=pn, b_mix=np.array([0, 0, 0, 1], np.float32))),
+        jax.random.key(cfg.eval.seed)))
+    i, j = names.index("pure pursuit"), names.index("prop. navigation")
+    assert (rec["P1_A"][i][j], rec["P1_B"][i][j]) == (direct["A"]["episode_ratio"], direct["B"]["episode_ratio"])
+    assert json.loads((out / "matrix.json").read_text()) == rec
+    assert (out / "matrix.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "against the classical controllers" in (out / "matrix.md").read_text()
+    assert set(rec["final_vs_classical"]) == {"pure pursuit", "prop. navigation", "evasive"}
+    for bad, match in ((["matrix=true", "b_mix=0,0,1,0"], "b_mix: not with matrix"),
+                       ([f"run={root / 'all'}", f"extra={pol}"], "extra: only with matrix"),
+                       (["matrix=yes"], "matrix: true or false")):
+        with pytest.raises(SystemExit, match=match):
+            evaluate.main(bad)
