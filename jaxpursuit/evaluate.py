@@ -29,7 +29,6 @@ head, next to `out`: <out stem>_plots/).
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -38,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxpursuit import cli
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
 
@@ -162,15 +162,9 @@ USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [c
          "[plots=true [plot_episodes=3]] | matrix=true [run=...] [extra=<run>,...] [episodes=100] [out=<dir>]")
 
 
-def _parse(argv: Sequence[str]) -> dict[str, str]:
-    allowed = {"run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out", "plots",
-               "plot_episodes", "matrix", "extra"}
-    out = {}
-    for arg in argv:
-        key, sep, value = arg.partition("=")
-        if not sep or key not in allowed:
-            raise SystemExit(f"{USAGE}; bad argument {arg!r}")
-        out[key] = value
+def _parse(argv: Sequence[str] | None) -> dict[str, str]:
+    out = cli.parse(argv, ("run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out", "plots",
+                           "plot_episodes", "matrix", "extra"), USAGE, ints=("episodes", "checkpoint", "seed"))
     if out.get("matrix", "false") not in ("true", "false"):
         raise SystemExit(f"matrix: true or false, got {out['matrix']!r}")
     if out.get("matrix") == "true":
@@ -210,7 +204,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
     run's last-stage obstacles), written to `out`."""
     from jaxpursuit import policy, train  # host side only
 
-    args = _parse(sys.argv[1:] if argv is None else argv)
+    args = _parse(argv)
     if args.get("matrix") == "true":
         from jaxpursuit import crossplay
 

@@ -10,13 +10,13 @@ how to build its observation (obs_mode, n_rays); `seed` picks one of a `seeds=K`
 from __future__ import annotations
 
 import io
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import jax
 import numpy as np
 
+from jaxpursuit import cli
 from jaxpursuit.numpy_policy import FORMAT
 
 
@@ -64,14 +64,8 @@ USAGE = "usage: python -m jaxpursuit.export run=runs/<name>|shipped out=policy.n
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
-    args = {}
-    for arg in sys.argv[1:] if argv is None else argv:
-        key, sep, value = arg.partition("=")
-        if not sep or key not in ("run", "out", "checkpoint", "seed"):
-            raise SystemExit(f"{USAGE}; bad argument {arg!r}")
-        args[key] = value
-    if "run" not in args or "out" not in args:
-        raise SystemExit(f"{USAGE}; run and out are required")
+    args = cli.parse(argv, ("run", "out", "checkpoint", "seed"), USAGE, required=("run", "out"),
+                     ints=("checkpoint", "seed"))
     try:
         path = export(Path(args["run"]), Path(args["out"]), int(args["checkpoint"]) if "checkpoint" in args else None,
                       int(args.get("seed", 0)))

@@ -11,13 +11,13 @@ and the stage boundaries of a curriculum run as dotted lines named by stage.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure  # not pyplot: no global backend or figure state, so headless anywhere
 
+from jaxpursuit import cli
 from jaxpursuit.train import MetricsLog
 from jaxpursuit.viz.figures import save
 
@@ -89,14 +89,7 @@ USAGE = "usage: python -m jaxpursuit.plotting runs=RUN[,RUN...] out=FILE.png [la
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
-    args = {}
-    for arg in sys.argv[1:] if argv is None else argv:
-        key, sep, value = arg.partition("=")
-        if not sep or key not in ("runs", "out", "labels", "x"):
-            raise SystemExit(f"{USAGE}; bad argument {arg!r}")
-        args[key] = value
-    if "runs" not in args or "out" not in args:
-        raise SystemExit(f"{USAGE}; runs and out are required")
+    args = cli.parse(argv, ("runs", "out", "labels", "x"), USAGE, required=("runs", "out"))
     runs = [Path(r) for r in args["runs"].split(",")]
     for r in runs:
         if not (r / "metrics.jsonl").exists():

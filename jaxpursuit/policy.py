@@ -14,13 +14,14 @@ take a run directory (without `checkpoint=`); `run=shipped` is the one shipped i
 from __future__ import annotations
 
 import json
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import jax
 from flax import serialization
+
+from jaxpursuit import cli
 
 POLICY_FILE, INFO_FILE = "policy.msgpack", "policy.json"
 # The policy shipped with the package (`run=shipped` in jaxpursuit.evaluate); policy.json says how it was made.
@@ -69,14 +70,8 @@ USAGE = 'usage: python -m jaxpursuit.policy run=runs/<name> out=policies/<name> 
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
-    args = {}
-    for arg in sys.argv[1:] if argv is None else argv:
-        key, sep, value = arg.partition("=")
-        if not sep or key not in ("run", "out", "checkpoint", "command"):
-            raise SystemExit(f"{USAGE}; bad argument {arg!r}")
-        args[key] = value
-    if "run" not in args or "out" not in args:
-        raise SystemExit(f"{USAGE}; run and out are required")
+    args = cli.parse(argv, ("run", "out", "checkpoint", "command"), USAGE, required=("run", "out"),
+                     ints=("checkpoint",))
     try:
         out = save(Path(args["run"]), Path(args["out"]), int(args["checkpoint"]) if "checkpoint" in args else None,
                    args.get("command"))

@@ -1,0 +1,29 @@
+"""The small CLIs' key=value parser: unknown keys, missing required ones and non-integers name the key."""
+
+import pytest
+
+from jaxpursuit import cli, evaluate, export, plotting, policy
+
+
+def test_parse_takes_known_keys_and_names_the_bad_one():
+    assert cli.parse(["run=a", "seed=3"], ("run", "seed"), "usage", required=("run",), ints=("seed",)) == {
+        "run": "a", "seed": "3"}
+    with pytest.raises(SystemExit, match="usage; bad argument 'colour=red'"):
+        cli.parse(["colour=red"], ("run",), "usage")
+    with pytest.raises(SystemExit, match="bad argument 'run'"):
+        cli.parse(["run"], ("run",), "usage")
+    with pytest.raises(SystemExit, match="run and out are required"):
+        cli.parse([], ("run", "out"), "usage", required=("run", "out"))
+    with pytest.raises(SystemExit, match="seed: a whole number, got 'x'"):
+        cli.parse(["seed=x"], ("seed",), "usage", ints=("seed",))
+
+
+@pytest.mark.parametrize("main, argv, match", [
+    (evaluate.main, ["run=r", "episodes=ten"], "episodes: a whole number"),
+    (export.main, ["run=r"], "out is required"),
+    (policy.main, ["run=r", "out=o", "checkpoint=last"], "checkpoint: a whole number"),
+    (plotting.main, ["out=x.png"], "runs is required"),
+])
+def test_each_cli_refuses_before_doing_anything(main, argv, match):
+    with pytest.raises(SystemExit, match=match):
+        main(argv)
