@@ -105,15 +105,20 @@ def drive_into_wall(states, envs):
     return states.replace(car_a=car)
 
 
-@pytest.mark.parametrize("n,max_steps,crashes", [(8, 3, (1, 0, 3, 0)), (96, 40, (2, 0, 5, 1)), (96, 2, (0, 0, 0, 0))])
-def test_vmapped_step_equals_loop_over_envs(n, max_steps, crashes):
+@pytest.mark.parametrize("n,max_steps,crashes,truncate_all", [(8, 3, (1, 0, 3, 0), False),
+                                                                (96, 40, (2, 0, 5, 1), False),
+                                                                (96, 40, (0, 0, 0, 0), True)])
+def test_vmapped_step_equals_loop_over_envs(n, max_steps, crashes, truncate_all):
     """8 envs: a cap of 1 draw, so 3 crashes at once overflow into the full draw-and-select; 96 envs:
-    compacted draws (2 done, then 5 > the cap of 3, which overflows) and all envs truncating at once."""
+    compacted draws (2 done, then 5 > the cap of 3, which overflows) and all envs truncating at once
+    (every episode one step from the time limit; the same compiled env as the case before)."""
     env = small_env(max_steps=max_steps)
     params = env.make_params(n_obstacles_min=1, n_obstacles_max=K_SMALL, obstacle_size_min=3.0,
                              obstacle_size_max=8.0, b_mix=(0.3, 0.3, 0.4, 0.0))
     _, _, _, vreset, vstep = jitted(env)
     _, states = vreset(jax.random.split(jax.random.key(1), n), params)
+    if truncate_all:
+        states = states.replace(time=jnp.full(n, max_steps - 1, jnp.int32))
     key = jax.random.key(2)
     step_single = jax.jit(lambda k, s, a: loop_reference(env, params, k, s, a))
     saw_done = 0
