@@ -20,6 +20,8 @@ train:
   checkpoint_every: 10       # chunks between checkpoints (one is always written at the end)
   checkpoint_buffer: true    # include the replay buffer, so that a resumed run equals an uninterrupted one
   keep_checkpoints: 2        # how many recent checkpoints to keep
+  devices: 1                 # data parallel over local devices: "auto" = all; the envs and each SAC batch are
+                             # split across them (num_envs and sac.batch_size must divide evenly)
 
 eval:
   episodes: 100        # end-of-stage evaluation: episodes with the deterministic policy (tanh of the mean)

@@ -53,6 +53,7 @@ class TrainConfig:
     checkpoint_every: int = MISSING
     checkpoint_buffer: bool = MISSING
     keep_checkpoints: int = MISSING
+    devices: Any = MISSING  # "auto" or a count of local devices
 
 
 @dataclass
@@ -219,6 +220,11 @@ def validate(cfg: DictConfig) -> None:
     _need(t.num_envs <= t.buffer_size, "train.num_envs", f"must not exceed train.buffer_size={t.buffer_size}",
           t.num_envs)
     s = cfg.sac
+    n_dev = device_count(cfg)
+    _need(t.num_envs % n_dev == 0, "train.num_envs", f"must be a multiple of train.devices={n_dev} (each device "
+          "steps its share of the envs)", t.num_envs)
+    _need(s.batch_size % n_dev == 0, "sac.batch_size", f"must be a multiple of train.devices={n_dev} (each device "
+          "takes its share of the batch)", s.batch_size)
     _need(s.batch_size >= 1, "sac.batch_size", "must be >= 1", s.batch_size)
     _need(s.batch_size <= t.buffer_size, "sac.batch_size", f"must not exceed train.buffer_size={t.buffer_size}",
           s.batch_size)
@@ -245,6 +251,18 @@ def validate(cfg: DictConfig) -> None:
             make_env_params(cfg, env, **stage.eval_overrides)
         except ConfigError as e:
             raise ConfigError(f"eval.b_mix / eval.scene: {e}") from None
+
+
+def device_count(cfg: DictConfig) -> int:
+    """How many local devices train.devices asks for ("auto": all of them); refused naming the key."""
+    import jax
+
+    value, available = cfg.train.devices, jax.local_device_count()
+    if value == "auto":
+        return available
+    ok = isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= available
+    _need(ok, "train.devices", f"must be 'auto' or a whole number from 1 to the {available} local device(s)", value)
+    return value
 
 
 def static_env_options(cfg: DictConfig) -> dict[str, Any]:

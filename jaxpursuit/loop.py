@@ -40,7 +40,9 @@ class RunnerState:
 
 
 def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, batch_size: int,
-               learning_starts: int, iters_per_chunk: int) -> tuple[Callable, Callable]:
+               learning_starts: int, iters_per_chunk: int,
+               shard_batch: Callable | None = None) -> tuple[Callable, Callable]:
+    """`shard_batch`, if given, is applied to each sampled batch (`parallel.batch_constraint`)."""
     for name, v in (("num_envs", num_envs), ("buffer_size", buffer_size), ("batch_size", batch_size),
                     ("iters_per_chunk", iters_per_chunk)):
         if not isinstance(v, int) or v < 1:
@@ -78,7 +80,8 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
         def update(i, carry):
             state, totals = carry
             k_s, k_u = jax.random.split(jax.random.fold_in(k_upd, i))
-            state, m = agent.update(state, replay.sample(buffer, k_s, batch_size), k_u, hyper)
+            batch = replay.sample(buffer, k_s, batch_size)
+            state, m = agent.update(state, batch if shard_batch is None else shard_batch(batch), k_u, hyper)
             return state, jax.tree.map(jnp.add, totals, m)
 
         zeros = {k: jnp.zeros(()) for k in UPDATE_METRICS}

@@ -13,6 +13,7 @@ resumed run equals an uninterrupted one.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -28,7 +29,7 @@ import jax.numpy as jnp
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from jaxpursuit import config, curriculum, evaluate, policy
+from jaxpursuit import config, curriculum, evaluate, parallel, policy
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.checkpoint import Checkpointer
 from jaxpursuit.env import PursuitEnv
@@ -37,7 +38,7 @@ from jaxpursuit.loop import RunnerState, make_train, over_seeds
 
 # Keys a resumed run may change; any other difference from the saved config.yaml is refused.
 RESUMABLE_KEYS = ("resume", "train.total_env_steps", "curriculum.stage_env_steps", "train.checkpoint_every",
-                  "train.keep_checkpoints", "eval.episodes", "eval.seed", "eval.b_mix", "eval.scene")
+                  "train.keep_checkpoints", "train.devices", "eval.episodes", "eval.seed", "eval.b_mix", "eval.scene")
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
 
 
@@ -132,6 +133,12 @@ class Setup:
     def seeds(self) -> int:
         return self.cfg.seeds
 
+    @functools.cached_property
+    def mesh(self):
+        """The device mesh of train.devices > 1, else None (the plain single-device program)."""
+        n = config.device_count(self.cfg)
+        return parallel.make_mesh(n) if n > 1 else None
+
     def keys(self) -> jax.Array:
         """One PRNG key per seed: seed, seed + 1, ..."""
         data = [jax.random.key_data(jax.random.key(self.cfg.seed + i)) for i in range(self.seeds)]
@@ -146,9 +153,11 @@ class Setup:
         """(init(keys, env_params), train_chunk(runner, env_params, opponent, hyper, updates_per_iter)) over
         the seed axis: each seed has its own runner and its own opponent actor; the rest is shared."""
         t, s = self.cfg.train, self.cfg.sac
+        mesh = self.mesh
         init, train_chunk = make_train(self.env, self.agent, num_envs=t.num_envs, buffer_size=t.buffer_size,
                                        batch_size=s.batch_size, learning_starts=t.learning_starts,
-                                       iters_per_chunk=t.iters_per_chunk)
+                                       iters_per_chunk=t.iters_per_chunk,
+                                       shard_batch=None if mesh is None else parallel.batch_constraint(mesh))
 
         def chunk(runner, env_params, opponent, hyper, updates_per_iter):
             return train_chunk(runner, env_params.replace(opponent_params=opponent), hyper, updates_per_iter)
@@ -302,7 +311,19 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         traces.append(1)  # runs once per compilation (at trace time)
         return train_chunk(*args)
 
-    chunk_fn = jax.jit(counted, donate_argnums=0)
+    mesh = setup.mesh
+    if mesh is None:
+        chunk_fn = jax.jit(counted, donate_argnums=0)
+    else:
+        shardings = parallel.runner_shardings(jax.eval_shape(init, keys, setup.stages[0].env_params), mesh)
+        chunk_fn = jax.jit(counted, donate_argnums=0, out_shardings=(shardings, parallel.replicated(0, mesh)))
+
+    def placed(runner, *rest):
+        """The chunk's arguments on the mesh (per-env arrays split, the rest replicated); as they are
+        on one device."""
+        if mesh is None:
+            return (runner, *rest)
+        return (jax.device_put(runner, shardings), *jax.device_put(rest, parallel.replicated(rest, mesh)))
     evaluator = jax.jit(setup.make_evaluator(cfg.eval.episodes))
 
     state = {"chunk": 0, "stage_index": 0, "stage_chunks": 0, "stages": [], "train_s": 0.0, "compile_s": 0.0,
@@ -352,12 +373,12 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                     stopped = True
                     break
                 t0 = time.perf_counter()
+                args = placed(runner, stage.env_params, opponent, stage.hyper, updates_per_iter)
                 if not traces:  # compile ahead, timed apart; a Compiled refuses (never recompiles) a new shape
-                    lowered = chunk_fn.lower(runner, stage.env_params, opponent, stage.hyper, updates_per_iter)
-                    chunk_fn = lowered.compile()
+                    chunk_fn = chunk_fn.lower(*args).compile()
                     session["compile_s"] += time.perf_counter() - t0
                     t0 = time.perf_counter()
-                runner, metrics = chunk_fn(runner, stage.env_params, opponent, stage.hyper, updates_per_iter)
+                runner, metrics = chunk_fn(*args)
                 metrics = jax.device_get(metrics)
                 seconds = time.perf_counter() - t0
                 session["train_s"] += seconds
@@ -405,6 +426,8 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     env_steps, updates = int(runner.env_steps[0]), int(runner.agent.updates[0])  # per seed
     summary = {
         "seeds": setup.seeds,
+        "devices": 1 if mesh is None else mesh.size,
+        "envs_per_device": int(runner.obs.addressable_shards[0].data.shape[1]),
         "compilations": state["compilations"] + len(traces),
         "compile_s": state["compile_s"] + session["compile_s"],
         "wall_time_s": state["wall_s"] + time.perf_counter() - wall0,
