@@ -53,7 +53,7 @@ class TrainConfig:
     checkpoint_every: int = MISSING
     checkpoint_buffer: bool = MISSING
     keep_checkpoints: int = MISSING
-    devices: Any = MISSING  # "auto" or a count of local devices
+    devices: Any = 1  # "auto" or a count of local devices; a default, so that older run configs load
 
 
 @dataclass

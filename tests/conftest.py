@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 
 import jax
 import jax.numpy as jnp
@@ -10,6 +11,21 @@ import pytest
 from hypothesis import settings
 
 from jaxpursuit.env import PursuitEnv
+
+
+@pytest.hookimpl(trylast=True)  # after pytest's tmp_path plugin has set up its factory
+def pytest_configure(config):
+    """One XLA compilation cache per test session, in the session's temporary root (shared by the xdist
+    workers and, through the environment, by the notebook kernels and subprocesses; pytest removes old
+    roots): many tests compile the very same program in separate functions (a run and its resume, a
+    run and the evaluate CLI on it). Compilation counts are of traces, so they do not change, and
+    each session starts cold, so CI times a cold suite."""
+    base = config._tmp_path_factory.getbasetemp()
+    cache = (base.parent if hasattr(config, "workerinput") else base) / "xla-cache"
+    cache.mkdir(exist_ok=True)
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache)
+    jax.config.update("jax_compilation_cache_dir", str(cache))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.3)
 
 # The suite replays the same examples on every run, so a green CI stays green on the same code; a
 # search for new counterexamples is `pytest --hypothesis-profile=explore`.
