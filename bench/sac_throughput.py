@@ -72,17 +72,18 @@ def fused_case(cfg):
     params = setup.stages[0].env_params
     hyper = config.make_hyper(cfg, setup.env)
     upi = jnp.int32(cfg.train.updates_per_iter)
-    runner = [jax.jit(init)(jax.random.key(0), params)]
+    opponent = setup.opponent_template()
+    runner = [jax.jit(init)(setup.keys(), params)]  # a leading seed axis of one
     t0 = time.perf_counter()
-    chunk = jax.jit(train_chunk).lower(runner[0], params, hyper, upi).compile()
+    chunk = jax.jit(train_chunk).lower(runner[0], params, opponent, hyper, upi).compile()
     compile_s = time.perf_counter() - t0
 
     def run():
-        runner[0], m = chunk(runner[0], params, hyper, upi)
+        runner[0], m = chunk(runner[0], params, opponent, hyper, upi)
         return m
 
     run()  # fills the buffer past a batch; from now on every iteration updates
-    updates = int(run()["updates"])
+    updates = int(run()["updates"][0])
     info = {"num_envs": cfg.train.num_envs, "updates_per_iter": cfg.train.updates_per_iter,
             "iters_per_chunk": cfg.train.iters_per_chunk, "batch_size": cfg.sac.batch_size, "compile_s": compile_s,
             "env_steps": cfg.train.num_envs * cfg.train.iters_per_chunk, "updates": updates}
