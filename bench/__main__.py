@@ -10,13 +10,12 @@ bench/README.md; --quick (about two minutes on 2 cores) leaves the README alone.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import platform
 import time
 from pathlib import Path
 
 from bench import b_avoidance, env_throughput, report, sac_throughput
+from jaxpursuit.train import write_json_atomic
 
 RESULTS = Path(__file__).with_name("results")
 
@@ -36,9 +35,7 @@ def main(argv: list[str] | None = None) -> Path:
     out["wall_s"] = time.perf_counter() - start
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{out['date']}-{out['host'] or 'host'}{'-quick' if args.quick else ''}.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(out, indent=1))
-    os.replace(tmp, path)
+    write_json_atomic(path, out)
     print(f"bench: {len(out['benchmarks'])} benchmarks in {out['wall_s']:.0f} s -> {path}")
     return path
 

@@ -70,8 +70,10 @@ def players(run_dir: Path, extra: Sequence[Path], setup: Any,
 
     template_actor = setup.stages[0].env_params.opponent_params
     template_ctrl = controllers.make(setup.env, env_params)
-    first = lambda tree: jax.tree.map(lambda x: x[0], tree)  # noqa: E731 - seed 0 of a K-seed run
     labels, out = [], []
+
+    def first(tree: Any) -> Any:  # seed 0 of a K-seed run
+        return jax.tree.map(lambda x: x[0], tree)
 
     def add_actor(label: str, actor: Any, source: Path) -> None:
         if jax.tree.map(jnp.shape, actor) != jax.tree.map(jnp.shape, template_actor):
@@ -84,9 +86,10 @@ def players(run_dir: Path, extra: Sequence[Path], setup: Any,
         init, _ = setup.make_train()
         ckpt = Checkpointer(stage_dir, keep=None)
         try:
+            saved = set(ckpt.all_steps())
             for name in curriculum.select(setup.cfg):
                 step = curriculum.number(setup.cfg, name)
-                if step in ckpt.all_steps():
+                if step in saved:
                     runner, _, _ = train._restore(setup, init, ckpt, step)
                     add_actor(name, first(runner.agent.actor_params), run_dir)
         finally:

@@ -43,17 +43,12 @@ TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a m
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write to a temporary file, fsync, then rename: readers see the old file or the new, never half."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    """`write_bytes_atomic` of `text` in UTF-8."""
+    write_bytes_atomic(path, text.encode())
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """`write_text_atomic` for bytes."""
+    """Write to a temporary file, fsync, then rename: readers see the old file or the new, never half."""
     tmp = path.with_name(f".{path.name}.tmp")
     with open(tmp, "wb") as f:
         f.write(data)

@@ -70,6 +70,12 @@ class Episode:
         return self.pos[car] - self.params["attack_dist"] * u
 
 
+def used_obstacles(obstacles: Any) -> dict[str, np.ndarray]:
+    """The slots of one env's (unbatched, host-side) `Obstacles` in use, as the drawing code takes them."""
+    used = np.asarray(obstacles.mask)
+    return {name: np.asarray(getattr(obstacles, name))[used] for name in ("centers", "sizes", "angles", "kinds")}
+
+
 def episode_keys(key: jax.Array, n: int, episodes: int = 100) -> jax.Array:
     """The keys of the first `n` of the `episodes` episodes an evaluation with `key` plays."""
     return jax.random.split(key, episodes)[:n]
@@ -113,8 +119,6 @@ def to_episodes(stacked: dict, env_params: EnvParams, n_rays: int) -> list[Episo
     s = jax.device_get(stacked)
     p = jax.device_get(env_params)
     o = s["obstacles"]
-    centers, sizes, angles = (np.asarray(x) for x in (o.centers, o.sizes, o.angles))
-    kinds, mask = np.asarray(o.kinds), np.asarray(o.mask)
     offsets = np.asarray(scene.ray_offsets(n_rays, jnp.float32(p.lidar_fov)))
     values = {k: float(getattr(p, k)) for k in ("x_min", "x_max", "y_min", "y_max", "attack_angle", "attack_dist",
                                                   "car_radius", "lidar_range", "dt")}
@@ -127,7 +131,6 @@ def to_episodes(stacked: dict, env_params: EnvParams, n_rays: int) -> list[Episo
             trace = s["trace"]["state"][key][:steps, e]  # (T, 2, ...)
             return np.concatenate([start[None], trace]).swapaxes(0, 1)  # (2, T + 1, ...)
 
-        used = mask[e]
         out.append(Episode(
             t=np.arange(steps + 1) * values["dt"],
             pos=np.stack([car_series("x"), car_series("y")], -1),
@@ -135,8 +138,7 @@ def to_episodes(stacked: dict, env_params: EnvParams, n_rays: int) -> list[Episo
             ray_offsets=offsets,
             i1=s["trace"]["i1"][:steps, e].T, reward=s["trace"]["reward"][:steps, e],
             collided=tuple(bool(c) for c in s["trace"]["collided"][steps - 1, e]) if steps else (False, False),
-            obstacles={"centers": centers[e][used], "sizes": sizes[e][used], "angles": angles[e][used],
-                       "kinds": kinds[e][used]},
+            obstacles=used_obstacles(jax.tree.map(lambda x, e=e: x[e], o)),
             params=values,
         ))
     return out

@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 from jaxpursuit.env import EnvParams, PursuitEnv, dynamics, scene
 from jaxpursuit.env.pursuit import EnvState
 from jaxpursuit.viz import draw
+from jaxpursuit.viz.record import used_obstacles
 
 
 def rgb_array(env: PursuitEnv, state: EnvState, params: EnvParams, size: int = 400) -> np.ndarray:
@@ -18,8 +19,6 @@ def rgb_array(env: PursuitEnv, state: EnvState, params: EnvParams, size: int = 4
     state, params = jax.device_get((state, params))
     p = {k: float(getattr(params, k)) for k in ("x_min", "x_max", "y_min", "y_max", "attack_angle", "attack_dist",
                                                   "lidar_range")}
-    o = state.obstacles
-    used = np.asarray(o.mask)
     fig = Figure(figsize=(size / 100, size / 100), dpi=100)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes((0, 0, 1, 1))
@@ -28,8 +27,7 @@ def rgb_array(env: PursuitEnv, state: EnvState, params: EnvParams, size: int = 4
     ax.set_ylim(p["y_min"] - 2, p["y_max"] + 2)
     ax.set_aspect("equal")
     draw.arena(ax, p)
-    draw.obstacles(ax, {"centers": np.asarray(o.centers)[used], "sizes": np.asarray(o.sizes)[used],
-                        "angles": np.asarray(o.angles)[used], "kinds": np.asarray(o.kinds)[used]})
+    draw.obstacles(ax, used_obstacles(state.obstacles))
     cars = (state.car_a, state.car_b)
     xy = [np.array([float(c.x), float(c.y)]) for c in cars]
     psi = [float(dynamics.heading(c, params.l_r, params.l_f)) for c in cars]

@@ -109,9 +109,9 @@ class PursuitVectorEnv(gym.vector.VectorEnv):
                                                                               self.params)
             obs, reward, info, final_obs = jax.device_get((obs, reward, info, final_obs))
             done = np.asarray(done)
-            # An env that reset within the step reports its old episode's info under final_info only.
-            infos, term, trunc = self._infos(info, ~done)
             term, trunc = np.asarray(info["terminated"]), np.asarray(info["truncated"])
+            # An env that reset within the step reports its old episode's info under final_info only.
+            infos = self._infos(info, ~done)
             if np.any(done):
                 infos.update(self._finals(final_obs, info, done))
                 self._redraw(done)
@@ -120,29 +120,31 @@ class PursuitVectorEnv(gym.vector.VectorEnv):
             obs, self._state, reward, info = self._next_step(self._next_seeds, self._state, actions, self.params,
                                                              restart)
             obs, reward, info = jax.device_get((obs, reward, info))
-            infos, term, trunc = self._infos(info, ~restart)
+            stepped = ~restart
+            term, trunc = np.asarray(info["terminated"]) & stepped, np.asarray(info["truncated"]) & stepped
+            infos = self._infos(info, stepped)
             reward = np.where(restart, 0.0, reward)
             self._redraw(restart)
             self._autoreset = term | trunc
         return np.asarray(obs), np.asarray(reward, np.float64), term, trunc, infos
 
-    def _infos(self, info: dict, stepped: np.ndarray) -> tuple[dict, np.ndarray, np.ndarray]:
-        """Gymnasium's vector info layout: each key an (N,) array beside an "_key" mask of the envs that
-        have it (the envs that stepped); terminated and truncated apart."""
+    def _infos(self, info: dict, have: np.ndarray) -> dict:
+        """Gymnasium's vector info layout: each key (but the terminated / truncated flags, returned apart)
+        an (N,) array, zero where an env does not have it, beside an "_key" mask of the envs that do."""
         out = {}
         for k, v in info.items():
+            if k in ("terminated", "truncated"):
+                continue
             v = np.asarray(v)
-            v = np.where(stepped, v, False if v.dtype == bool else 0).astype(bool if v.dtype == bool else np.float64)
-            out[k], out[f"_{k}"] = v, stepped.copy()
-        term, trunc = out.pop("terminated"), out.pop("truncated")
-        del out["_terminated"], out["_truncated"]
-        return out, term, trunc
+            out[k] = np.where(have, v, 0).astype(bool if v.dtype == bool else np.float64)
+            out[f"_{k}"] = have.copy()
+        return out
 
     def _finals(self, final_obs: np.ndarray, info: dict, done: np.ndarray) -> dict[str, Any]:
         last = np.full(self.num_envs, None, dtype=object)
         for i in np.flatnonzero(done):
             last[i] = np.asarray(final_obs[i])
-        final_info, _, _ = self._infos(info, done)
+        final_info = self._infos(info, done)
         return {"final_obs": last, "_final_obs": done.copy(), "final_info": final_info, "_final_info": done.copy()}
 
     def render(self) -> tuple[np.ndarray, ...] | None:
