@@ -57,6 +57,13 @@ def jax_rollout(num_envs: int, n_obstacles: int, n_rays: int, n_steps: int):
 
 
 def time_jax(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work: float) -> tuple[float, float]:
+    """(median env-steps/s, compile seconds)."""
+    rates, compile_s = jax_rates(num_envs, n_obstacles, n_rays, repeats, work)
+    return statistics.median(rates), compile_s
+
+
+def jax_rates(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work: float) -> tuple[list[float], float]:
+    """(env-steps/s of each of `repeats` timed runs after a warm-up, compile seconds)."""
     n_steps = int(max(50, min(4000, work / num_envs)))
     compiled, state, key, compile_s = jax_rollout(num_envs, n_obstacles, n_rays, n_steps)
     state, key, total = compiled(state, key)
@@ -68,7 +75,7 @@ def time_jax(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work: f
         jax.block_until_ready(total)
         rates.append(num_envs * n_steps / (time.perf_counter() - t0))
     assert np.isfinite(float(total)), "non-finite reward in the benchmark rollout"
-    return statistics.median(rates), compile_s
+    return rates, compile_s
 
 
 def time_numpy(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work: float) -> float:

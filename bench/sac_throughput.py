@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import time
 
@@ -82,8 +83,11 @@ def fused_case(cfg):
         runner[0], m = chunk(runner[0], params, opponent, hyper, upi)
         return m
 
-    run()  # fills the buffer past a batch; from now on every iteration updates
-    updates = int(run()["updates"][0])
+    full = cfg.train.iters_per_chunk * cfg.train.updates_per_iter
+    for _ in range(1 + math.ceil(cfg.sac.batch_size / (cfg.train.num_envs * cfg.train.iters_per_chunk))):
+        updates = int(run()["updates"][0])  # warm-up chunks fill the buffer past a batch
+        if updates == full:  # from now on every iteration updates
+            break
     info = {"num_envs": cfg.train.num_envs, "updates_per_iter": cfg.train.updates_per_iter,
             "iters_per_chunk": cfg.train.iters_per_chunk, "batch_size": cfg.sac.batch_size, "compile_s": compile_s,
             "env_steps": cfg.train.num_envs * cfg.train.iters_per_chunk, "updates": updates}
@@ -116,7 +120,7 @@ def main(argv: list[str] | None = None) -> dict:
     repeats = 1 if args.quick else args.repeats
     cfg = config.load()
     mm_run, mm_flops = matmul_case()
-    updates = {b: update_case(cfg, b) for b in sorted({256, 1024, cfg.sac.batch_size})}
+    updates = {b: update_case(cfg, b) for b in sorted({cfg.sac.batch_size, *(() if args.quick else (256, 1024))})}
     fused_run, fused = fused_case(cfg)
     # Rounds interleave every measurement, so that a slow spell of this shared machine hits all alike;
     # each ratio is taken within a round and the medians are reported.

@@ -2,6 +2,7 @@
 batch_size: 256        # m in Algorithm 1 line 15: transitions per gradient step
 hidden: [256, 256]     # hidden widths of the actor and of each critic
 lr: 1.0e-3             # Adam step of critics, actor and temperature (lambda_Q = lambda_pi = lambda); see README
+lr_per_seed: null      # with seeds=K, K step sizes: seed i trains with the i-th, all in one program (a sweep)
 gamma: 0.99            # discount
 tau: 0.005             # Polyak rate of the target networks (Algorithm 1 lines 19-20)
 target_entropy: null   # H-bar of eq (21); null = -|A| = -2 (a stage may set its own, Algorithm 1 line 7)

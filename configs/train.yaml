@@ -20,8 +20,13 @@ train:
   checkpoint_every: 10       # chunks between checkpoints (one is always written at the end)
   checkpoint_buffer: true    # include the replay buffer, so that a resumed run equals an uninterrupted one
   keep_checkpoints: 2        # how many recent checkpoints to keep
-  devices: 1                 # data parallel over local devices: "auto" = all; the envs and each SAC batch are
-                             # split across them (num_envs and sac.batch_size must divide evenly)
+  devices: 1                 # data parallel: "auto" = every device (of every process, with dist below); the
+                             # envs and each SAC batch are split across them (num_envs and sac.batch_size must divide)
+
+dist:                  # several processes (hosts) in one run: each runs this command with its own process_id
+  coordinator: null    # "host:port" of process 0 (needed when num_processes > 1)
+  num_processes: 1     # 1 = one process; N joins N processes with jax.distributed.initialize; "auto" = detect
+  process_id: null     # this process's rank, 0 .. num_processes-1
 
 eval:
   episodes: 100        # end-of-stage evaluation: episodes with the deterministic policy (tanh of the mean)

@@ -26,9 +26,10 @@ def _to_storable(tree: Any) -> Any:
 
 def _abstract(template: Any) -> Any:
     def leaf(x):
+        sharding = getattr(x, "sharding", None)  # restored onto the template's devices (a mesh's, if given)
         if _is_key(x):
             x = jax.eval_shape(jax.random.key_data, x)
-        return jax.ShapeDtypeStruct(x.shape, x.dtype)
+        return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
 
     return jax.tree.map(leaf, template)
 

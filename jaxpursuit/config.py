@@ -57,10 +57,18 @@ class TrainConfig:
 
 
 @dataclass
+class DistConfig:  # every key has a default, so that older run configs load
+    coordinator: str | None = None  # "host:port" of process 0
+    num_processes: Any = 1  # processes (hosts) taking part; "auto": JAX detects the cluster (SLURM, Open MPI, ...)
+    process_id: int | None = None  # this process's rank, 0 .. num_processes - 1
+
+
+@dataclass
 class SACConfig:
     batch_size: int = MISSING
     hidden: list[int] = MISSING
     lr: float = MISSING
+    lr_per_seed: list[float] | None = None  # with seeds=K: seed i's own step size (a default: older configs load)
     gamma: float = MISSING
     tau: float = MISSING
     target_entropy: float | None = MISSING
@@ -128,6 +136,7 @@ class Config:
     sac: SACConfig = field(default_factory=SACConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     env: Any = field(default_factory=EnvConfig)
+    dist: DistConfig = field(default_factory=DistConfig)
 
 
 def _defaults(config_dir: Path) -> DictConfig:
@@ -204,6 +213,7 @@ def validate(cfg: DictConfig) -> None:
     _need(bool(cfg.run.name) and "/" not in cfg.run.name and cfg.run.name not in (".", ".."), "run.name",
           "must be a plain directory name", cfg.run.name)
     _need(cfg.seeds >= 1, "seeds", "must be >= 1 (how many seeds train side by side)", cfg.seeds)
+    _validate_dist(cfg.dist)
     t = cfg.train
     for k in ("num_envs", "updates_per_iter", "buffer_size", "iters_per_chunk", "checkpoint_every",
               "keep_checkpoints"):
@@ -231,6 +241,9 @@ def validate(cfg: DictConfig) -> None:
     _need(len(s.hidden) >= 1 and all(h >= 1 for h in s.hidden), "sac.hidden", "must be a non-empty list of "
           "positive widths", list(s.hidden))
     _need(s.lr > 0, "sac.lr", "must be > 0", s.lr)
+    _need(s.lr_per_seed is None or (len(s.lr_per_seed) == cfg.seeds and all(v > 0 for v in s.lr_per_seed)),
+          "sac.lr_per_seed", f"must be null or a list of seeds={cfg.seeds} positive step sizes, one per seed",
+          None if s.lr_per_seed is None else list(s.lr_per_seed))
     _need(0 <= s.gamma < 1, "sac.gamma", "must lie in [0, 1)", s.gamma)
     _need(0 < s.tau <= 1, "sac.tau", "must lie in (0, 1]", s.tau)
     _need(s.init_alpha > 0, "sac.init_alpha", "must be > 0", s.init_alpha)
@@ -253,15 +266,32 @@ def validate(cfg: DictConfig) -> None:
             raise ConfigError(f"eval.b_mix / eval.scene: {e}") from None
 
 
+def _validate_dist(d: DictConfig) -> None:
+    n = d.num_processes
+    _need(n == "auto" or (isinstance(n, int) and not isinstance(n, bool) and n >= 1), "dist.num_processes",
+          "must be 'auto' or a whole number >= 1", n)
+    if isinstance(n, int) and n > 1:
+        _need(d.coordinator is not None and ":" in str(d.coordinator), "dist.coordinator",
+              "must be 'host:port' of process 0 when dist.num_processes > 1", d.coordinator)
+        _need(d.process_id is not None and 0 <= d.process_id < n, "dist.process_id",
+              f"must be this process's rank, 0 .. {n - 1}", d.process_id)
+
+
 def device_count(cfg: DictConfig) -> int:
-    """How many local devices train.devices asks for ("auto": all of them); refused naming the key."""
+    """How many devices train.devices asks for ("auto": all of them, over every process of a
+    multi-process run); refused naming the key. Joins the processes of `dist` first (once)."""
     import jax
 
-    value, available = cfg.train.devices, jax.local_device_count()
+    from jaxpursuit import parallel
+
+    parallel.initialize(cfg.dist)
+    value, available = cfg.train.devices, jax.device_count()
     if value == "auto":
         return available
     ok = isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= available
-    _need(ok, "train.devices", f"must be 'auto' or a whole number from 1 to the {available} local device(s)", value)
+    _need(ok, "train.devices", f"must be 'auto' or a whole number from 1 to the {available} device(s)", value)
+    _need(jax.process_count() == 1 or value == available, "train.devices",
+          f"must be 'auto' or all {available} devices of the {jax.process_count()} processes", value)
     return value
 
 

@@ -38,7 +38,8 @@ from jaxpursuit.loop import RunnerState, make_train, over_seeds
 
 # Keys a resumed run may change; any other difference from the saved config.yaml is refused.
 RESUMABLE_KEYS = ("resume", "train.total_env_steps", "curriculum.stage_env_steps", "train.checkpoint_every",
-                  "train.keep_checkpoints", "train.devices", "eval.episodes", "eval.seed", "eval.b_mix", "eval.scene")
+                  "train.keep_checkpoints", "train.devices", "dist.coordinator", "dist.num_processes",
+                  "dist.process_id", "eval.episodes", "eval.seed", "eval.b_mix", "eval.scene")
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
 
 
@@ -157,8 +158,16 @@ class Setup:
         def chunk(runner, env_params, opponent, hyper, updates_per_iter):
             return train_chunk(runner, env_params.replace(opponent_params=opponent), hyper, updates_per_iter)
 
-        return (over_seeds(init, self.seeds, (0, None)),
-                over_seeds(chunk, self.seeds, (0, None, 0, None, None)))
+        init_seeds = over_seeds(init, self.seeds, (0, None))
+        if s.lr_per_seed is not None:  # each seed its own step size: a learning-rate sweep in one program
+            lrs = jnp.asarray(list(s.lr_per_seed), jnp.float32)
+            plain = init_seeds
+
+            def init_seeds(keys, env_params):
+                runner = plain(keys, env_params)
+                return runner.replace(agent=SAC.with_lr(runner.agent, lrs))
+
+        return init_seeds, over_seeds(chunk, self.seeds, (0, None, 0, None, None))
 
     def make_evaluator(self, episodes: int):
         """evaluate(actor_params, opponent, env_params, key) -> per-episode counts, per seed (jit it)."""
@@ -181,6 +190,11 @@ def _restore(setup: Setup, init, ckpt: Checkpointer, step: int | None) -> tuple[
     """(runner, opponent actor params, host-loop meta) of checkpoint `step` (default: the latest)."""
     template = jax.eval_shape(init, setup.keys(), setup.stages[0].env_params)
     opponent = jax.eval_shape(setup.opponent_template)
+    if setup.mesh is not None:  # restore straight onto the mesh (over several processes, nothing else can)
+        template, opponent = (jax.tree.map(lambda t, s: jax.ShapeDtypeStruct(t.shape, t.dtype, sharding=s), tree,
+                                           shardings)
+                              for tree, shardings in ((template, parallel.runner_shardings(template, setup.mesh)),
+                                                      (opponent, parallel.replicated(opponent, setup.mesh))))
     tree, meta = ckpt.restore(setup.stored(template, opponent), step)
     runner = tree["runner"]
     if runner.buffer is None:  # saved without the buffer: refill from empty
@@ -292,6 +306,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         raise config.ConfigError(f"run.name: {run_dir} already holds a run; pass resume=true to continue it "
                                  "or choose another run.name")
     run_dir.mkdir(parents=True, exist_ok=True)
+    primary = parallel.is_primary()  # of several processes, only process 0 writes the run's files
     setup = Setup.create(cfg)
     t = cfg.train
     init, train_chunk = setup.make_train()
@@ -318,15 +333,18 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         on one device."""
         if mesh is None:
             return (runner, *rest)
-        return (jax.device_put(runner, shardings), *jax.device_put(rest, parallel.replicated(rest, mesh)))
+        return (parallel.put(runner, shardings), *parallel.put(rest, parallel.replicated(rest, mesh)))
     evaluator = jax.jit(setup.make_evaluator(cfg.eval.episodes))
 
     state = {"chunk": 0, "stage_index": 0, "stage_chunks": 0, "stages": [], "train_s": 0.0, "compile_s": 0.0,
              "wall_s": 0.0, "compilations": 0}
     opponent = setup.opponent_template()  # until a self-play stage begins
+    if mesh is not None:  # replicated on the mesh, as every array a checkpoint holds must be
+        opponent = parallel.put(opponent, parallel.replicated(opponent, mesh))
     if has_ckpt:
         runner, opponent, state = _restore(setup, init, ckpt, None)
-        log.truncate(state["chunk"])
+        if primary:
+            log.truncate(state["chunk"])
         print(f"resumed {run_dir} at chunk {state['chunk']} ({int(runner.env_steps[0])} env steps)",
               file=sys.stderr)
     else:
@@ -335,15 +353,16 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
             # the counters go on from the earlier run; its steps are not this run's throughput
             state.update(start_env_steps=int(runner.env_steps[0]), start_updates=int(runner.agent.updates[0]))
         else:
-            runner = jax.jit(init)(keys, setup.stages[0].env_params)
-        write_text_atomic(run_dir / "config.yaml", config.to_yaml(cfg))
-        log.path.unlink(missing_ok=True)
+            runner = jax.jit(init, out_shardings=None if mesh is None else shardings)(keys, setup.stages[0].env_params)
+        if primary:
+            write_text_atomic(run_dir / "config.yaml", config.to_yaml(cfg))
+            log.path.unlink(missing_ok=True)
     session = {"train_s": 0.0, "compile_s": 0.0}
 
     steps_per_chunk = t.num_envs * t.iters_per_chunk
     chunks_per_stage = [math.ceil(s.env_steps / steps_per_chunk) for s in setup.stages]
     bar = tqdm(total=sum(chunks_per_stage) * steps_per_chunk, initial=state["chunk"] * steps_per_chunk, unit="step",
-               unit_scale=True, dynamic_ncols=True, disable=not progress, desc=cfg.run.name)
+               unit_scale=True, dynamic_ncols=True, disable=not (progress and primary), desc=cfg.run.name)
 
     def save() -> None:
         ckpt.save(state["chunk"], setup.stored(runner, opponent), {
@@ -382,7 +401,8 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                 rec = _chunk_record(metrics, state["chunk"], stage.name)
                 rec.update(time_s=seconds, env_steps_per_s=setup.seeds * steps_per_chunk / seconds,  # all seeds
                            updates_per_s=setup.seeds * rec["updates"] / seconds)
-                log.append(rec)
+                if primary:
+                    log.append(rec)
                 bar.update(steps_per_chunk)
                 bar.set_postfix(ep=rec["episodes"], ret=f"{rec['mean_return']:.1f}", p1=f"{rec['time_ratio_A']:.2f}",
                                 alpha=f"{rec['alpha']:.3f}", refresh=False)
@@ -391,8 +411,10 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                     save()
             if stopped:
                 break
-            per_episode = evaluator(runner.agent.actor_params, opponent, stage.eval_params,
-                                    jax.random.key(cfg.eval.seed))
+            eval_args = (runner.agent.actor_params, opponent, stage.eval_params, jax.random.key(cfg.eval.seed))
+            if mesh is not None:  # on the mesh, as the chunk's outputs are
+                eval_args = parallel.put(eval_args, parallel.replicated(eval_args, mesh))
+            per_episode = evaluator(*eval_args)
             record = evaluate.summarise_seeds(per_episode)
             env_steps = int(runner.env_steps[0])
             state["stages"].append({"name": stage.name, "env_steps": env_steps, "eval": record})
@@ -400,9 +422,10 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
             number = curriculum.number(cfg, stage.name)
             if number is not None:  # the baseline's one stage is no curriculum stage to continue from
                 stage_ckpt.save(number, setup.stored(runner, opponent), {"stage": stage.name, "run": str(run_dir)})
-            write_json_atomic(run_dir / "results.json", state["stages"])
-            write_text_atomic(run_dir / "results.md", evaluate.results_markdown(state["stages"]))
-            _plot_learning_curve(run_dir, bar)
+            if primary:
+                write_json_atomic(run_dir / "results.json", state["stages"])
+                write_text_atomic(run_dir / "results.md", evaluate.results_markdown(state["stages"]))
+                _plot_learning_curve(run_dir, bar)
             state["stage_index"] += 1
             state["stage_chunks"] = 0
             save()
@@ -421,7 +444,9 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     env_steps, updates = int(runner.env_steps[0]), int(runner.agent.updates[0])  # per seed
     summary = {
         "seeds": setup.seeds,
+        "lr_per_seed": [float(v) for v in SAC.lr(runner.agent).reshape(-1)],
         "devices": 1 if mesh is None else mesh.size,
+        "processes": jax.process_count(),
         "envs_per_device": int(runner.obs.addressable_shards[0].data.shape[1]),
         "compilations": state["compilations"] + len(traces),
         "compile_s": state["compile_s"] + session["compile_s"],
@@ -433,9 +458,10 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         "complete": not stopped,
         "stages": state["stages"],
     }
-    if state["stages"] and not stopped:
+    if primary and state["stages"] and not stopped:
         write_json_atomic(run_dir / "eval.json", state["stages"][-1]["eval"])
-    write_json_atomic(run_dir / "summary.json", summary)
+    if primary:
+        write_json_atomic(run_dir / "summary.json", summary)
     return summary
 
 

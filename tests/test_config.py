@@ -3,6 +3,7 @@
 import inspect
 
 import jax
+import numpy as np
 import pytest
 
 from jaxpursuit import config
@@ -173,3 +174,21 @@ def test_a_stage_may_set_any_traced_env_value():
                        ("nonsense=1", "curriculum.stages.V.env.nonsense is not")):
         with pytest.raises(config.ConfigError, match=match):
             config.load(["stage=all", f"curriculum.stages.V.env.{key}"])
+
+
+def test_lr_per_seed_gives_each_seed_its_step_size():
+    """seeds=3 sac.lr_per_seed=[...]: the runner's optimisers hold seed i's own step size; a list of
+    another length is refused naming the key."""
+    from jaxpursuit import train
+    from jaxpursuit.agents.sac import SAC
+
+    small = ["env.max_obstacles=3", "train.num_envs=2", "train.buffer_size=64", "sac.batch_size=8",
+             "sac.hidden=[8]", "train.learning_starts=0"]
+    with pytest.raises(config.ConfigError, match="sac.lr_per_seed"):
+        config.load([*small, "seeds=2", "sac.lr_per_seed=[1e-3,1e-4,1e-5]"])
+    with pytest.raises(config.ConfigError, match="sac.lr_per_seed"):
+        config.load([*small, "seeds=2", "sac.lr_per_seed=[1e-3,0]"])
+    setup = train.Setup.create(config.load([*small, "seeds=3", "sac.lr_per_seed=[1e-3,3e-4,1e-4]"]))
+    init, _ = setup.make_train()
+    runner = jax.jit(init)(setup.keys(), setup.stages[0].env_params)
+    np.testing.assert_allclose(np.asarray(SAC.lr(runner.agent)), [1e-3, 3e-4, 1e-4], rtol=1e-6)

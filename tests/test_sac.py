@@ -110,3 +110,21 @@ def test_target_policy_option_is_polyak_averaged_and_drives_the_target():
 
 def tree_equal(a, b) -> bool:
     return all(bool(jnp.array_equal(x, y)) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+
+
+def test_each_seed_of_a_stacked_state_steps_with_its_own_learning_rate(agent):
+    """with_lr on a state stacked over two seeds (sac.lr_per_seed): the same gradients, and Adam's first
+    step moves every parameter by lr * g / (|g| + eps), so seed 0 moves 10x as far as seed 1."""
+    state = jax.jit(jax.vmap(agent.init))(jnp.stack([jax.random.key(0)] * 2))
+    state = jax.jit(SAC.with_lr)(state, jnp.array([1e-3, 1e-4]))
+    np.testing.assert_allclose(np.asarray(SAC.lr(state)), [1e-3, 1e-4], rtol=1e-6)
+    batch = make_batch(jax.random.key(1), 0.0)
+    update = jax.jit(jax.vmap(agent.update, in_axes=(0, None, None, None)))
+    new, _ = update(state, batch, jax.random.key(2), SACHyper.create())
+    for before, after in ((state.critic_params, new.critic_params), (state.actor_params, new.actor_params)):
+        delta = np.concatenate([np.abs(np.asarray(a - b)).reshape(2, -1) for a, b in
+                                zip(jax.tree.leaves(after), jax.tree.leaves(before), strict=True)], axis=1)
+        moved = delta[1] > 1e-6  # skip entries whose gradient is near Adam's eps
+        assert moved.sum() > 100
+        np.testing.assert_allclose(delta[0][moved] / delta[1][moved], 10.0, rtol=2e-3)
+    assert float(SAC.lr(agent.init(jax.random.key(0)))) == pytest.approx(1e-2)  # the agent's own lr otherwise

@@ -177,38 +177,3 @@ def test_evaluation_takes_another_opponent_and_scene(full_run):
     own = evaluate.main([f"run={run_dir}", "episodes=4"])
     other = evaluate.main([f"run={run_dir}", "episodes=4", "b_mix=0,0,1,0"])
     assert own["A"] != other["A"]
-
-
-DATA_PARALLEL = """
-import json, sys
-from jaxpursuit import config, train
-tiny = json.loads(sys.argv[1])
-try:
-    config.load([*tiny, "train.num_envs=3", "train.devices=2"])
-except config.ConfigError as e:
-    print(e)
-cfg = config.load([*tiny, "run.dir=" + sys.argv[2], "run.name=two", "train.devices=auto"])
-print(json.dumps(train.run(cfg, progress=False)))
-"""
-
-
-def test_two_devices_train_as_one_does(full_run, tmp_path):
-    """train.devices=auto on two (forced host) devices: the envs and each SAC batch are split across
-    them, one compilation, and the metrics equal the one-device run's to float rounding."""
-    import os
-    import subprocess
-    import sys
-
-    _, _, dir_1 = full_run
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
-    out = subprocess.run([sys.executable, "-c", DATA_PARALLEL, json.dumps(TINY), str(tmp_path)], env=env,
-                         capture_output=True, text=True, check=True).stdout
-    refusal, *_, last = out.strip().splitlines()
-    assert refusal.startswith("train.num_envs must be a multiple of train.devices=2")
-    summary = json.loads(last)
-    assert summary["devices"] == 2 and summary["envs_per_device"] == 2 and summary["compilations"] == 1
-    for two, one in zip(metric_lines(tmp_path / "two"), metric_lines(dir_1), strict=True):
-        for k in ("episodes", "collisions_A", "mean_return", "critic_loss", "actor_loss", "alpha", "q_mean"):
-            assert two[k] == pytest.approx(one[k], rel=1e-4, abs=1e-5), (two["chunk"], k)
-    with pytest.raises(config.ConfigError, match="train.devices"):
-        config.load([*TINY, f"train.devices={jax.local_device_count() + 1}"])

@@ -62,7 +62,9 @@ class SAC:
         self.actor = networks.Actor(action_dim=action_dim, hidden=tuple(hidden))
         self.critic = networks.TwinCritic(hidden=tuple(hidden))
         chain = [optax.clip_by_global_norm(grad_clip)] if grad_clip else []
-        self.opt = optax.chain(*chain, optax.adam(lr))
+        # the step size lives in the optimiser state (a traced value), so that runs side by side in one
+        # program may each have their own (`with_lr`, sac.lr_per_seed)
+        self.opt = optax.chain(*chain, optax.inject_hyperparams(optax.adam)(learning_rate=lr))
         self.init_alpha = init_alpha
         self.target_policy = target_policy
         self.deterministic_action = networks.deterministic_apply(self.actor)  # (actor_params, obs) -> tanh(mean)
@@ -78,6 +80,30 @@ class SAC:
                         log_alpha=log_alpha, actor_opt=self.opt.init(actor_params),
                         critic_opt=self.opt.init(critic_params), alpha_opt=self.opt.init(log_alpha),
                         updates=jnp.zeros((), jnp.int32))
+
+    @staticmethod
+    def with_lr(state: SACState, lr: jax.Array) -> SACState:
+        """`state` with Adam step size `lr` in all three optimisers: a scalar, or one value per entry
+        of a leading (seed) axis of a stacked state."""
+        def set_lr(s):
+            if hasattr(s, "hyperparams"):
+                lr_leaf = s.hyperparams["learning_rate"]
+                return s._replace(hyperparams={**s.hyperparams,
+                                               "learning_rate": jnp.asarray(lr, lr_leaf.dtype).reshape(lr_leaf.shape)})
+            return s
+
+        def opt(o):
+            return jax.tree.map(set_lr, o, is_leaf=lambda x: hasattr(x, "hyperparams"))
+
+        return state.replace(actor_opt=opt(state.actor_opt), critic_opt=opt(state.critic_opt),
+                             alpha_opt=opt(state.alpha_opt))
+
+    @staticmethod
+    def lr(state: SACState) -> jax.Array:
+        """The Adam step size of `state` (one per seed of a stacked state)."""
+        found = [s.hyperparams["learning_rate"] for s in jax.tree.leaves(
+            state.critic_opt, is_leaf=lambda x: hasattr(x, "hyperparams")) if hasattr(s, "hyperparams")]
+        return found[0]
 
     # ------------------------------------------------------------------ acting
     def sample_action(self, actor_params, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -1,0 +1,228 @@
+"""Our SAC side by side with peers' SACs on the same task and settings, in one process.
+
+    pip install -e ".[bench]"              # rejax, gymnax, sbx-rl (sbx brings Stable-Baselines3 and torch)
+    python -m bench.peers                  # prints JSON, rewrites bench/README.md's peers section
+    python -m bench.peers --quick          # fewer steps and rounds, README untouched
+
+The task is stage I of the curriculum (configs/curriculum.yaml) on our env, for every library:
+- ours: the fused `train_chunk` (env step, replay insert, sample, SAC update in one `lax.scan`);
+- rejax's SAC (pure JAX, its own fused `train`) on our env directly: it takes any gymnax-style env,
+  and `GymnaxAdapter` below only adds gymnax's space objects;
+- sbx's SAC (JAX updates, SB3's Python loop) and, when installed, Stable-Baselines3's SAC (PyTorch),
+  on our env through `PursuitGymEnv`, the Gymnasium wrapper.
+Same settings for all: one env, one gradient step per env step (replay ratio 1), batch 256, actor and
+critics 256 x 256, learning from the warm-up on. Each library is built and compiled once, warmed past
+its learning start, and then timed for `--steps` env steps (= updates) per round; the rounds
+interleave the libraries so that a slow spell of the shared machine hits all alike, and each ratio
+is taken within a round. Reported: medians over rounds, with min and max, and compile/warm-up apart.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from bench import report
+from jaxpursuit import config
+from jaxpursuit.env import observation
+from jaxpursuit.train import Setup
+
+SETTINGS = ["stage=I", "train.num_envs=1", "train.updates_per_iter=1", "sac.batch_size=256",
+            "sac.hidden=[256,256]", "train.learning_starts=0"]
+TARGETS = {"rejax": 1.25, "sbx": 1.2}  # ours / peer, gradient updates per second
+
+
+def setup(steps: int) -> Setup:
+    return Setup.create(config.load([*SETTINGS, f"train.iters_per_chunk={steps}"]))
+
+
+def ours(s: Setup) -> tuple[Callable[[], int], float]:
+    """(run one timed round -> updates, compile seconds): our fused chunk of `iters_per_chunk` steps."""
+    init, train_chunk = s.make_train()
+    params = s.stages[0].env_params
+    hyper = config.make_hyper(s.cfg, s.env)
+    upi = jnp.int32(1)
+    opponent = s.opponent_template()
+    runner = [jax.jit(init)(s.keys(), params)]
+    t0 = time.perf_counter()
+    chunk = jax.jit(train_chunk).lower(runner[0], params, opponent, hyper, upi).compile()
+    compile_s = time.perf_counter() - t0
+
+    def run() -> int:
+        runner[0], m = chunk(runner[0], params, opponent, hyper, upi)
+        return int(m["updates"][0])
+
+    while run() < s.cfg.train.iters_per_chunk:  # warm-up chunks fill the buffer past a batch
+        pass
+    return run, compile_s
+
+
+class GymnaxAdapter:
+    """Our env as gymnax's `Environment` interface: the same reset/step, plus gymnax space objects."""
+
+    def __init__(self, env: Any, params: Any) -> None:
+        from gymnax.environments import spaces
+
+        self.env, self.params = env, params
+        low, high = observation.bounds(env.obs_mode, env.n_rays, params)
+        self._obs = spaces.Box(jnp.asarray(low), jnp.asarray(high), low.shape, jnp.float32)
+        self._act = spaces.Box(-1.0, 1.0, (env.action_size,), jnp.float32)
+
+    @property
+    def default_params(self) -> Any:
+        return self.params
+
+    def reset(self, key: jax.Array, params: Any) -> Any:
+        return self.env.reset(key, params)
+
+    def step(self, key: jax.Array, state: Any, action: jax.Array, params: Any) -> Any:
+        return self.env.step(key, state, action, params)
+
+    def observation_space(self, params: Any) -> Any:
+        return self._obs
+
+    def action_space(self, params: Any) -> Any:
+        return self._act
+
+
+def rejax_case(s: Setup, steps: int, fill: int = 256) -> tuple[Callable[[], int], float]:
+    """rejax's SAC on our env: `fill` random steps, then `steps` steps with one update each."""
+    from rejax import SAC
+
+    algo = SAC.create(env=GymnaxAdapter(s.env, s.stages[0].env_params), num_envs=1, num_epochs=1,
+                      batch_size=256, fill_buffer=fill, buffer_size=s.cfg.train.buffer_size,
+                      hidden_layer_sizes=(256, 256), learning_rate=s.cfg.sac.lr, gamma=s.cfg.sac.gamma,
+                      total_timesteps=fill + steps, eval_freq=fill + steps, skip_initial_evaluation=True)
+    algo = algo.replace(eval_callback=lambda algo, ts, rng: jnp.zeros(()))  # no evaluation episodes
+    t0 = time.perf_counter()
+    train = jax.jit(algo.train).lower(jax.random.key(0)).compile()
+    compile_s = time.perf_counter() - t0
+    seed = [0]
+
+    def run() -> int:
+        seed[0] += 1
+        ts, _ = train(jax.random.key(seed[0]))
+        jax.block_until_ready(ts)
+        return steps  # global_step > fill on each of the last `steps` iterations
+
+    run()
+    return run, compile_s
+
+
+def sb3_case(lib: str, s: Setup, steps: int, learning_starts: int = 256) -> tuple[Callable[[], int], float]:
+    """sbx's or Stable-Baselines3's SAC on `PursuitGymEnv`: SB3's loop, one update per env step."""
+    if lib == "sbx":
+        from sbx import SAC
+    else:
+        import torch
+        from stable_baselines3 import SAC
+
+        torch.set_num_threads(os.cpu_count() or 1)  # as many threads as JAX uses
+    from jaxpursuit.wrappers import PursuitGymEnv
+
+    model = SAC("MlpPolicy", PursuitGymEnv(s.env, s.stages[0].env_params), learning_starts=learning_starts,
+                batch_size=256, train_freq=1, gradient_steps=1, buffer_size=s.cfg.train.buffer_size,
+                learning_rate=s.cfg.sac.lr, gamma=s.cfg.sac.gamma, seed=0, verbose=0, device="cpu",
+                policy_kwargs={"net_arch": [256, 256]})
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=learning_starts + 50)  # fills past learning_starts, compiles the update
+    warm_s = time.perf_counter() - t0
+
+    def run() -> int:
+        model.learn(total_timesteps=steps, reset_num_timesteps=False)
+        return steps
+
+    return run, warm_s
+
+
+def available(lib: str) -> bool:
+    import importlib.util
+
+    names = {"rejax": ["rejax", "gymnax"], "sbx": ["sbx", "gymnasium"],
+             "sb3": ["stable_baselines3", "torch", "gymnasium"]}
+    return all(importlib.util.find_spec(n) is not None for n in names[lib])
+
+
+def summary(samples: list[float]) -> dict:
+    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples)}
+
+
+def markdown(result: dict) -> str:
+    m = result["machine"]
+    head = (f"Measured {result['date']} with `python -m bench.peers` on {m['cpu_count']} CPU cores ({m['backend']}, "
+            f"jax {m['jax']}; {', '.join(f'{k} {v}' for k, v in result['versions'].items())}); stage I on our env, "
+            f"1 env, 1 update per env step, batch 256, 256 x 256 networks; {result['steps']} env steps per round, "
+            f"medians of {result['rounds']} interleaved rounds (min–max).")
+    rows = ["| library | updates/s | ours / library | target | compile or warm-up s |", "|---|---:|---:|---:|---:|"]
+    for lib, r in result["libraries"].items():
+        if "skipped" in r:
+            rows.append(f"| {lib} | not installed | | | |")
+            continue
+        u, ratio = r["updates_per_s"], r.get("ours_over")
+        ratio_s = "" if ratio is None else f"{ratio['median']:.2f} ({ratio['min']:.2f}–{ratio['max']:.2f})"
+        target = TARGETS.get(lib)
+        target_s = "" if target is None else f"≥ {target} ({'met' if result['targets_met'][lib] else 'not met'})"
+        rows.append(f"| {lib} | {u['median']:.1f} ({u['min']:.1f}–{u['max']:.1f}) | {ratio_s} | {target_s} | "
+                    f"{r['compile_s']:.1f} |")
+    return "\n".join([head, "", *rows])
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="300 steps, 1 round, README untouched")
+    ap.add_argument("--steps", type=int, default=1000, help="env steps (= updates) per timed round")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
+    args = ap.parse_args(argv)
+    steps, rounds = (300, 1) if args.quick else (args.steps, args.rounds)
+    s = setup(steps)
+    cases: dict[str, tuple[Callable[[], int], float]] = {"ours": ours(s)}
+    builders = {"rejax": lambda: rejax_case(s, steps), "sbx": lambda: sb3_case("sbx", s, steps),
+                "sb3": lambda: sb3_case("sb3", s, steps)}
+    libraries: dict[str, dict] = {}
+    for lib, build in builders.items():
+        if available(lib):
+            cases[lib] = build()
+        else:
+            libraries[lib] = {"skipped": "not installed (pip install -e '.[bench]')"}
+    samples: dict[str, list[float]] = {lib: [] for lib in cases}
+    for _ in range(rounds):
+        for lib, (run, _) in cases.items():
+            t0 = time.perf_counter()
+            n = run()
+            samples[lib].append(n / (time.perf_counter() - t0))
+    for lib in cases:
+        r: dict[str, Any] = {"updates_per_s": summary(samples[lib]), "compile_s": cases[lib][1]}
+        if lib != "ours":
+            r["ours_over"] = summary([a / b for a, b in zip(samples["ours"], samples[lib], strict=True)])
+        libraries[lib] = r
+    versions = {}
+    for name in ("rejax", "sbx-rl", "stable_baselines3", "torch"):
+        try:
+            from importlib.metadata import version
+
+            versions[name] = version(name)
+        except Exception:  # noqa: BLE001 - a peer that is not installed has no version to report
+            pass
+    result = {"benchmark": "peers", "date": time.strftime("%Y-%m-%d"), "machine": report.machine(),
+              "versions": versions, "steps": steps, "rounds": rounds, "settings": SETTINGS,
+              "libraries": {k: libraries[k] for k in ("ours", "rejax", "sbx", "sb3") if k in libraries},
+              "targets": TARGETS}
+    result["targets_met"] = {lib: libraries[lib]["ours_over"]["median"] >= t
+                             for lib, t in TARGETS.items() if "ours_over" in libraries.get(lib, {})}
+    print(json.dumps(result, indent=1))
+    if not (args.quick or args.no_readme):
+        report.write_section("peers", markdown(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()
