@@ -61,7 +61,11 @@ def summary_markdown(out: dict, path: Path) -> str:
                              b["peers"]["targets_met"].get(lib)))
     sat = b["scaling"]["saturates_at"]
     rows.append(_row("env step saturates the CPU at (num_envs)", sat["env_vs_envs"], "", None, "g"))
-    rows.append(_row("fused chunk saturates the CPU at (num_envs)", sat["fused_env_steps_vs_envs"], "", None, "g"))
+    fused_sat = sat["fused_env_steps_vs_envs"]
+    rows.append(_row("fused chunk saturates the CPU at (num_envs)" if fused_sat is not None else
+                     "fused chunk: env steps/s still growing at the largest num_envs measured",
+                     fused_sat if fused_sat is not None else b["scaling"]["curves"]["fused_env_steps_vs_envs"][-1]["x"],
+                     "", None, "g"))
     head = (f"`python -m bench` on {out['date']}, host {out['host']}: {m['cpu_count']} CPU cores, {m['backend']}, "
             f"jax {m['jax']}; {out['wall_s'] / 60:.0f} min; every figure below comes from this one run, "
             f"stored in `bench/results/{path.name}`. Sections further down give each benchmark's tables.")

@@ -143,17 +143,22 @@ def markdown(result: dict, plot_path: str) -> str:
              "", f"![scaling]({plot_path})", ""]
     for key, title, xlabel, ylabel, _ in PANELS:
         keys = [key] + (["fused_updates_vs_envs"] if key.startswith("fused") else [])
-        head = f"| {xlabel} | " + " | ".join("updates/s" if k == "fused_updates_vs_envs" else ylabel for k in keys)
+        names = {"fused_updates_vs_envs": "updates/s", "fused_env_steps_vs_envs": "env steps/s"}
+        head = f"| {xlabel} | " + " | ".join(names.get(k, ylabel) for k in keys)
         lines += [f"**{title}**", "", head + " | compile s |", "|---:|" + "---:|" * (len(keys) + 1)]
         for i, p in enumerate(result["curves"][key]):
             vals = " | ".join(f"{q['median']:.4g} ({q['min']:.3g}–{q['max']:.3g})"
                               for q in (result["curves"][k][i] for k in keys))
             lines.append(f"| {p['x']:g} | {vals} | {p['compile_s']:.1f} |")
         lines.append("")
-    sat = result["saturates_at"]
-    lines.append(f"Saturation (the first size past which no larger one gains 1.25x; None: still growing at the "
-                 f"largest size measured): env step at {sat['env_vs_envs']} envs, fused chunk's env steps/s at "
-                 f"{sat['fused_env_steps_vs_envs']} envs.")
+    def where(key: str) -> str:
+        at = result["saturates_at"][key]
+        return f"at {at:g} envs" if at is not None else \
+            f"not within the sizes measured (still growing at {result['curves'][key][-1]['x']:g})"
+
+    lines.append("Saturation (the first size past which no larger one gains 1.25x in throughput): the env step "
+                 f"{where('env_vs_envs')}; the fused chunk's env steps/s {where('fused_env_steps_vs_envs')}, "
+                 "while its updates/s fall as each iteration steps more envs.")
     return "\n".join(lines)
 
 
