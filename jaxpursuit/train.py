@@ -444,7 +444,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     env_steps, updates = int(runner.env_steps[0]), int(runner.agent.updates[0])  # per seed
     summary = {
         "seeds": setup.seeds,
-        "lr_per_seed": [float(v) for v in SAC.lr(runner.agent).reshape(-1)],
+        "lr_per_seed": [float(f"{v:.7g}") for v in SAC.lr(runner.agent).reshape(-1)],  # as given, not float32's
         "devices": 1 if mesh is None else mesh.size,
         "processes": jax.process_count(),
         "envs_per_device": int(runner.obs.addressable_shards[0].data.shape[1]),
