@@ -22,6 +22,8 @@ train:
   keep_checkpoints: 2        # how many recent checkpoints to keep
   devices: 1                 # data parallel: "auto" = every device (of every process, with dist below); the
                              # envs and each SAC batch are split across them (num_envs and sac.batch_size must divide)
+  debug_nans: false          # a non-finite loss, parameter or observation always stops the run naming the chunk
+                             # and what; true also turns on jax_debug_nans to find the op that made it (slow)
 
 dist:                  # several processes (hosts) in one run: each runs this command with its own process_id
   coordinator: null    # "host:port" of process 0 (needed when num_processes > 1)

@@ -54,6 +54,7 @@ class TrainConfig:
     checkpoint_buffer: bool = MISSING
     keep_checkpoints: int = MISSING
     devices: Any = 1  # "auto" or a count of local devices; a default, so that older run configs load
+    debug_nans: bool = False  # jax_debug_nans: find where a NaN arises (slow); a default, as above
 
 
 @dataclass

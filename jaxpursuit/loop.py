@@ -124,6 +124,10 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
             "time_ratio_A": total["finished_p1"] / finished,  # p1 (31) of the episodes finished in the chunk
             "episode_ratio_A": total["finished_P1"] / finished,  # P1 (33)
             **{k: total[k] / n_up for k in UPDATE_METRICS},
+            # for the host's watchdog: a loss's mean turns NaN by itself, a parameter or observation may not
+            "nonfinite_params": sum(jnp.sum(~jnp.isfinite(x)) for x in jax.tree.leaves(
+                (runner.agent.actor_params, runner.agent.critic_params, runner.agent.log_alpha))),
+            "nonfinite_obs": jnp.sum(~jnp.isfinite(runner.obs)),
         }
         return runner, metrics
 

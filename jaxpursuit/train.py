@@ -38,8 +38,8 @@ from jaxpursuit.loop import RunnerState, make_train, over_seeds
 
 # Keys a resumed run may change; any other difference from the saved config.yaml is refused.
 RESUMABLE_KEYS = ("resume", "train.total_env_steps", "curriculum.stage_env_steps", "train.checkpoint_every",
-                  "train.keep_checkpoints", "train.devices", "dist.coordinator", "dist.num_processes",
-                  "dist.process_id", "eval.episodes", "eval.seed", "eval.b_mix", "eval.scene")
+                  "train.keep_checkpoints", "train.devices", "train.debug_nans", "dist.coordinator",
+                  "dist.num_processes", "dist.process_id", "eval.episodes", "eval.seed", "eval.b_mix", "eval.scene")
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
 
 
@@ -267,7 +267,22 @@ def _flat_keys(cfg: DictConfig, prefix: str = "") -> list[str]:
     return keys
 
 
-COUNT_KEYS = ("env_steps", "updates", "episodes", "collisions_A", "collisions_B")
+COUNT_KEYS = ("env_steps", "updates", "episodes", "collisions_A", "collisions_B", "nonfinite_params", "nonfinite_obs")
+
+
+class Diverged(RuntimeError):
+    """Training produced a non-finite loss, parameter or observation; the message names the chunk and what."""
+
+
+def _nonfinite(rec: dict) -> list[str]:
+    """What in a metrics line is not finite: losses and other means by name, parameters and observations
+    by their count of non-finite entries (summed over seeds)."""
+    bad = [k for k, v in rec.items() if isinstance(v, float) and not math.isfinite(v) and k not in TIMING_KEYS]
+    for key, what in (("nonfinite_params", "network parameters"), ("nonfinite_obs", "observations")):
+        total = sum(rec["per_seed"][key]) if "per_seed" in rec else rec[key]
+        if total:
+            bad.append(f"{what} ({int(total)} non-finite entries)")
+    return bad
 
 
 def _chunk_record(m: dict, chunk: int, stage: str) -> dict:
@@ -297,6 +312,8 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     """Train as `cfg` says; returns the summary (also written to summary.json). `stop_after_chunks`
     ends the session early after that many chunks in total, as a kill would (used by tests)."""
     wall0 = time.perf_counter()
+    if cfg.train.debug_nans:  # every jitted op checks its outputs and raises at the first NaN (slow)
+        jax.config.update("jax_debug_nans", True)
     run_dir = Path(cfg.run.dir) / cfg.run.name
     ckpt_dir = run_dir / "checkpoints"
     ckpt = Checkpointer(ckpt_dir, keep=cfg.train.keep_checkpoints)
@@ -403,6 +420,17 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                            updates_per_s=setup.seeds * rec["updates"] / seconds)
                 if primary:
                     log.append(rec)
+                bad = _nonfinite(rec)
+                if bad:  # stop before this chunk's state can reach a checkpoint
+                    bar.close()
+                    last = ckpt.latest_step()
+                    ckpt.close()
+                    stage_ckpt.close()
+                    raise Diverged(f"chunk {state['chunk']} (stage {stage.name}): {', '.join(bad)} not finite; "
+                                   "training stopped. " + ("No checkpoint was written before it." if last is None
+                                                           else f"The last good checkpoint, chunk {last}, is intact "
+                                                           f"in {ckpt_dir}.") +
+                                   " To find the cause: train.debug_nans=true (jax_debug_nans, slow).")
                 bar.update(steps_per_chunk)
                 bar.set_postfix(ep=rec["episodes"], ret=f"{rec['mean_return']:.1f}", p1=f"{rec['time_ratio_A']:.2f}",
                                 alpha=f"{rec['alpha']:.3f}", refresh=False)
@@ -470,7 +498,10 @@ def main(argv: Sequence[str] | None = None) -> dict:
         cfg = _resolve(sys.argv[1:] if argv is None else argv)
     except config.ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
-    summary = run(cfg)
+    try:
+        summary = run(cfg)
+    except Diverged as e:
+        raise SystemExit(f"diverged: {e}") from None
     if summary["stages"]:  # the stage records laid out like the paper's Tables 2-4
         print(evaluate.results_markdown(summary["stages"]), end="")
     print(json.dumps({k: v for k, v in summary.items() if k != "stages"}))

@@ -4,6 +4,7 @@ equivalence (a run cut in two equals one run), refusals that name the key, and t
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -177,3 +178,31 @@ def test_evaluation_takes_another_opponent_and_scene(full_run):
     own = evaluate.main([f"run={run_dir}", "episodes=4"])
     other = evaluate.main([f"run={run_dir}", "episodes=4", "b_mix=0,0,1,0"])
     assert own["A"] != other["A"]
+
+
+def test_a_non_finite_loss_stops_the_run_naming_the_chunk_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+    """A poisoned discount (NaN, which validation would refuse, slipped into the stage's traced values)
+    turns the critic's target NaN at the first update (chunk 3): the run stops there with Diverged
+    naming the chunk and the quantities, the chunk-2 checkpoint stays the latest, and the CLI exits
+    with a one-line message."""
+    create = train.Setup.create
+
+    def poisoned(cfg):
+        setup = create(cfg)
+        for stage in setup.stages:
+            stage.hyper = stage.hyper.replace(gamma=jnp.float32(jnp.nan))
+        return setup
+
+    monkeypatch.setattr(train.Setup, "create", staticmethod(poisoned))
+    cfg = tiny(tmp_path, "run.name=nan", "train.learning_starts=68")  # the first update comes in chunk 3
+    expected = r"chunk 3 \(stage I\): .*critic_loss.*network parameters \(\d+ non-finite.*chunk 2, is intact"
+    with pytest.raises(train.Diverged, match=expected):
+        train.run(cfg, progress=False)
+    ckpt = Checkpointer(tmp_path / "nan" / "checkpoints")
+    assert ckpt.latest_step() == 2
+    ckpt.close()
+    lines = metric_lines(tmp_path / "nan")
+    assert [r["chunk"] for r in lines] == [1, 2, 3] and lines[1]["nonfinite_params"] == 0
+    assert lines[2]["nonfinite_params"] > 0
+    with pytest.raises(SystemExit, match="^diverged: chunk 3"):
+        train.main([*TINY, f"run.dir={tmp_path}", "run.name=nan2", "train.learning_starts=68"])
