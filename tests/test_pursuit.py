@@ -254,10 +254,14 @@ def test_degenerate_states_stay_finite(mode):
         put_cars(base, a=(50.0, 50.0, 0.0, 10.0), b=(-50.0, -50.0, 0.0, 10.0)),  # on the walls, far apart
     ]
     for s in cases:
-        for action in (jnp.zeros(2), jnp.array([1.0, -1.0]), jnp.array([-1.0, 1.0])):
+        nan, inf = float("nan"), float("inf")  # a diverged policy's actions count as 0
+        for action in (jnp.zeros(2), jnp.array([1.0, -1.0]), jnp.array([-1.0, 1.0]), jnp.array([nan, inf]),
+                       jnp.array([-inf, nan])):
             obs, _, r, _, info = step_env(None, s, action, params)
             assert np.all(np.isfinite(np.asarray(obs))) and np.isfinite(float(r))
             assert all(np.isfinite(float(v)) for k, v in info.items() if k != "lidar_A")
+        np.testing.assert_array_equal(np.asarray(step_env(None, s, jnp.array([nan, -inf]), params)[0]),
+                                      np.asarray(step_env(None, s, jnp.zeros(2), params)[0]))
         assert np.all(np.isfinite(np.asarray(env.observe(s, params))))
 
 

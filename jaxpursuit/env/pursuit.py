@@ -234,6 +234,9 @@ class PursuitEnv:
 
     @staticmethod
     def _physical(action: jax.Array, params: EnvParams) -> tuple[jax.Array, jax.Array]:
+        """Normalised actions in [-1, 1] to acceleration and steering; a non-finite entry (a diverged
+        policy's) counts as 0, so that no action can put NaN or inf into the state."""
+        action = jnp.where(jnp.isfinite(action), action, 0.0)
         accel = dynamics.scale_action(action[..., 0], params.a_min, params.a_max)
         steer = dynamics.scale_action(action[..., 1], params.delta_min, params.delta_max)
         return accel, steer
