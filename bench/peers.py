@@ -22,15 +22,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import time
 from collections.abc import Callable
+from importlib import metadata
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 
-from bench import report
+from bench import report, sac_throughput
 from jaxpursuit import config
 from jaxpursuit.env import observation
 from jaxpursuit.train import Setup
@@ -45,24 +45,10 @@ def setup(steps: int) -> Setup:
 
 
 def ours(s: Setup) -> tuple[Callable[[], int], float]:
-    """(run one timed round -> updates, compile seconds): our fused chunk of `iters_per_chunk` steps."""
-    init, train_chunk = s.make_train()
-    params = s.stages[0].env_params
-    hyper = config.make_hyper(s.cfg, s.env)
-    upi = jnp.int32(1)
-    opponent = s.opponent_template()
-    runner = [jax.jit(init)(s.keys(), params)]
-    t0 = time.perf_counter()
-    chunk = jax.jit(train_chunk).lower(runner[0], params, opponent, hyper, upi).compile()
-    compile_s = time.perf_counter() - t0
-
-    def run() -> int:
-        runner[0], m = chunk(runner[0], params, opponent, hyper, upi)
-        return int(m["updates"][0])
-
-    while run() < s.cfg.train.iters_per_chunk:  # warm-up chunks fill the buffer past a batch
-        pass
-    return run, compile_s
+    """(run one timed round -> updates, compile seconds): our fused chunk of `iters_per_chunk` steps,
+    warmed past a batch (`sac_throughput.fused_case`)."""
+    run, info = sac_throughput.fused_case(s.cfg)
+    return (lambda: int(run()["updates"][0])), info["compile_s"]
 
 
 class GymnaxAdapter:
@@ -151,10 +137,6 @@ def available(lib: str) -> bool:
     return all(importlib.util.find_spec(n) is not None for n in names[lib])
 
 
-def summary(samples: list[float]) -> dict:
-    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples)}
-
-
 def markdown(result: dict) -> str:
     m = result["machine"]
     head = (f"Measured {result['date']} with `python -m bench.peers` on {m['cpu_count']} CPU cores ({m['backend']}, "
@@ -200,17 +182,15 @@ def main(argv: list[str] | None = None) -> dict:
             n = run()
             samples[lib].append(n / (time.perf_counter() - t0))
     for lib in cases:
-        r: dict[str, Any] = {"updates_per_s": summary(samples[lib]), "compile_s": cases[lib][1]}
+        r: dict[str, Any] = {"updates_per_s": report.spread(samples[lib]), "compile_s": cases[lib][1]}
         if lib != "ours":
-            r["ours_over"] = summary([a / b for a, b in zip(samples["ours"], samples[lib], strict=True)])
+            r["ours_over"] = report.spread([a / b for a, b in zip(samples["ours"], samples[lib], strict=True)])
         libraries[lib] = r
     versions = {}
     for name in ("rejax", "sbx-rl", "stable_baselines3", "torch"):
         try:
-            from importlib.metadata import version
-
-            versions[name] = version(name)
-        except Exception:  # noqa: BLE001 - a peer that is not installed has no version to report
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:  # a peer not installed has no version to report
             pass
     result = {"benchmark": "peers", "date": time.strftime("%Y-%m-%d"), "machine": report.machine(),
               "versions": versions, "steps": steps, "rounds": rounds, "settings": SETTINGS,

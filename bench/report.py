@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import platform
 import re
+import statistics
 from pathlib import Path
 
 import jax
@@ -16,6 +17,11 @@ README = Path(__file__).with_name("README.md")
 def machine() -> dict:
     return {"jax": jax.__version__, "backend": jax.default_backend(), "devices": len(jax.devices()),
             "cpu_count": os.cpu_count(), "platform": platform.platform(), "numpy": np.__version__}
+
+
+def spread(samples: list[float]) -> dict:
+    """The median of repeated measurements with their min and max."""
+    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples)}
 
 
 def write_section(name: str, markdown: str) -> None:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import time
 from pathlib import Path
 
@@ -36,8 +35,7 @@ SWEEP_ENVS = 1024  # num_envs of the obstacle and ray sweeps
 
 
 def point(x: float, samples: list[float], compile_s: float, **extra: float) -> dict:
-    return {"x": x, "median": statistics.median(samples), "min": min(samples), "max": max(samples),
-            "compile_s": compile_s, **extra}
+    return {"x": x, **report.spread(samples), "compile_s": compile_s, **extra}
 
 
 def saturates_at(points: list[dict], gain: float = 1.25) -> float | None:

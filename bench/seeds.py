@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> dict:
     result = {"benchmark": "seeds", "date": time.strftime("%Y-%m-%d"), "machine": report.machine(), "seeds": k,
               "iters_per_chunk": iters, "rounds": rounds, "num_envs": one["num_envs"], "overrides": args.set,
               "vmapped": side(vm, many), "sequential": side(seq, one),
-              "ratio": {"median": statistics.median(ratios), "min": min(ratios), "max": max(ratios)},
+              "ratio": report.spread(ratios),
               "target": TARGET}
     result["target_met"] = result["ratio"]["median"] >= TARGET
     print(json.dumps(result, indent=1))

@@ -70,6 +70,11 @@ def put(tree: Any, shardings: Any) -> Any:
     return jax.tree.map(leaf, tree, shardings)
 
 
+def with_shardings(abstract: Any, shardings: Any) -> Any:
+    """Shape/dtype structs of `abstract` carrying `shardings` (an orbax restore target on the mesh)."""
+    return jax.tree.map(lambda t, s: jax.ShapeDtypeStruct(t.shape, t.dtype, sharding=s), abstract, shardings)
+
+
 def replicated(tree: Any, mesh: Mesh) -> Any:
     return jax.tree.map(lambda _: NamedSharding(mesh, P()), tree)
 

@@ -191,10 +191,8 @@ def _restore(setup: Setup, init, ckpt: Checkpointer, step: int | None) -> tuple[
     template = jax.eval_shape(init, setup.keys(), setup.stages[0].env_params)
     opponent = jax.eval_shape(setup.opponent_template)
     if setup.mesh is not None:  # restore straight onto the mesh (over several processes, nothing else can)
-        template, opponent = (jax.tree.map(lambda t, s: jax.ShapeDtypeStruct(t.shape, t.dtype, sharding=s), tree,
-                                           shardings)
-                              for tree, shardings in ((template, parallel.runner_shardings(template, setup.mesh)),
-                                                      (opponent, parallel.replicated(opponent, setup.mesh))))
+        template = parallel.with_shardings(template, parallel.runner_shardings(template, setup.mesh))
+        opponent = parallel.with_shardings(opponent, parallel.replicated(opponent, setup.mesh))
     tree, meta = ckpt.restore(setup.stored(template, opponent), step)
     runner = tree["runner"]
     if runner.buffer is None:  # saved without the buffer: refill from empty
@@ -345,19 +343,19 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         shardings = parallel.runner_shardings(jax.eval_shape(init, keys, setup.stages[0].env_params), mesh)
         chunk_fn = jax.jit(counted, donate_argnums=0, out_shardings=(shardings, parallel.replicated(0, mesh)))
 
+    def replicate(tree):
+        """`tree` replicated on the mesh (as the chunk's replicated outputs are); as it is on one device."""
+        return tree if mesh is None else parallel.put(tree, parallel.replicated(tree, mesh))
+
     def placed(runner, *rest):
-        """The chunk's arguments on the mesh (per-env arrays split, the rest replicated); as they are
-        on one device."""
-        if mesh is None:
-            return (runner, *rest)
-        return (parallel.put(runner, shardings), *parallel.put(rest, parallel.replicated(rest, mesh)))
+        """The chunk's arguments on the mesh: the runner's per-env arrays split, the rest replicated."""
+        return (runner if mesh is None else parallel.put(runner, shardings), *replicate(rest))
     evaluator = jax.jit(setup.make_evaluator(cfg.eval.episodes))
 
     state = {"chunk": 0, "stage_index": 0, "stage_chunks": 0, "stages": [], "train_s": 0.0, "compile_s": 0.0,
              "wall_s": 0.0, "compilations": 0}
-    opponent = setup.opponent_template()  # until a self-play stage begins
-    if mesh is not None:  # replicated on the mesh, as every array a checkpoint holds must be
-        opponent = parallel.put(opponent, parallel.replicated(opponent, mesh))
+    # until a self-play stage begins; on the mesh, as every array a checkpoint holds must be
+    opponent = replicate(setup.opponent_template())
     if has_ckpt:
         runner, opponent, state = _restore(setup, init, ckpt, None)
         if primary:
@@ -439,10 +437,8 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                     save()
             if stopped:
                 break
-            eval_args = (runner.agent.actor_params, opponent, stage.eval_params, jax.random.key(cfg.eval.seed))
-            if mesh is not None:  # on the mesh, as the chunk's outputs are
-                eval_args = parallel.put(eval_args, parallel.replicated(eval_args, mesh))
-            per_episode = evaluator(*eval_args)
+            per_episode = evaluator(*replicate((runner.agent.actor_params, opponent, stage.eval_params,
+                                                jax.random.key(cfg.eval.seed))))
             record = evaluate.summarise_seeds(per_episode)
             env_steps = int(runner.env_steps[0])
             state["stages"].append({"name": stage.name, "env_steps": env_steps, "eval": record})

@@ -20,6 +20,11 @@ from flax import struct
 from jaxpursuit.agents import networks
 
 
+def _injected(x: Any) -> bool:
+    """Whether `x` is the state of `optax.inject_hyperparams` (it holds the step size)."""
+    return hasattr(x, "hyperparams")
+
+
 @struct.dataclass
 class SACHyper:
     """Traced hyperparameters: a stage may change them without recompiling."""
@@ -86,14 +91,14 @@ class SAC:
         """`state` with Adam step size `lr` in all three optimisers: a scalar, or one value per entry
         of a leading (seed) axis of a stacked state."""
         def set_lr(s):
-            if hasattr(s, "hyperparams"):
-                lr_leaf = s.hyperparams["learning_rate"]
-                return s._replace(hyperparams={**s.hyperparams,
-                                               "learning_rate": jnp.asarray(lr, lr_leaf.dtype).reshape(lr_leaf.shape)})
-            return s
+            if not _injected(s):
+                return s
+            old = s.hyperparams["learning_rate"]
+            return s._replace(hyperparams={**s.hyperparams,
+                                           "learning_rate": jnp.asarray(lr, old.dtype).reshape(old.shape)})
 
         def opt(o):
-            return jax.tree.map(set_lr, o, is_leaf=lambda x: hasattr(x, "hyperparams"))
+            return jax.tree.map(set_lr, o, is_leaf=_injected)
 
         return state.replace(actor_opt=opt(state.actor_opt), critic_opt=opt(state.critic_opt),
                              alpha_opt=opt(state.alpha_opt))
@@ -101,9 +106,8 @@ class SAC:
     @staticmethod
     def lr(state: SACState) -> jax.Array:
         """The Adam step size of `state` (one per seed of a stacked state)."""
-        found = [s.hyperparams["learning_rate"] for s in jax.tree.leaves(
-            state.critic_opt, is_leaf=lambda x: hasattr(x, "hyperparams")) if hasattr(s, "hyperparams")]
-        return found[0]
+        return next(s for s in jax.tree.leaves(state.critic_opt, is_leaf=_injected) if _injected(s)
+                    ).hyperparams["learning_rate"]
 
     # ------------------------------------------------------------------ acting
     def sample_action(self, actor_params, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array]:
