@@ -4,16 +4,29 @@ counters) plus a JSON record of the host loop's position.
 Orbax writes each step into a temporary directory and renames it when complete, so a run killed
 mid-save leaves the previous checkpoint as the latest; `latest_step` only ever sees complete ones.
 Typed PRNG keys are stored as their raw key data and re-wrapped on restore.
+
+A restore is checked three ways, each failure a `CheckpointError` that says what and where: the
+stored arrays' names, shapes and dtypes against the template (a checkpoint of another config: the
+first differing array is named), orbax's own reading (a truncated or missing file), and a CRC-32 of
+every array taken at save time (a file changed in place, which orbax would read without a word).
 """
 
 from __future__ import annotations
 
+import zlib
 from pathlib import Path
 from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import orbax.checkpoint as ocp
+
+CHECKSUMS = "_crc32"  # the meta entry holding each array's checksum (absent in older checkpoints)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that does not fit the run's config, or cannot be read back as it was written."""
 
 
 def _is_key(x: Any) -> bool:
@@ -39,13 +52,52 @@ def _from_storable(tree: Any, template: Any) -> Any:
                         tree, template)
 
 
+def _name(path: tuple) -> str:
+    parts = []
+    for k in path:
+        for attr in ("name", "key", "idx"):  # GetAttrKey (dataclass field), DictKey, SequenceKey
+            if hasattr(k, attr):
+                parts.append(str(getattr(k, attr)))
+                break
+    return ".".join(parts)
+
+
+def _named(tree: Any) -> dict[str, Any]:
+    return {_name(p): x for p, x in jax.tree_util.tree_flatten_with_path(tree)[0]}
+
+
+def checksums(tree: Any) -> dict[str, int] | None:
+    """CRC-32 of each array's bytes, by name; None where arrays span other processes (each process
+    holds only its shards, so no one of them can checksum the whole)."""
+    named = _named(tree)
+    if any(not x.is_fully_addressable for x in named.values() if isinstance(x, jax.Array)):
+        return None
+    return {k: zlib.crc32(np.ascontiguousarray(np.asarray(x)).view(np.uint8)) for k, x in named.items()}
+
+
+def _check_fits(where: Path, stored: dict[str, Any], wanted: dict[str, Any]) -> None:
+    """Refuse, naming the first differing array, a checkpoint whose arrays are not the template's."""
+    missing, extra = sorted(set(wanted) - set(stored)), sorted(set(stored) - set(wanted))
+    if missing or extra:
+        what = (f"lacks {missing[0]}" if missing else f"holds {extra[0]}, which this config has not") + (
+            f" ({len(missing)} missing, {len(extra)} unexpected arrays)")
+        raise CheckpointError(f"checkpoint {where} was written by another config: it {what}")
+    for k, w in wanted.items():
+        s = stored[k]
+        if tuple(s.shape) != tuple(w.shape) or np.dtype(s.dtype) != np.dtype(w.dtype):
+            raise CheckpointError(f"checkpoint {where} was written by another config: {k} is {s.dtype}"
+                                  f"{list(s.shape)} there and {w.dtype}{list(w.shape)} here (network sizes, "
+                                  "observation mode, rays, obstacles, envs, buffer or seeds differ)")
+
+
 class Checkpointer:
     """Numbered checkpoints under `directory`, keeping the `keep` most recent (None: all)."""
 
     def __init__(self, directory: str | Path, keep: int | None = 2) -> None:
         self.directory = Path(directory).resolve()
         options = ocp.CheckpointManagerOptions(max_to_keep=keep, enable_async_checkpointing=False, create=True)
-        self._manager = ocp.CheckpointManager(self.directory, options=options, item_names=("state", "meta"))
+        handlers = {"state": ocp.StandardCheckpointHandler(), "meta": ocp.JsonCheckpointHandler()}  # for metadata
+        self._manager = ocp.CheckpointManager(self.directory, options=options, item_handlers=handlers)
 
     def latest_step(self) -> int | None:
         return self._manager.latest_step()
@@ -55,18 +107,51 @@ class Checkpointer:
 
     def save(self, step: int, state: Any, meta: dict) -> None:
         """Write `state` (a pytree of arrays) and `meta` (JSON) as checkpoint `step`; returns when durable."""
-        self._manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(_to_storable(state)),
+        storable = _to_storable(state)
+        meta = {**meta, CHECKSUMS: checksums(storable)}
+        if step in self._manager.all_steps():  # written before a kill, now again by the resumed run
+            self._manager.delete(step)
+        self._manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(storable),
                                                          meta=ocp.args.JsonSave(meta)), force=True)
         self._manager.wait_until_finished()
 
     def restore(self, template: Any, step: int | None = None) -> tuple[Any, dict]:
-        """Checkpoint `step` (default: the latest) as a pytree shaped like `template`, and its meta."""
+        """Checkpoint `step` (default: the latest) as a pytree shaped like `template`, and its meta;
+        CheckpointError if it holds other arrays than `template` or does not read back as written."""
         step = self.latest_step() if step is None else step
         if step is None:
             raise FileNotFoundError(f"no complete checkpoint under {self.directory}")
-        out = self._manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(_abstract(template)),
-                                                                  meta=ocp.args.JsonRestore()))
-        return _from_storable(out["state"], template), dict(out["meta"])
+        where = self.directory / str(step)
+        abstract = _abstract(template)
+        try:
+            stored = self._manager.item_metadata(step)["state"]
+        except Exception as e:
+            raise self._unreadable(where, step, e) from None
+        if stored is None:
+            raise self._unreadable(where, step, "its state is missing")
+        _check_fits(where, _named(stored), _named(abstract))
+        try:
+            out = self._manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
+                                                                      meta=ocp.args.JsonRestore()))
+        except Exception as e:
+            raise self._unreadable(where, step, e) from None
+        meta = dict(out["meta"])
+        expected, found = meta.pop(CHECKSUMS, None), checksums(out["state"])
+        if expected is not None and found is not None:
+            changed = [k for k in expected if expected[k] != found.get(k)]
+            if changed:
+                raise self._unreadable(where, step, f"{len(changed)} array(s) differ from what was written "
+                                       f"(checksum), first {changed[0]}")
+        return _from_storable(out["state"], template), meta
+
+    def _unreadable(self, where: Path, step: int, why: object) -> CheckpointError:
+        if isinstance(why, BaseException):
+            first = str(why).splitlines()[0].split(" See full TensorStore details")[0] if str(why) else ""
+            why = f"{type(why).__name__}: {first}"[:300]
+        earlier = [s for s in self.all_steps() if s < step]
+        hint = (f"delete {where} to resume from the checkpoint before it ({self.directory / str(earlier[-1])})"
+                if earlier else "no earlier checkpoint is left; start a new run.name")
+        return CheckpointError(f"checkpoint {where} is truncated or corrupted ({why}); {hint}")
 
     def close(self) -> None:
         self._manager.close()

@@ -12,6 +12,7 @@ and raises `ConfigError` naming the key - all on the host, before anything compi
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -180,7 +181,13 @@ def load(overrides: Sequence[str] = (), base: DictConfig | dict | None = None,
     schema = OmegaConf.structured(Config)
     try:
         cfg = OmegaConf.merge(schema, _defaults(config_dir) if base is None else base)
-        cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([_normalise(a) for a in overrides]))
+        for arg in overrides:  # one at a time, so that an error that knows no key is put on its own override
+            try:
+                cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([_normalise(arg)]))
+            except (OmegaConfBaseException, ConfigError):
+                raise
+            except (TypeError, ValueError) as e:  # e.g. a mapping given for a list: OmegaConf names no key
+                raise ConfigError(f"{arg.split('=', 1)[0]}: cannot take {arg.split('=', 1)[1]!r} ({e})") from None
         missing = sorted(OmegaConf.missing_keys(cfg))
     except OmegaConfBaseException as e:
         raise _omegaconf_error(e) from None
@@ -214,6 +221,10 @@ def validate(cfg: DictConfig) -> None:
     _need(bool(cfg.run.name) and "/" not in cfg.run.name and cfg.run.name not in (".", ".."), "run.name",
           "must be a plain directory name", cfg.run.name)
     _need(cfg.seeds >= 1, "seeds", "must be >= 1 (how many seeds train side by side)", cfg.seeds)
+    # A PRNG key holds 32 bits of the seed: beyond them two seeds would give the same key.
+    _need(0 <= cfg.seed <= 2**32 - cfg.seeds, "seed", f"must lie in [0, 2**32 - seeds] = [0, {2**32 - cfg.seeds}]",
+          cfg.seed)
+    _need(0 <= cfg.eval.seed < 2**32, "eval.seed", "must lie in [0, 2**32)", cfg.eval.seed)
     _validate_dist(cfg.dist)
     t = cfg.train
     for k in ("num_envs", "updates_per_iter", "buffer_size", "iters_per_chunk", "checkpoint_every",
@@ -230,6 +241,14 @@ def validate(cfg: DictConfig) -> None:
           f"must not exceed the run's budget of {total} env steps", t.learning_starts)
     _need(t.num_envs <= t.buffer_size, "train.num_envs", f"must not exceed train.buffer_size={t.buffer_size}",
           t.num_envs)
+    _need(t.buffer_size < 2**31, "train.buffer_size", "must be < 2**31 (int32 ring-buffer indices)", t.buffer_size)
+    steps_per_chunk = t.num_envs * t.iters_per_chunk  # each stage's budget is rounded up to whole chunks
+    budget = sum(-(-s.env_steps // steps_per_chunk) * steps_per_chunk for s in stages)
+    budget_key = ("train.total_env_steps" if t.total_env_steps is not None else "curriculum.stage_env_steps"
+                  if cfg.curriculum.stage_env_steps is not None else "curriculum.stages.<name>.env_steps")
+    _need(budget < 2**31 and budget // t.num_envs * t.updates_per_iter < 2**31, budget_key,
+          f"gives a run of {budget} env steps ({budget // t.num_envs * t.updates_per_iter} updates); the int32 "
+          "step and update counters hold < 2**31", budget)
     s = cfg.sac
     n_dev = device_count(cfg)
     _need(t.num_envs % n_dev == 0, "train.num_envs", f"must be a multiple of train.devices={n_dev} (each device "
@@ -256,6 +275,7 @@ def validate(cfg: DictConfig) -> None:
               "is set per stage: change curriculum.stages.<name>.{b_mix, n_obstacles, obstacle_size, start_size} "
               "instead", given)
     env = make_env(cfg, opponent=(lambda p, obs: obs[..., :2], {}))  # a stand-in: only its presence counts
+    _check_buffer_fits(cfg, env)
     for stage in stages:  # those this run trains (a resume cannot change `stage`)
         try:
             make_env_params(cfg, env, **stage.env_overrides)
@@ -265,6 +285,19 @@ def validate(cfg: DictConfig) -> None:
             make_env_params(cfg, env, **stage.eval_overrides)
         except ConfigError as e:
             raise ConfigError(f"eval.b_mix / eval.scene: {e}") from None
+
+
+def _check_buffer_fits(cfg: DictConfig, env: PursuitEnv) -> None:
+    """On CPU, refuse a replay buffer larger than the machine's memory before XLA tries to allocate it."""
+    import jax
+
+    if jax.default_backend() != "cpu":  # an accelerator's own out-of-memory error names the allocation
+        return
+    per_transition = 4 * (2 * env.obs_size + env.action_size + 2)  # obs, next_obs, action, reward, terminated
+    need = cfg.seeds * cfg.train.buffer_size * per_transition
+    have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    _need(need < have, "train.buffer_size", f"needs {need / 2**30:.1f} GiB of replay buffer (seeds x buffer_size x "
+          f"{per_transition} B), more than this machine's {have / 2**30:.1f} GiB of memory", cfg.train.buffer_size)
 
 
 def _validate_dist(d: DictConfig) -> None:

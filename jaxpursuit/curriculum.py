@@ -118,13 +118,13 @@ def specs(cfg: DictConfig) -> list[StageSpec]:
     out = []
     for name in chosen:
         s = cfg.curriculum.stages[name]
-        budget = s.env_steps
+        budget, key = s.env_steps, f"curriculum.stages.{name}.env_steps"
         if cfg.curriculum.stage_env_steps is not None:
-            budget = cfg.curriculum.stage_env_steps
+            budget, key = cfg.curriculum.stage_env_steps, "curriculum.stage_env_steps"
         if len(chosen) == 1 and cfg.train.total_env_steps is not None:
-            budget = cfg.train.total_env_steps
+            budget, key = cfg.train.total_env_steps, "train.total_env_steps"
         if budget < 1:
-            raise CurriculumError(f"curriculum.stages.{name}.env_steps must be >= 1, got {budget}")
+            raise CurriculumError(f"{key} must be >= 1, got {budget}")
         own = env_overrides(cfg, name)
         reset = s.get("reset_buffer")
         reset = cfg.curriculum.reset_buffer if reset is None else reset

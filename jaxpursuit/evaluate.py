@@ -202,6 +202,15 @@ def main(argv: Sequence[str] | None = None) -> dict:
     """Evaluate a run's actor (every seed of it) in its last stage's env, or with b_mix / scene in another;
     with opponent_run, against that run's actor as B (head to head, seed i against seed i, among the first
     run's last-stage obstacles), written to `out`."""
+    from jaxpursuit.checkpoint import CheckpointError
+
+    try:
+        return _main(argv)
+    except CheckpointError as e:
+        raise SystemExit(f"checkpoint error: {e}") from None
+
+
+def _main(argv: Sequence[str] | None) -> dict:
     from jaxpursuit import policy, train  # host side only
 
     args = _parse(argv)

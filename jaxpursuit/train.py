@@ -17,7 +17,9 @@ import functools
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -26,20 +28,23 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from jaxpursuit import config, curriculum, evaluate, parallel, policy
 from jaxpursuit.agents.sac import SAC, SACHyper
-from jaxpursuit.checkpoint import Checkpointer
+from jaxpursuit.checkpoint import Checkpointer, CheckpointError
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
 from jaxpursuit.loop import RunnerState, make_train, over_seeds
 
 # Keys a resumed run may change; any other difference from the saved config.yaml is refused.
-RESUMABLE_KEYS = ("resume", "train.total_env_steps", "curriculum.stage_env_steps", "train.checkpoint_every",
-                  "train.keep_checkpoints", "train.devices", "train.debug_nans", "dist.coordinator",
-                  "dist.num_processes", "dist.process_id", "eval.episodes", "eval.seed", "eval.b_mix", "eval.scene")
+# run.dir and run.name say where it lives now (a run directory may be moved or copied and resumed).
+RESUMABLE_KEYS = ("resume", "run.dir", "run.name", "train.total_env_steps", "curriculum.stage_env_steps",
+                  "train.checkpoint_every", "train.keep_checkpoints", "train.devices", "train.debug_nans",
+                  "dist.coordinator", "dist.num_processes", "dist.process_id", "eval.episodes", "eval.seed",
+                  "eval.b_mix", "eval.scene")
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
 
 
@@ -116,8 +121,11 @@ class Setup:
     def create(cls, cfg: DictConfig) -> Setup:
         agent = config.make_agent(cfg, config.make_env(cfg))
         # Every run's env can take a policy B, so that any stage sequence shares one compiled chunk; a
-        # stage without self-play skips the network (its b_mix gives the policy no weight).
-        template = agent.init(jax.random.key(0)).actor_params
+        # stage without self-play skips the network (its b_mix gives the policy no weight), so its slot
+        # holds zeros of the actor's shapes (from eval_shape: an eager init compiles dozens of tiny ops,
+        # seconds at every start of a process).
+        shapes = jax.eval_shape(agent.init, jax.random.key(0)).actor_params
+        template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
         env = config.make_env(cfg, opponent=(agent.deterministic_action, template))
         stages = [Stage(name=s.name, env_params=config.make_env_params(cfg, env, **s.env_overrides),
                         eval_params=config.make_env_params(cfg, env, **s.eval_overrides), env_steps=s.env_steps,
@@ -212,9 +220,9 @@ def _continue_from(setup: Setup, init, cfg: DictConfig) -> tuple[RunnerState, An
                                      f"{previous} (expected {source / 'stage_checkpoints' / str(step)})")
         try:
             runner, opponent, meta = _restore(setup, init, ckpt, step)
-        except ValueError as e:
+        except CheckpointError as e:
             raise config.ConfigError(f"curriculum.init_from: {source}'s stage {previous} checkpoint does not fit "
-                                     f"this run's shapes (seeds, num_envs, buffer, networks, env): {e}") from None
+                                     f"this run (seeds, num_envs, buffer, networks, env): {e}") from None
     finally:
         ckpt.close()
     print(f"continuing from {source}, end of stage {meta['stage']} ({int(runner.env_steps[0])} env steps)",
@@ -237,8 +245,10 @@ def load_actor(cfg: DictConfig, run_dir: Path, step: int | None = None):
         actor, opponent = jax.tree.map(jnp.asarray, (actor, opponent))
         return setup, setup.stages[-1].eval_params, actor, opponent, step
     ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
-    runner, opponent, meta = _restore(setup, init, ckpt, step)
-    ckpt.close()
+    try:
+        runner, opponent, meta = _restore(setup, init, ckpt, step)
+    finally:
+        ckpt.close()
     return setup, setup.stages[-1].eval_params, runner.agent.actor_params, opponent, meta["chunk"]
 
 
@@ -266,6 +276,43 @@ def _flat_keys(cfg: DictConfig, prefix: str = "") -> list[str]:
 
 
 COUNT_KEYS = ("env_steps", "updates", "episodes", "collisions_A", "collisions_B", "nonfinite_params", "nonfinite_obs")
+
+
+class StopSignals:
+    """Once installed (in the main thread), SIGINT and SIGTERM ask the run to stop at the next chunk
+    boundary instead of killing it; the first one puts the previous handlers back, so a second one acts
+    at once (Ctrl-C twice: KeyboardInterrupt, leaving the last complete checkpoint)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: str | None = None
+        self._previous: dict = {}
+
+    def install(self) -> None:
+        if threading.current_thread() is threading.main_thread():  # elsewhere Python refuses handlers
+            self._previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+
+    def restore(self) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+        self._previous = {}
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.received = signal.Signals(signum).name
+        self.restore()
+        print(f"\n{self.received}: saving a checkpoint after this chunk, then stopping (again: stop at once)",
+              file=sys.stderr)
+
+    def requested(self) -> bool:
+        """Whether to stop now; over several processes, whether any of them was signalled (all agree,
+        so that none waits in a collective for the others)."""
+        asked = self.received is not None
+        if jax.process_count() > 1:
+            from jax.experimental import multihost_utils
+
+            asked = bool(np.any(multihost_utils.process_allgather(np.int32(asked))))
+        return asked
 
 
 class Diverged(RuntimeError):
@@ -357,7 +404,12 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     # until a self-play stage begins; on the mesh, as every array a checkpoint holds must be
     opponent = replicate(setup.opponent_template())
     if has_ckpt:
-        runner, opponent, state = _restore(setup, init, ckpt, None)
+        try:
+            runner, opponent, state = _restore(setup, init, ckpt, None)
+        except CheckpointError:
+            ckpt.close()
+            stage_ckpt.close()
+            raise
         if primary:
             log.truncate(state["chunk"])
         print(f"resumed {run_dir} at chunk {state['chunk']} ({int(runner.env_steps[0])} env steps)",
@@ -386,9 +438,11 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
             "wall_s": state["wall_s"] + time.perf_counter() - wall0,
             "compilations": state["compilations"] + len(traces)})
 
-    stopped = False
+    stopped = None  # why this session ends before the run does: "stop_after_chunks" or a signal's name
+    signals = StopSignals()
+    signals.install()
     try:
-        while state["stage_index"] < len(setup.stages) and not stopped:
+        while state["stage_index"] < len(setup.stages) and stopped is None:
             stage = setup.stages[state["stage_index"]]
             if state["stage_chunks"] == 0:  # the stage begins (a resume mid-stage keeps the saved opponent)
                 if stage.self_play:  # B becomes a frozen copy of A as it is now
@@ -399,7 +453,10 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                                                                   size=jnp.zeros_like(buffer.size)))
             while state["stage_chunks"] < chunks_per_stage[state["stage_index"]]:
                 if stop_after_chunks is not None and state["chunk"] >= stop_after_chunks:
-                    stopped = True
+                    stopped = "stop_after_chunks"
+                    break
+                if signals.requested():
+                    stopped = signals.received or "a signal to another process"
                     break
                 t0 = time.perf_counter()
                 args = placed(runner, stage.env_params, opponent, stage.hyper, updates_per_iter)
@@ -420,22 +477,19 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                     log.append(rec)
                 bad = _nonfinite(rec)
                 if bad:  # stop before this chunk's state can reach a checkpoint
-                    bar.close()
                     last = ckpt.latest_step()
-                    ckpt.close()
-                    stage_ckpt.close()
                     raise Diverged(f"chunk {state['chunk']} (stage {stage.name}): {', '.join(bad)} not finite; "
                                    "training stopped. " + ("No checkpoint was written before it." if last is None
-                                                           else f"The last good checkpoint, chunk {last}, is intact "
-                                                           f"in {ckpt_dir}.") +
+                                                           else f"The last good checkpoint, chunk {last}, is "
+                                                           f"intact in {ckpt_dir}.") +
                                    " To find the cause: train.debug_nans=true (jax_debug_nans, slow).")
                 bar.update(steps_per_chunk)
-                bar.set_postfix(ep=rec["episodes"], ret=f"{rec['mean_return']:.1f}", p1=f"{rec['time_ratio_A']:.2f}",
-                                alpha=f"{rec['alpha']:.3f}", refresh=False)
+                bar.set_postfix(ep=rec["episodes"], ret=f"{rec['mean_return']:.1f}",
+                                p1=f"{rec['time_ratio_A']:.2f}", alpha=f"{rec['alpha']:.3f}", refresh=False)
                 last = state["stage_chunks"] == chunks_per_stage[state["stage_index"]]
                 if state["chunk"] % t.checkpoint_every == 0 and not last:  # the stage's end saves after eval
                     save()
-            if stopped:
+            if stopped is not None:
                 break
             per_episode = evaluator(*replicate((runner.agent.actor_params, opponent, stage.eval_params,
                                                 jax.random.key(cfg.eval.seed))))
@@ -453,16 +507,13 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
             state["stage_index"] += 1
             state["stage_chunks"] = 0
             save()
-    except KeyboardInterrupt:
+        if stopped not in (None, "stop_after_chunks") and ckpt.latest_step() != state["chunk"]:
+            save()  # stopped by a signal: the chunk just finished is the one a resume continues from
+    finally:  # also on Diverged, a second Ctrl-C (KeyboardInterrupt) or any error: the files stay closed
+        signals.restore()
         bar.close()
-        if ckpt.latest_step() != state["chunk"]:
-            print(f"interrupted: saving chunk {state['chunk']} to {ckpt_dir}", file=sys.stderr)
-            save()
         ckpt.close()
-        raise
-    bar.close()
-    ckpt.close()
-    stage_ckpt.close()
+        stage_ckpt.close()
 
     train_s = state["train_s"] + session["train_s"]
     env_steps, updates = int(runner.env_steps[0]), int(runner.agent.updates[0])  # per seed
@@ -479,7 +530,9 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         "updates": updates,
         "env_steps_per_s": setup.seeds * (env_steps - state.get("start_env_steps", 0)) / train_s if train_s else 0.0,
         "updates_per_s": setup.seeds * (updates - state.get("start_updates", 0)) / train_s if train_s else 0.0,
-        "complete": not stopped,
+        "complete": stopped is None,
+        "chunks": state["chunk"],
+        "interrupted": None if stopped == "stop_after_chunks" else stopped,  # the signal that stopped it, if any
         "stages": state["stages"],
     }
     if primary and state["stages"] and not stopped:
@@ -498,6 +551,13 @@ def main(argv: Sequence[str] | None = None) -> dict:
         summary = run(cfg)
     except Diverged as e:
         raise SystemExit(f"diverged: {e}") from None
+    except CheckpointError as e:
+        raise SystemExit(f"checkpoint error: {e}") from None
+    if summary["interrupted"]:  # the user asked to stop: a checkpoint holds the chunk reached; exit 0
+        print(f"{summary['interrupted']}: stopped after chunk {summary['chunks']}, checkpoint saved in "
+              f"{Path(cfg.run.dir) / cfg.run.name / 'checkpoints'}. Resume with: python -m jaxpursuit.train "
+              f"run.dir={cfg.run.dir} run.name={cfg.run.name} resume=true", file=sys.stderr)
+        return summary
     if summary["stages"]:  # the stage records laid out like the paper's Tables 2-4
         print(evaluate.results_markdown(summary["stages"]), end="")
     print(json.dumps({k: v for k, v in summary.items() if k != "stages"}))

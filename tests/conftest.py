@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 
@@ -26,6 +27,13 @@ def pytest_configure(config):
     os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache)
     jax.config.update("jax_compilation_cache_dir", str(cache))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.3)
+
+def pytest_xdist_auto_num_workers(config):
+    """`-n auto`: one worker more than cores (at most 4, --maxprocesses): much of the suite waits on
+    single-threaded compilation and on subprocesses, so on 2 cores a third worker finishes sooner
+    (the whole suite 502 s against 536 s with two)."""
+    return (os.cpu_count() or 1) + 1
+
 
 # The suite replays the same examples on every run, so a green CI stays green on the same code; a
 # search for new counterexamples is `pytest --hypothesis-profile=explore`.
@@ -67,3 +75,19 @@ def tree_allclose(a, b, atol=1e-6) -> bool:
     return len(leaves_a) == len(leaves_b) and all(
         bool(jnp.allclose(x, y, atol=atol, equal_nan=True)) for x, y in zip(leaves_a, leaves_b, strict=True)
     )
+
+
+@contextlib.contextmanager
+def backend_compilations():
+    """The list of XLA backend compilations made inside the block (empty: nothing compiled)."""
+    compiles = []
+
+    def listener(event, *args, **kwargs):
+        if "backend_compile" in event:
+            compiles.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        yield compiles
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)

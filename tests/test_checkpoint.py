@@ -1,5 +1,8 @@
 """Checkpointer: a runner state round-trips exactly (networks, optimisers, buffer, RNG keys), actions after
-restore are identical, and only complete checkpoints count."""
+restore are identical, only complete checkpoints count, and a checkpoint of another config or one
+truncated or changed on disk is refused with a CheckpointError that says which and where."""
+
+import shutil
 
 import jax
 import jax.numpy as jnp
@@ -7,7 +10,7 @@ import numpy as np
 import pytest
 
 from jaxpursuit.agents.sac import SAC, SACHyper
-from jaxpursuit.checkpoint import Checkpointer
+from jaxpursuit.checkpoint import Checkpointer, CheckpointError
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.loop import make_train
 
@@ -68,3 +71,66 @@ def test_latest_and_keep(setup, tmp_path):
     assert Checkpointer(tmp_path / "ck").latest_step() == 3
     restored, meta = Checkpointer(tmp_path / "ck").restore(small, 2)
     assert meta["chunk"] == 2 and restored.buffer is None and leaves_equal(restored.agent, runner.agent)
+
+
+def test_a_checkpoint_of_another_config_is_refused_naming_the_first_differing_array(setup, tmp_path):
+    env, _, init, params, runner = setup
+    ckpt = Checkpointer(tmp_path / "ck")
+    ckpt.save(1, runner, {"chunk": 1})
+    wider = SAC(env.obs_size, env.action_size, hidden=(32, 16), target_policy=True)
+    paper = PursuitEnv(max_obstacles=2, max_steps=20, obs_mode="paper")
+    for other_env, agent in ((env, wider), (paper, SAC(paper.obs_size, paper.action_size, hidden=(16, 16),
+                                                         target_policy=True))):
+        other_init, _ = make_train(other_env, agent, num_envs=4, buffer_size=256, batch_size=16,
+                                   learning_starts=16, iters_per_chunk=8)
+        template = jax.eval_shape(other_init, jax.random.key(0), other_env.make_params(n_obstacles_max=2))
+        with pytest.raises(CheckpointError, match=r"ck/1 was written by another config: \S+ is float32\[\d"):
+            ckpt.restore(template)
+    with pytest.raises(CheckpointError, match=r"another config: it lacks buffer\.\S+ \(\d+ missing"):
+        ckpt.save(2, runner.replace(buffer=None), {"chunk": 2})  # saved without the buffer, restored with it
+        ckpt.restore(jax.eval_shape(init, jax.random.key(0), params))
+    ckpt.close()
+
+
+def _data_files(step_dir):
+    """The files of orbax's array store (ocdbt.process_<i>/d/<hash>). Which arrays land in which file
+    varies from save to save, and some hold superseded index nodes that a read never opens, so the
+    damage goes to every one of them."""
+    return sorted((step_dir / "state").glob("ocdbt.process_*/d/*"))
+
+
+def _truncate(step_dir):
+    for f in _data_files(step_dir):
+        with open(f, "r+b") as h:
+            h.truncate(f.stat().st_size // 2)
+
+
+def _flip_a_bit(step_dir):  # orbax reads this back without complaint: the checksum catches it
+    for f in _data_files(step_dir):
+        data = bytearray(f.read_bytes())
+        data[len(data) // 2] ^= 1
+        f.write_bytes(bytes(data))
+
+
+def _cut_metadata(step_dir):
+    f = step_dir / "state" / "_METADATA"
+    f.write_text(f.read_text()[: f.stat().st_size // 2])
+
+
+@pytest.mark.parametrize("damage", [_truncate, _flip_a_bit, _cut_metadata,
+                                    lambda d: shutil.rmtree(d / "state")], ids=["truncated", "bit", "meta", "gone"])
+def test_a_truncated_or_changed_checkpoint_is_refused_pointing_at_the_one_before(setup, tmp_path, damage):
+    _, _, init, params, runner = setup
+    ckpt = Checkpointer(tmp_path / "ck")
+    for step in (1, 2):
+        ckpt.save(step, runner, {"chunk": step})
+    ckpt.close()
+    damage(tmp_path / "ck" / "2")
+    ckpt = Checkpointer(tmp_path / "ck")  # a fresh reader, as a resumed run's (the writer's may cache what it wrote)
+    template = jax.eval_shape(init, jax.random.key(0), params)
+    with pytest.raises(CheckpointError, match=r"ck/2 is truncated or corrupted \(.+\); delete \S+ck/2 to resume "
+                                              r"from the checkpoint before it \(\S+ck/1\)$"):
+        ckpt.restore(template)
+    restored, _ = ckpt.restore(template, 1)  # the one before is untouched
+    assert leaves_equal(restored, runner)
+    ckpt.close()

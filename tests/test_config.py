@@ -5,6 +5,7 @@ import inspect
 import jax
 import numpy as np
 import pytest
+from conftest import backend_compilations
 
 from jaxpursuit import config
 from jaxpursuit.env import PursuitEnv
@@ -76,18 +77,8 @@ def test_env_overrides_reach_env_and_params():
     (["env.max_steps=0"], "env.max_steps"), (["env.obs_mode=pixels"], "obs_mode"), (["noequals"], "noequals"),
 ])
 def test_bad_input_names_the_key_without_compiling(args, key):
-    compiles = []
-
-    def listener(event, *args, **kwargs):
-        if "backend_compile" in event:
-            compiles.append(event)
-
-    jax.monitoring.register_event_duration_secs_listener(listener)
-    try:
-        with pytest.raises(config.ConfigError) as err:
-            config.load(args)
-    finally:
-        jax.monitoring.unregister_event_duration_listener(listener)
+    with backend_compilations() as compiles, pytest.raises(config.ConfigError) as err:
+        config.load(args)
     assert key in str(err.value)
     assert not compiles
 

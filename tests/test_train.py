@@ -2,6 +2,7 @@
 equivalence (a run cut in two equals one run), refusals that name the key, and the evaluate CLI."""
 
 import json
+import shutil
 
 import jax
 import jax.numpy as jnp
@@ -206,3 +207,32 @@ def test_a_non_finite_loss_stops_the_run_naming_the_chunk_and_keeps_the_last_goo
     assert lines[2]["nonfinite_params"] > 0
     with pytest.raises(SystemExit, match="^diverged: chunk 3"):
         train.main([*TINY, f"run.dir={tmp_path}", "run.name=nan2", "train.learning_starts=68"])
+
+
+def test_resume_refuses_a_checkpoint_of_another_config_or_a_damaged_one_in_one_line(full_run, tmp_path):
+    """Before compiling: a run directory whose config.yaml no longer fits its checkpoints (here a
+    wider network), and one whose latest checkpoint has a byte changed on disk. A run directory
+    copied under another name resumes (run.dir and run.name may change)."""
+    _, _, run_dir = full_run
+    other = tmp_path / "wider"
+    shutil.copytree(run_dir, other)
+    saved = other / "config.yaml"
+    saved.write_text(saved.read_text().replace("- 16\n  - 16", "- 32\n  - 32"))
+    with pytest.raises(SystemExit, match=r"^checkpoint error: checkpoint \S+wider/checkpoints/4 was written by "
+                                         r"another config: \S+ is float32\[1, 16, \d+\] there and "
+                                         r"float32\[1, 32, \d+\] here \(network sizes[^\n]*$"):
+        train.main([f"run.dir={tmp_path}", "run.name=wider", "resume=true"])
+    damaged = tmp_path / "damaged"
+    shutil.copytree(run_dir, damaged)
+    for data in (damaged / "checkpoints" / "4" / "state").glob("ocdbt.process_*/d/*"):  # see test_checkpoint.py
+        raw = bytearray(data.read_bytes())
+        raw[len(raw) // 3] ^= 0x10
+        data.write_bytes(bytes(raw))
+    one_line = r"^checkpoint error: checkpoint \S+damaged/checkpoints/4 is truncated or corrupted [^\n]+/2\)$"
+    with pytest.raises(SystemExit, match=one_line):
+        train.main([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"])
+    with pytest.raises(SystemExit, match=one_line):
+        evaluate.main([f"run={damaged}", "episodes=4"])
+    shutil.rmtree(damaged / "checkpoints" / "4")  # as the message says: resumes from chunk 2
+    resumed = train.run(train._resolve([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"]), progress=False)
+    assert resumed["complete"] and resumed["env_steps"] == 128

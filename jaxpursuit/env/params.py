@@ -195,6 +195,7 @@ def validate(params: EnvParams, max_obstacles: int, has_policy_opponent: bool = 
         need(v[name] >= 0, name, "must be >= 0")
     for lo, hi in (("x_min", "x_max"), ("y_min", "y_max")):
         need(v[lo] < v[hi], lo, f"must be < {hi}")
+        need(v[hi] - v[lo] > 2 * v["car_radius"], hi, f"must exceed {lo} by more than a car (2 car_radius)")
     for lo, hi in (("a_min", "a_max"), ("delta_min", "delta_max"), ("v_min", "v_max"),
                    ("n_obstacles_min", "n_obstacles_max"), ("obstacle_size_min", "obstacle_size_max"),
                    ("b_speed_min", "b_speed_max"), ("v_init_min", "v_init_max"),
