@@ -121,30 +121,31 @@ class Checkpointer:
         step = self.latest_step() if step is None else step
         if step is None:
             raise FileNotFoundError(f"no complete checkpoint under {self.directory}")
-        where = self.directory / str(step)
         abstract = _abstract(template)
         try:
             stored = self._manager.item_metadata(step)["state"]
         except Exception as e:
-            raise self._unreadable(where, step, e) from None
+            raise self._unreadable(step, e) from None
         if stored is None:
-            raise self._unreadable(where, step, "its state is missing")
-        _check_fits(where, _named(stored), _named(abstract))
+            raise self._unreadable(step, "its state is missing")
+        _check_fits(self.directory / str(step), _named(stored), _named(abstract))
         try:
             out = self._manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
                                                                       meta=ocp.args.JsonRestore()))
         except Exception as e:
-            raise self._unreadable(where, step, e) from None
+            raise self._unreadable(step, e) from None
         meta = dict(out["meta"])
-        expected, found = meta.pop(CHECKSUMS, None), checksums(out["state"])
-        if expected is not None and found is not None:
+        expected = meta.pop(CHECKSUMS, None)
+        found = None if expected is None else checksums(out["state"])  # older checkpoints have none
+        if found is not None:
             changed = [k for k in expected if expected[k] != found.get(k)]
             if changed:
-                raise self._unreadable(where, step, f"{len(changed)} array(s) differ from what was written "
+                raise self._unreadable(step, f"{len(changed)} array(s) differ from what was written "
                                        f"(checksum), first {changed[0]}")
         return _from_storable(out["state"], template), meta
 
-    def _unreadable(self, where: Path, step: int, why: object) -> CheckpointError:
+    def _unreadable(self, step: int, why: object) -> CheckpointError:
+        where = self.directory / str(step)
         if isinstance(why, BaseException):
             first = str(why).splitlines()[0].split(" See full TensorStore details")[0] if str(why) else ""
             why = f"{type(why).__name__}: {first}"[:300]

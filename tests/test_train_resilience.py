@@ -19,6 +19,7 @@ import pytest
 
 from jaxpursuit import config, train
 from jaxpursuit.checkpoint import Checkpointer
+from tests.test_train import metric_lines  # every line parsed: a torn line fails there
 
 CHUNKS, EVERY = 16, 4
 RUN = ["env.max_obstacles=2", "env.max_steps=20", "curriculum.stages.I.n_obstacles=[1,2]", "train.num_envs=4",
@@ -37,12 +38,6 @@ def reference(tmp_path_factory):
     root = tmp_path_factory.mktemp("ref")
     summary = train.run(config.load(args(root, "ref")), progress=False)
     return summary, metric_lines(root / "ref"), final_leaves(root, "ref")
-
-
-def metric_lines(run_dir, timing=False):
-    """Every line of metrics.jsonl parsed (a torn line fails here), without the timings unless asked."""
-    lines = [json.loads(s) for s in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    return lines if timing else [{k: v for k, v in r.items() if k not in train.TIMING_KEYS} for r in lines]
 
 
 def latest(run_dir):
