@@ -95,11 +95,14 @@ def measure(minutes: float, interval: float, overrides: list[str]) -> dict:
     last = [s["rss_mb"] for s in samples if s["t_s"] >= samples[-1]["t_s"] - 60]
     start, end = statistics.median(after), statistics.median(last)
     growth = 100 * (end / start - 1)
+    tail = samples[warm:]  # least-squares trend after warm-up: a leak shows as a steady slope
+    slope = statistics.linear_regression([s["t_s"] for s in tail], [s["rss_mb"] for s in tail]).slope * 3600
     return {
         "date": datetime.date.today().isoformat(), "machine": report.machine(), "minutes": minutes,
         "overrides": overrides, "warm_up_s": t_warm, "chunks": samples[-1]["chunk"],
         "env_steps": samples[-1]["env_steps"], "rss_after_warm_up_mb": start, "rss_end_mb": end,
-        "rss_max_after_warm_up_mb": max(s["rss_mb"] for s in samples[warm:]), "growth_pct": growth,
+        "rss_max_after_warm_up_mb": max(s["rss_mb"] for s in tail), "growth_pct": growth,
+        "trend_mb_per_h": slope,
         "target_pct": TARGET_PCT, "target_met": abs(growth) <= TARGET_PCT, "samples": samples,
     }
 
@@ -112,9 +115,10 @@ def markdown(r: dict) -> str:
             f"({r['chunks']} chunks, {r['env_steps']:,} env steps, a checkpoint every 10 chunks), RSS sampled every "
             f"few seconds. Warm-up (buffer full, first checkpoint written) ended at {r['warm_up_s']:.0f} s.\n\n"
             "| RSS after warm-up (median of 1 min) | at the end (median of the last min) | max after warm-up "
-            "| growth |\n|---:|---:|---:|---:|\n"
+            "| growth | trend after warm-up (least squares) |\n|---:|---:|---:|---:|---:|\n"
             f"| {r['rss_after_warm_up_mb']:.0f} MB | {r['rss_end_mb']:.0f} MB | "
-            f"{r['rss_max_after_warm_up_mb']:.0f} MB | **{r['growth_pct']:+.1f}%** |\n\n"
+            f"{r['rss_max_after_warm_up_mb']:.0f} MB | **{r['growth_pct']:+.1f}%** | "
+            f"{r['trend_mb_per_h']:+.0f} MB/h |\n\n"
             f"Target: growth within ±{r['target_pct']:g}%: {'met' if r['target_met'] else 'not met'}. "
             "Plot: [plots/memory.png](plots/memory.png).")
 

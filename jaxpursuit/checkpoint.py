@@ -13,6 +13,8 @@ every array taken at save time (a file changed in place, which orbax would read 
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import zlib
 from pathlib import Path
 from typing import Any
@@ -75,6 +77,28 @@ def checksums(tree: Any) -> dict[str, int] | None:
     return {k: zlib.crc32(np.ascontiguousarray(np.asarray(x)).view(np.uint8)) for k, x in named.items()}
 
 
+@functools.cache
+def _malloc_trim() -> Any:
+    try:
+        return ctypes.CDLL(None).malloc_trim  # glibc's; absent on macOS, Windows and musl
+    except (AttributeError, OSError):
+        return None
+
+
+def release_free_memory() -> bool:
+    """Hand the C heap's free pages back to the OS (glibc's `malloc_trim`); False where there is none.
+
+    A save allocates and frees hundreds of MB of host buffers on orbax's and tensorstore's threads, and
+    glibc keeps what they free in per-thread arenas: without this the resident set of a long run crept
+    from ~1.1 GB to ~1.25 GB over its first ~50 saves at the default config, with it it stays at ~0.7 GB
+    (`python -m bench.memory`)."""
+    trim = _malloc_trim()
+    if trim is None:
+        return False
+    trim(0)
+    return True
+
+
 def _check_fits(where: Path, stored: dict[str, Any], wanted: dict[str, Any]) -> None:
     """Refuse, naming the first differing array, a checkpoint whose arrays are not the template's."""
     missing, extra = sorted(set(wanted) - set(stored)), sorted(set(stored) - set(wanted))
@@ -114,6 +138,7 @@ class Checkpointer:
         self._manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(storable),
                                                          meta=ocp.args.JsonSave(meta)), force=True)
         self._manager.wait_until_finished()
+        release_free_memory()
 
     def restore(self, template: Any, step: int | None = None) -> tuple[Any, dict]:
         """Checkpoint `step` (default: the latest) as a pytree shaped like `template`, and its meta;

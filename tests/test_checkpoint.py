@@ -2,7 +2,9 @@
 restore are identical, only complete checkpoints count, and a checkpoint of another config or one
 truncated or changed on disk is refused with a CheckpointError that says which and where."""
 
+import platform
 import shutil
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -10,7 +12,7 @@ import numpy as np
 import pytest
 
 from jaxpursuit.agents.sac import SAC, SACHyper
-from jaxpursuit.checkpoint import Checkpointer, CheckpointError
+from jaxpursuit.checkpoint import Checkpointer, CheckpointError, release_free_memory
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.loop import make_train
 
@@ -96,7 +98,19 @@ def _data_files(step_dir):
     """The files of orbax's array store (ocdbt.process_<i>/d/<hash>). Which arrays land in which file
     varies from save to save, and some hold superseded index nodes that a read never opens, so the
     damage goes to every one of them."""
-    return sorted((step_dir / "state").glob("ocdbt.process_*/d/*"))
+    files = sorted((step_dir / "state").glob("ocdbt.process_*/d/*"))
+    assert files, f"no data files under {step_dir}: orbax's layout changed, the damage would miss"
+    return files
+
+
+def flip_bits(step_dir):
+    """One bit flipped at a quarter, half and three quarters of every data file: a single place can
+    fall in bytes no read touches (a superseded node), and then the damage would go unseen."""
+    for f in _data_files(step_dir):
+        data = bytearray(f.read_bytes())
+        for i in {len(data) // 4, len(data) // 2, 3 * len(data) // 4}:
+            data[i] ^= 0x10
+        f.write_bytes(bytes(data))
 
 
 def _truncate(step_dir):
@@ -105,19 +119,12 @@ def _truncate(step_dir):
             h.truncate(f.stat().st_size // 2)
 
 
-def _flip_a_bit(step_dir):  # orbax reads this back without complaint: the checksum catches it
-    for f in _data_files(step_dir):
-        data = bytearray(f.read_bytes())
-        data[len(data) // 2] ^= 1
-        f.write_bytes(bytes(data))
-
-
 def _cut_metadata(step_dir):
     f = step_dir / "state" / "_METADATA"
     f.write_text(f.read_text()[: f.stat().st_size // 2])
 
 
-@pytest.mark.parametrize("damage", [_truncate, _flip_a_bit, _cut_metadata,
+@pytest.mark.parametrize("damage", [_truncate, flip_bits, _cut_metadata,
                                     lambda d: shutil.rmtree(d / "state")], ids=["truncated", "bit", "meta", "gone"])
 def test_a_truncated_or_changed_checkpoint_is_refused_pointing_at_the_one_before(setup, tmp_path, damage):
     _, _, init, params, runner = setup
@@ -134,3 +141,24 @@ def test_a_truncated_or_changed_checkpoint_is_refused_pointing_at_the_one_before
     restored, _ = ckpt.restore(template, 1)  # the one before is untouched
     assert leaves_equal(restored, runner)
     ckpt.close()
+
+
+def rss_mb() -> float:
+    line = next(x for x in Path("/proc/self/status").read_text().splitlines() if x.startswith("VmRSS:"))
+    return int(line.split()[1]) / 1024
+
+
+@pytest.mark.skipif(platform.system() != "Linux" or platform.libc_ver()[0] != "glibc",
+                    reason="malloc_trim is glibc's (elsewhere release_free_memory returns False)")
+def test_a_save_gives_the_freed_heap_back_to_the_os(setup, tmp_path):
+    # ~200 MB of malloc'd blocks freed except every 50th: glibc cannot shrink such a heap from its top,
+    # so without malloc_trim the process keeps it resident, as it kept what orbax's saves freed
+    blocks = [bytes(2048) for _ in range(100_000)]
+    kept = blocks[::50]
+    del blocks
+    before = rss_mb()
+    ckpt = Checkpointer(tmp_path / "c")
+    ckpt.save(1, setup[4], {"chunk": 1})
+    ckpt.close()
+    assert before - rss_mb() > 100, (before, rss_mb())
+    assert release_free_memory() and len(kept) == 2000

@@ -11,6 +11,7 @@ import pytest
 
 from jaxpursuit import config, evaluate, train
 from jaxpursuit.checkpoint import Checkpointer
+from tests.test_checkpoint import flip_bits
 
 TINY = ["env.max_obstacles=2", "env.max_steps=20", "curriculum.stages.I.n_obstacles=[1,2]", "train.num_envs=4",
         "train.iters_per_chunk=8", "train.total_env_steps=128", "train.learning_starts=32", "train.buffer_size=512",
@@ -224,10 +225,7 @@ def test_resume_refuses_a_checkpoint_of_another_config_or_a_damaged_one_in_one_l
         train.main([f"run.dir={tmp_path}", "run.name=wider", "resume=true"])
     damaged = tmp_path / "damaged"
     shutil.copytree(run_dir, damaged)
-    for data in (damaged / "checkpoints" / "4" / "state").glob("ocdbt.process_*/d/*"):  # see test_checkpoint.py
-        raw = bytearray(data.read_bytes())
-        raw[len(raw) // 3] ^= 0x10
-        data.write_bytes(bytes(raw))
+    flip_bits(damaged / "checkpoints" / "4")  # orbax reads most such damage back silently; the checksums see it
     one_line = r"^checkpoint error: checkpoint \S+damaged/checkpoints/4 is truncated or corrupted [^\n]+/2\)$"
     with pytest.raises(SystemExit, match=one_line):
         train.main([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"])
