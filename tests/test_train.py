@@ -5,7 +5,6 @@ import json
 import shutil
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -111,28 +110,6 @@ def test_evaluate_cli_writes_eval_json(full_run):
         evaluate.main(["episodes=4"])
 
 
-def test_short_stage_one_run_learns(tmp_path):
-    """A small budget on stage I already beats the untrained policy on the same fixed-seed episodes."""
-    cfg = config.load(LEARN + [f"run.dir={tmp_path}", "run.name=learn"])
-    summary = train.run(cfg, progress=False)
-    trained = summary["stages"][0]["eval"]
-    setup = train.Setup.create(cfg)
-    untrained_params = setup.agent.init(jax.random.key(cfg.seed)).actor_params
-    evaluator = jax.jit(evaluate.make_evaluator(setup.env, setup.agent.deterministic_action, cfg.eval.episodes))
-    untrained = evaluate.summarise(evaluator(untrained_params, setup.stages[0].env_params,
-                                             jax.random.key(cfg.eval.seed)))
-    print("untrained", untrained, "trained", trained)
-    assert trained["A"]["mean_return"] > untrained["A"]["mean_return"] + LEARN_RETURN_MARGIN
-    assert trained["A"]["time_ratio"] > untrained["A"]["time_ratio"] + LEARN_P1_MARGIN
-
-
-LEARN = ["env.max_obstacles=4", "sac.hidden=[64,64]", "sac.batch_size=128", "train.num_envs=8",
-         "train.iters_per_chunk=500", "train.total_env_steps=40000", "train.learning_starts=2000",
-         "train.buffer_size=40000", "train.checkpoint_every=100", "eval.episodes=50"]
-LEARN_RETURN_MARGIN = 20.0
-LEARN_P1_MARGIN = 0.1
-
-
 def test_seeds_train_side_by_side_in_one_program(full_run, tmp_path):
     """seeds=2 runs seeds 0 and 1 as one vmapped program: one compilation, per-seed metrics and a record
     of mean and spread; seed 0 follows the one-seed run of seed 0, and seed 1 starts from the key of a
@@ -180,34 +157,6 @@ def test_evaluation_takes_another_opponent_and_scene(full_run):
     own = evaluate.main([f"run={run_dir}", "episodes=4"])
     other = evaluate.main([f"run={run_dir}", "episodes=4", "b_mix=0,0,1,0"])
     assert own["A"] != other["A"]
-
-
-def test_a_non_finite_loss_stops_the_run_naming_the_chunk_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
-    """A poisoned discount (NaN, which validation would refuse, slipped into the stage's traced values)
-    turns the critic's target NaN at the first update (chunk 3): the run stops there with Diverged
-    naming the chunk and the quantities, the chunk-2 checkpoint stays the latest, and the CLI exits
-    with a one-line message."""
-    create = train.Setup.create
-
-    def poisoned(cfg):
-        setup = create(cfg)
-        for stage in setup.stages:
-            stage.hyper = stage.hyper.replace(gamma=jnp.float32(jnp.nan))
-        return setup
-
-    monkeypatch.setattr(train.Setup, "create", staticmethod(poisoned))
-    cfg = tiny(tmp_path, "run.name=nan", "train.learning_starts=68")  # the first update comes in chunk 3
-    expected = r"chunk 3 \(stage I\): .*critic_loss.*network parameters \(\d+ non-finite.*chunk 2, is intact"
-    with pytest.raises(train.Diverged, match=expected):
-        train.run(cfg, progress=False)
-    ckpt = Checkpointer(tmp_path / "nan" / "checkpoints")
-    assert ckpt.latest_step() == 2
-    ckpt.close()
-    lines = metric_lines(tmp_path / "nan")
-    assert [r["chunk"] for r in lines] == [1, 2, 3] and lines[1]["nonfinite_params"] == 0
-    assert lines[2]["nonfinite_params"] > 0
-    with pytest.raises(SystemExit, match="^diverged: chunk 3"):
-        train.main([*TINY, f"run.dir={tmp_path}", "run.name=nan2", "train.learning_starts=68"])
 
 
 def test_resume_refuses_a_checkpoint_of_another_config_or_a_damaged_one_in_one_line(full_run, tmp_path):

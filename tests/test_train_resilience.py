@@ -1,5 +1,6 @@
 """Runs that survive being killed and give the same numbers twice: SIGKILL at random points and
-resume, SIGINT/SIGTERM saving at the next chunk boundary, and bit-for-bit reproducibility.
+resume, SIGINT/SIGTERM saving at the next chunk boundary, bit-for-bit reproducibility, and the
+NaN/inf watchdog stopping a poisoned run.
 
 The run under test is the training CLI in a subprocess (the real `python -m jaxpursuit.train`), on a
 tiny config that checkpoints every third chunk; its reference is the same config run once, uninterrupted,
@@ -14,12 +15,13 @@ import sys
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxpursuit import config, train
 from jaxpursuit.checkpoint import Checkpointer
-from tests.test_train import metric_lines  # every line parsed: a torn line fails there
+from tests.test_train import TINY, metric_lines, tiny  # every line parsed: a torn line fails there
 
 CHUNKS, EVERY = 16, 4
 RUN = ["env.max_obstacles=2", "env.max_steps=20", "curriculum.stages.I.n_obstacles=[1,2]", "train.num_envs=4",
@@ -139,3 +141,31 @@ def test_killed_at_random_points_and_resumed_the_run_equals_an_uninterrupted_one
     summary = json.loads(out.splitlines()[-1])
     assert summary["complete"] and summary["chunks"] == CHUNKS and summary["interrupted"] is None
     assert_same_run(json.loads((run_dir / "summary.json").read_text()), run_dir, tmp_path, "killed", reference)
+
+
+def test_a_non_finite_loss_stops_the_run_naming_the_chunk_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+    """A poisoned discount (NaN, which validation would refuse, slipped into the stage's traced values)
+    turns the critic's target NaN at the first update (chunk 3): the run stops there with Diverged
+    naming the chunk and the quantities, the chunk-2 checkpoint stays the latest, and the CLI exits
+    with a one-line message."""
+    create = train.Setup.create
+
+    def poisoned(cfg):
+        setup = create(cfg)
+        for stage in setup.stages:
+            stage.hyper = stage.hyper.replace(gamma=jnp.float32(jnp.nan))
+        return setup
+
+    monkeypatch.setattr(train.Setup, "create", staticmethod(poisoned))
+    cfg = tiny(tmp_path, "run.name=nan", "train.learning_starts=68")  # the first update comes in chunk 3
+    expected = r"chunk 3 \(stage I\): .*critic_loss.*network parameters \(\d+ non-finite.*chunk 2, is intact"
+    with pytest.raises(train.Diverged, match=expected):
+        train.run(cfg, progress=False)
+    ckpt = Checkpointer(tmp_path / "nan" / "checkpoints")
+    assert ckpt.latest_step() == 2
+    ckpt.close()
+    lines = metric_lines(tmp_path / "nan")
+    assert [r["chunk"] for r in lines] == [1, 2, 3] and lines[1]["nonfinite_params"] == 0
+    assert lines[2]["nonfinite_params"] > 0
+    with pytest.raises(SystemExit, match="^diverged: chunk 3"):
+        train.main([*TINY, f"run.dir={tmp_path}", "run.name=nan2", "train.learning_starts=68"])

@@ -1,0 +1,28 @@
+"""Training learns: a short stage I run beats the untrained policy on the same fixed-seed episodes.
+(Its own file so that the test runner can give it a worker of its own beside tests/test_train.py.)"""
+
+import jax
+
+from jaxpursuit import config, evaluate, train
+
+
+def test_short_stage_one_run_learns(tmp_path):
+    """A small budget on stage I already beats the untrained policy on the same fixed-seed episodes."""
+    cfg = config.load(LEARN + [f"run.dir={tmp_path}", "run.name=learn"])
+    summary = train.run(cfg, progress=False)
+    trained = summary["stages"][0]["eval"]
+    setup = train.Setup.create(cfg)
+    untrained_params = setup.agent.init(jax.random.key(cfg.seed)).actor_params
+    evaluator = jax.jit(evaluate.make_evaluator(setup.env, setup.agent.deterministic_action, cfg.eval.episodes))
+    untrained = evaluate.summarise(evaluator(untrained_params, setup.stages[0].env_params,
+                                             jax.random.key(cfg.eval.seed)))
+    print("untrained", untrained, "trained", trained)
+    assert trained["A"]["mean_return"] > untrained["A"]["mean_return"] + LEARN_RETURN_MARGIN
+    assert trained["A"]["time_ratio"] > untrained["A"]["time_ratio"] + LEARN_P1_MARGIN
+
+
+LEARN = ["env.max_obstacles=4", "sac.hidden=[64,64]", "sac.batch_size=128", "train.num_envs=8",
+         "train.iters_per_chunk=500", "train.total_env_steps=40000", "train.learning_starts=2000",
+         "train.buffer_size=40000", "train.checkpoint_every=100", "eval.episodes=50"]
+LEARN_RETURN_MARGIN = 20.0
+LEARN_P1_MARGIN = 0.1
