@@ -242,8 +242,7 @@ def validate(cfg: DictConfig) -> None:
     _need(t.num_envs <= t.buffer_size, "train.num_envs", f"must not exceed train.buffer_size={t.buffer_size}",
           t.num_envs)
     _need(t.buffer_size < 2**31, "train.buffer_size", "must be < 2**31 (int32 ring-buffer indices)", t.buffer_size)
-    steps_per_chunk = t.num_envs * t.iters_per_chunk  # each stage's budget is rounded up to whole chunks
-    budget = sum(-(-s.env_steps // steps_per_chunk) * steps_per_chunk for s in stages)
+    budget = sum(stage_chunks(s.env_steps, t) * t.num_envs * t.iters_per_chunk for s in stages)
     budget_key = ("train.total_env_steps" if t.total_env_steps is not None else "curriculum.stage_env_steps"
                   if cfg.curriculum.stage_env_steps is not None else "curriculum.stages.<name>.env_steps")
     _need(budget < 2**31 and budget // t.num_envs * t.updates_per_iter < 2**31, budget_key,
@@ -285,6 +284,11 @@ def validate(cfg: DictConfig) -> None:
             make_env_params(cfg, env, **stage.eval_overrides)
         except ConfigError as e:
             raise ConfigError(f"eval.b_mix / eval.scene: {e}") from None
+
+
+def stage_chunks(env_steps: int, train: DictConfig) -> int:
+    """Chunks a stage of `env_steps` trains for: its budget rounded up to whole chunks."""
+    return -(-env_steps // (train.num_envs * train.iters_per_chunk))
 
 
 def _check_buffer_fits(cfg: DictConfig, env: PursuitEnv) -> None:

@@ -357,16 +357,26 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     """Train as `cfg` says; returns the summary (also written to summary.json). `stop_after_chunks`
     ends the session early after that many chunks in total, as a kill would (used by tests)."""
     wall0 = time.perf_counter()
+    run_dir = Path(cfg.run.dir) / cfg.run.name
+    ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
+    try:  # whatever ends the run (its end, a signal, Diverged, a bad checkpoint, any error) closes both
+        if ckpt.latest_step() is not None and not cfg.resume:
+            raise config.ConfigError(f"run.name: {run_dir} already holds a run; pass resume=true to continue it "
+                                     "or choose another run.name")
+        stage_ckpt = Checkpointer(run_dir / "stage_checkpoints", keep=None)  # each stage's end, kept for init_from
+        try:
+            return _train(cfg, run_dir, ckpt, stage_ckpt, stop_after_chunks, progress, wall0)
+        finally:
+            stage_ckpt.close()
+    finally:
+        ckpt.close()
+
+
+def _train(cfg: DictConfig, run_dir: Path, ckpt: Checkpointer, stage_ckpt: Checkpointer,
+           stop_after_chunks: int | None, progress: bool, wall0: float) -> dict:
     if cfg.train.debug_nans:  # every jitted op checks its outputs and raises at the first NaN (slow)
         jax.config.update("jax_debug_nans", True)
-    run_dir = Path(cfg.run.dir) / cfg.run.name
-    ckpt_dir = run_dir / "checkpoints"
-    ckpt = Checkpointer(ckpt_dir, keep=cfg.train.keep_checkpoints)
     has_ckpt = ckpt.latest_step() is not None
-    if has_ckpt and not cfg.resume:
-        ckpt.close()
-        raise config.ConfigError(f"run.name: {run_dir} already holds a run; pass resume=true to continue it "
-                                 "or choose another run.name")
     run_dir.mkdir(parents=True, exist_ok=True)
     primary = parallel.is_primary()  # of several processes, only process 0 writes the run's files
     setup = Setup.create(cfg)
@@ -375,7 +385,6 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     keys = setup.keys()
     updates_per_iter = jnp.int32(t.updates_per_iter)
     log = MetricsLog(run_dir / "metrics.jsonl")
-    stage_ckpt = Checkpointer(run_dir / "stage_checkpoints", keep=None)  # each stage's end, kept for init_from
 
     traces = []
 
@@ -404,12 +413,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     # until a self-play stage begins; on the mesh, as every array a checkpoint holds must be
     opponent = replicate(setup.opponent_template())
     if has_ckpt:
-        try:
-            runner, opponent, state = _restore(setup, init, ckpt, None)
-        except CheckpointError:
-            ckpt.close()
-            stage_ckpt.close()
-            raise
+        runner, opponent, state = _restore(setup, init, ckpt, None)
         if primary:
             log.truncate(state["chunk"])
         print(f"resumed {run_dir} at chunk {state['chunk']} ({int(runner.env_steps[0])} env steps)",
@@ -427,7 +431,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     session = {"train_s": 0.0, "compile_s": 0.0}
 
     steps_per_chunk = t.num_envs * t.iters_per_chunk
-    chunks_per_stage = [math.ceil(s.env_steps / steps_per_chunk) for s in setup.stages]
+    chunks_per_stage = [config.stage_chunks(s.env_steps, t) for s in setup.stages]
     bar = tqdm(total=sum(chunks_per_stage) * steps_per_chunk, initial=state["chunk"] * steps_per_chunk, unit="step",
                unit_scale=True, dynamic_ncols=True, disable=not (progress and primary), desc=cfg.run.name)
 
@@ -481,7 +485,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
                     raise Diverged(f"chunk {state['chunk']} (stage {stage.name}): {', '.join(bad)} not finite; "
                                    "training stopped. " + ("No checkpoint was written before it." if last is None
                                                            else f"The last good checkpoint, chunk {last}, is "
-                                                           f"intact in {ckpt_dir}.") +
+                                                           f"intact in {run_dir / 'checkpoints'}.") +
                                    " To find the cause: train.debug_nans=true (jax_debug_nans, slow).")
                 bar.update(steps_per_chunk)
                 bar.set_postfix(ep=rec["episodes"], ret=f"{rec['mean_return']:.1f}",
@@ -509,11 +513,9 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
             save()
         if stopped not in (None, "stop_after_chunks") and ckpt.latest_step() != state["chunk"]:
             save()  # stopped by a signal: the chunk just finished is the one a resume continues from
-    finally:  # also on Diverged, a second Ctrl-C (KeyboardInterrupt) or any error: the files stay closed
+    finally:  # also on Diverged, a second Ctrl-C (KeyboardInterrupt) or any error (run() closes the checkpoints)
         signals.restore()
         bar.close()
-        ckpt.close()
-        stage_ckpt.close()
 
     train_s = state["train_s"] + session["train_s"]
     env_steps, updates = int(runner.env_steps[0]), int(runner.agent.updates[0])  # per seed
