@@ -551,6 +551,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
         raise SystemExit(f"config error: {e}") from None
     try:
         summary = run(cfg)
+    except config.ConfigError as e:  # found only once the run directory is read (run.name taken, init_from)
+        raise SystemExit(f"config error: {e}") from None
     except Diverged as e:
         raise SystemExit(f"diverged: {e}") from None
     except CheckpointError as e:

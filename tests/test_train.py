@@ -90,6 +90,8 @@ def test_existing_run_needs_resume_and_resume_keeps_the_config(full_run):
     cfg, _, run_dir = full_run
     with pytest.raises(config.ConfigError, match="run.name"):
         train.run(cfg, progress=False)
+    with pytest.raises(SystemExit, match=r"^config error: run.name: \S+full already holds a run; pass resume=true"):
+        train.main([*TINY, f"run.dir={run_dir.parent}", "run.name=full"])  # one line from the CLI, no traceback
     base = [*TINY, f"run.dir={run_dir.parent}", "run.name=full", "resume=true"]
     with pytest.raises(SystemExit, match="train.num_envs"):
         train.main([*base, "train.num_envs=8"])
