@@ -2,6 +2,8 @@
 
     python -m bench.env_throughput            # the full grid; prints JSON, rewrites bench/README.md's table
     python -m bench.env_throughput --quick    # a small grid, README untouched
+    python -m bench.env_throughput --against HEAD~1 --sizes 4096:16:1,1:16:1 --out r.json
+                                              # the working tree's env/pursuit.py against REV's, alternating
 
 The JAX side is one jitted `lax.scan` over `vmap(env.step)` (auto-reset included) whose actions and
 per-env keys are drawn inside the scan from a counter hash, as a policy's would be; the NumPy side is
@@ -9,14 +11,23 @@ per-env keys are drawn inside the scan from a counter hash, as a policy's would 
 scripted car B (straight and circle, with avoidance) and obstacles sized by the defaults, with the
 obstacle count fixed at the grid's value. Each figure is the median of `--repeats` timed runs after a
 warm-up; compile_s is the XLA compile time of the scan.
+
+`--against REV` times only JAX: the working tree's `PursuitEnv` and the one in `jaxpursuit/env/pursuit.py`
+at git revision REV (every other module is the working tree's), compiled side by side and timed in
+alternating runs, so that a load that comes and goes on a shared machine falls on both alike.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -26,14 +37,15 @@ from bench import report
 from bench.numpy_reference import NumpyEnv
 from jaxpursuit.env import PursuitEnv, hashrng
 
+ROOT = Path(__file__).resolve().parents[1]
 GRID_ENVS = (1, 256, 4096, 16384)
 GRID_OBSTACLES = (0, 16)
 GRID_RAYS = (1, 16)
 
 
-def jax_rollout(num_envs: int, n_obstacles: int, n_rays: int, n_steps: int):
+def jax_rollout(num_envs: int, n_obstacles: int, n_rays: int, n_steps: int, env_cls: type = PursuitEnv):
     """A compiled function (state, key) -> (state, key, reward sum) running n_steps of all envs."""
-    env = PursuitEnv(max_obstacles=n_obstacles, n_rays=n_rays)
+    env = env_cls(max_obstacles=n_obstacles, n_rays=n_rays)
     params = env.make_params(n_obstacles_min=n_obstacles, n_obstacles_max=n_obstacles)
     vstep = jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
@@ -62,9 +74,13 @@ def time_jax(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work: f
     return statistics.median(rates), compile_s
 
 
+def n_jax_steps(num_envs: int, work: float) -> int:
+    return int(max(50, min(4000, work / num_envs)))
+
+
 def jax_rates(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work: float) -> tuple[list[float], float]:
     """(env-steps/s of each of `repeats` timed runs after a warm-up, compile seconds)."""
-    n_steps = int(max(50, min(4000, work / num_envs)))
+    n_steps = n_jax_steps(num_envs, work)
     compiled, state, key, compile_s = jax_rollout(num_envs, n_obstacles, n_rays, n_steps)
     state, key, total = compiled(state, key)
     jax.block_until_ready(total)
@@ -95,6 +111,56 @@ def time_numpy(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work:
     return statistics.median(rates)
 
 
+def env_class_at(rev: str) -> type:
+    """`PursuitEnv` as defined in jaxpursuit/env/pursuit.py at git revision `rev`."""
+    source = subprocess.run(["git", "show", f"{rev}:jaxpursuit/env/pursuit.py"], cwd=ROOT, check=True,
+                            capture_output=True, text=True).stdout
+    path = Path(tempfile.mkdtemp()) / "pursuit_at_rev.py"
+    path.write_text(source)
+    spec = importlib.util.spec_from_file_location("pursuit_at_rev", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module.PursuitEnv
+
+
+def git_rev(rev: str) -> str:
+    out = subprocess.run(["git", "rev-parse", rev], cwd=ROOT, check=True, capture_output=True, text=True)
+    return out.stdout.strip()
+
+
+def dirty() -> bool:
+    """Whether the working tree's jaxpursuit/ differs from HEAD."""
+    return subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "jaxpursuit"], cwd=ROOT).returncode != 0
+
+
+def compare(rev: str, sizes: list[tuple[int, int, int]], repeats: int, work: float) -> list[dict]:
+    """Env-steps/s of the working tree's env ("new") and REV's ("old") at each (envs, obstacles, rays),
+    `repeats` timed runs of each, alternating new, old, new, ... after a warm-up of both."""
+    variants = {"new": PursuitEnv, "old": env_class_at(rev)}
+    rows = []
+    for n, k, r in sizes:
+        n_steps = n_jax_steps(n, work)
+        runs = {name: list(jax_rollout(n, k, r, n_steps, cls)) for name, cls in variants.items()}
+        rates = {name: [] for name in variants}
+        for i in range(repeats + 1):
+            for name, run in runs.items():
+                compiled, state, key, _ = run
+                t0 = time.perf_counter()
+                state, key, total = compiled(state, key)
+                jax.block_until_ready(total)
+                if i:  # the first round warms up
+                    rates[name].append(n * n_steps / (time.perf_counter() - t0))
+                run[1], run[2] = state, key
+        med = {name: statistics.median(v) for name, v in rates.items()}
+        rows.append({"num_envs": n, "n_obstacles": k, "n_rays": r, "steps_per_run": n_steps,
+                     **{f"{name}_steps_per_s": report.spread(v) for name, v in rates.items()},
+                     **{f"{name}_compile_s": runs[name][3] for name in variants},
+                     "new_over_old": med["new"] / med["old"]})
+        print(json.dumps(rows[-1]), file=sys.stderr)
+    return rows
+
+
 def markdown_table(result: dict) -> str:
     rows = ["| envs | obstacles | rays | JAX steps/s | NumPy steps/s | JAX / NumPy | JAX ns per env-step | compile s |",
             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -114,7 +180,21 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--work", type=float, default=2e6, help="env-steps per timed JAX run (NumPy: a quarter)")
     ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
+    ap.add_argument("--against", metavar="REV", help="time the working tree's env/pursuit.py against REV's (JAX only)")
+    ap.add_argument("--sizes", default="4096:16:1,1:16:1", help="with --against: envs:obstacles:rays, comma separated")
+    ap.add_argument("--out", type=Path, help="also write the JSON result to this file")
     args = ap.parse_args(argv)
+    if args.against:
+        sizes = [tuple(int(v) for v in s.split(":")) for s in args.sizes.split(",")]
+        result = {"benchmark": "env_throughput_against", "date": time.strftime("%Y-%m-%d"),
+                  "command": "python -m bench.env_throughput " + " ".join(sys.argv[1:] if argv is None else argv),
+                  "against": git_rev(args.against), "working_tree": git_rev("HEAD") + (" + changes" if dirty() else ""),
+                  "repeats": args.repeats, "work": args.work, "machine": report.machine(),
+                  "results": compare(args.against, sizes, args.repeats, args.work)}
+        print(json.dumps(result, indent=1))
+        if args.out:
+            args.out.write_text(json.dumps(result, indent=1) + "\n")
+        return result
     grid = [(n, k, r) for n in GRID_ENVS for k in GRID_OBSTACLES for r in GRID_RAYS]
     if args.quick:
         grid = [(1, 16, 1), (256, 16, 1)]

@@ -135,6 +135,41 @@ def test_vmapped_step_equals_loop_over_envs(n, max_steps, crashes, truncate_all)
     assert saw_done >= sum(crashes) and saw_done > 0, "the test must exercise resets"
 
 
+def sub_jaxprs(eqn):
+    for v in eqn.params.values():
+        for x in v if isinstance(v, tuple | list) else (v,):
+            if isinstance(x, jax.extend.core.ClosedJaxpr):
+                yield x.jaxpr
+            elif isinstance(x, jax.extend.core.Jaxpr):
+                yield x
+
+
+def all_eqns(jaxpr):
+    for eqn in jaxpr.eqns:
+        yield eqn
+        for sub in sub_jaxprs(eqn):
+            yield from all_eqns(sub)
+
+
+def hash_ops(jaxpr) -> int:
+    """uint32 multiplications: the counter hash (hashrng.lowbias32) that every episode draw runs."""
+    return sum(e.primitive.name == "mul" and e.outvars[0].aval.dtype == jnp.uint32 for e in all_eqns(jaxpr))
+
+
+def test_batched_auto_reset_skips_the_draw_when_no_env_is_done():
+    """The batched step's conditional draws: each has a branch without the hash, so a step where no env
+    is done (the predicate false) draws nothing, as pursuit.py's comment says."""
+    env = small_env()
+    params = env.make_params()
+    n = 8
+    _, states = jitted(env)[3](jax.random.split(jax.random.key(0), n), params)
+    jaxpr = jax.make_jaxpr(jax.vmap(env.step, in_axes=(0, 0, 0, None)))(
+        jax.random.split(jax.random.key(1), n), states, jnp.zeros((n, 2)), params).jaxpr
+    draws = [[hash_ops(b.jaxpr) for b in e.params["branches"]] for e in all_eqns(jaxpr) if e.primitive.name == "cond"]
+    assert len(draws) == 2 and all(max(d) > 0 for d in draws), draws  # the compacted draw and the overflow
+    assert all(min(d) == 0 for d in draws), f"a conditional draw draws in both branches: {draws}"
+
+
 def test_reset_state_after_done_is_a_fresh_episode():
     env = small_env(max_steps=2)
     params = env.make_params()

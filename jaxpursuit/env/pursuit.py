@@ -304,9 +304,14 @@ class PursuitEnv:
             def draw():
                 return batched_reset(uniforms(key[src]), p_sel)
 
-            # A conditional both skips the draw when no env is done and makes XLA materialise the
-            # numbers once rather than fuse the hash into each consumer (it drops optimization_barrier).
-            obs_re, state_re = jax.lax.cond(count > 0, draw, draw)
+            def no_draw():
+                # with no env done every slot below is -1, so these values are never selected
+                return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(draw))
+
+            # A conditional both skips the draw when no env is done (most steps of a small batch) and
+            # makes XLA materialise the numbers once rather than fuse the hash into each consumer (it
+            # drops optimization_barrier).
+            obs_re, state_re = jax.lax.cond(count > 0, draw, no_draw)
             # Gather-and-select rather than scatter: a scatter into the scan's carried state makes XLA
             # copy every state array twice, the select passes over it once.
             rank = jnp.cumsum(done) - 1
