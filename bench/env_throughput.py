@@ -129,9 +129,11 @@ def git_rev(rev: str) -> str:
     return out.stdout.strip()
 
 
-def dirty() -> bool:
-    """Whether the working tree's jaxpursuit/ differs from HEAD."""
-    return subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "jaxpursuit"], cwd=ROOT).returncode != 0
+def changed() -> list[str]:
+    """The files under jaxpursuit/ where the working tree differs from HEAD."""
+    out = subprocess.run(["git", "diff", "--name-only", "HEAD", "--", "jaxpursuit"], cwd=ROOT, check=True,
+                         capture_output=True, text=True)
+    return out.stdout.split()
 
 
 def compare(rev: str, sizes: list[tuple[int, int, int]], repeats: int, work: float) -> list[dict]:
@@ -188,7 +190,7 @@ def main(argv: list[str] | None = None) -> dict:
         sizes = [tuple(int(v) for v in s.split(":")) for s in args.sizes.split(",")]
         result = {"benchmark": "env_throughput_against", "date": time.strftime("%Y-%m-%d"),
                   "command": "python -m bench.env_throughput " + " ".join(sys.argv[1:] if argv is None else argv),
-                  "against": git_rev(args.against), "working_tree": git_rev("HEAD") + (" + changes" if dirty() else ""),
+                  "against": git_rev(args.against), "working_tree": git_rev("HEAD"), "uncommitted": changed(),
                   "repeats": args.repeats, "work": args.work, "machine": report.machine(),
                   "results": compare(args.against, sizes, args.repeats, args.work)}
         print(json.dumps(result, indent=1))

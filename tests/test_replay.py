@@ -19,7 +19,13 @@ def batch(start, n):
 
 def test_add_wraps_around_overwriting_the_oldest():
     buf = replay.init(example(), capacity=10)
-    add = jax.jit(replay.add)
+    traces = []
+
+    def counted(buf, batch):
+        traces.append(1)
+        return replay.add(buf, batch)
+
+    add = jax.jit(counted)
     buf = add(buf, batch(0, 4))
     assert int(buf.pos) == 4 and int(buf.size) == 4
     buf = add(buf, batch(4, 4))
@@ -28,7 +34,7 @@ def test_add_wraps_around_overwriting_the_oldest():
     np.testing.assert_array_equal(np.asarray(buf.data["obs"][:, 0]), [10, 11, 2, 3, 4, 5, 6, 7, 8, 9])
     np.testing.assert_array_equal(np.asarray(buf.data["action"][:, 1]), -np.asarray(buf.data["obs"][:, 0]))
     np.testing.assert_array_equal(np.asarray(buf.data["done"]), np.asarray(buf.data["obs"][:, 0]) % 2 == 0)
-    assert add._cache_size() == 1
+    assert len(traces) == 1  # the moving write position is traced: one program for every add
 
 
 def test_sample_draws_only_filled_rows_uniformly():

@@ -16,7 +16,8 @@ import jax.numpy as jnp
 _GOLDEN = 0x9E3779B9
 
 
-def _lowbias32(x: jax.Array) -> jax.Array:
+def lowbias32(x: jax.Array) -> jax.Array:
+    """Wellons' 32-bit integer finaliser (full avalanche), elementwise on uint32."""
     x = x ^ (x >> 16)
     x = x * jnp.uint32(0x7FEB352D)
     x = x ^ (x >> 15)
@@ -36,10 +37,10 @@ def bits(key: jax.Array, n: int) -> jax.Array:
     words = key_words(key)
     s1, s2 = jnp.uint32(0x243F6A88), jnp.uint32(0x85A308D3)
     for i in range(words.shape[0]):  # static: 2 words for threefry keys, 4 for rbg
-        s1 = _lowbias32(s1 ^ words[i])
-        s2 = _lowbias32(s2 + words[i] + s1)
+        s1 = lowbias32(s1 ^ words[i])
+        s2 = lowbias32(s2 + words[i] + s1)
     idx = jnp.arange(n, dtype=jnp.uint32)
-    return _lowbias32(_lowbias32(idx * jnp.uint32(_GOLDEN) + s1) ^ s2)
+    return lowbias32(lowbias32(idx * jnp.uint32(_GOLDEN) + s1) ^ s2)
 
 
 def uniforms(key: jax.Array, n: int) -> jax.Array:

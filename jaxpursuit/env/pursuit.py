@@ -203,7 +203,7 @@ class PursuitEnv:
         """`step`, also returning the observation the step reached before any reset (the s' a
         replay buffer needs to bootstrap through truncation)."""
         final_obs, state, reward, done, info = self.step_env(key, state, action, params, action_b)
-        obs, state = self._auto_reset(done, key, state, final_obs, params)
+        obs, state = self.auto_reset(done, key, state, final_obs, params)
         return obs, state, reward, done, info, final_obs
 
     def refresh(self, state: EnvState, params: EnvParams) -> EnvState:
@@ -260,10 +260,12 @@ class PursuitEnv:
         use = state.opponent.kind == B_POLICY
         return jnp.where(use, pa, accel), jnp.where(use, ps, steer)
 
-    def _auto_reset(
+    # ------------------------------------------------------------------ auto-reset
+    def auto_reset(
         self, done: jax.Array, key: jax.Array, state: EnvState, obs: jax.Array, params: EnvParams
     ) -> tuple[jax.Array, EnvState]:
-        """Replace the episode by a fresh one from `key` where `done`.
+        """(obs, state), or a fresh episode drawn from `key` (`reset`'s) where `done`: the reset half of
+        `step_transition`, for callers that step with `step_env` and reset apart.
 
         Under vmap a plain select would draw a new episode for every env at every step (costlier than
         the step itself), so a custom batching rule draws episodes only for the envs that are done, a
@@ -276,11 +278,11 @@ class PursuitEnv:
                                 new, old)
 
         @jax.custom_batching.custom_vmap
-        def auto_reset(done, key, state, obs, params):
+        def reset_where_done(done, key, state, obs, params):
             return pick(done, env.reset(key, params), (obs, state))
 
-        @auto_reset.def_vmap
-        def auto_reset_batched(axis_size, in_batched, done, key, state, obs, params):
+        @reset_where_done.def_vmap
+        def reset_where_done_batched(axis_size, in_batched, done, key, state, obs, params):
             d_b, k_b, s_b, o_b, p_b = in_batched
 
             def bcast(tree, flags):
@@ -326,4 +328,4 @@ class PursuitEnv:
             obs, state = jax.lax.cond(count > cap, overflow, lambda c: c, (obs, state))
             return (obs, state), out_flags
 
-        return auto_reset(done, key, state, obs, params)
+        return reset_where_done(done, key, state, obs, params)

@@ -26,7 +26,7 @@ def _compiled(env: PursuitEnv):
     keys = jax.vmap(jax.random.key)
     vstep = jax.vmap(env.step_transition, in_axes=(0, 0, 0, None))
     vstep_env = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))
-    vreplace = jax.vmap(env._auto_reset, in_axes=(0, 0, 0, 0, None))
+    vreplace = jax.vmap(env.auto_reset, in_axes=(0, 0, 0, 0, None))
 
     def reset(seeds, params):
         return jax.vmap(env.reset, in_axes=(0, None))(keys(seeds), params)
