@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from bench import b_avoidance, env_throughput, peers, report, sac_throughput, scaling, seeds
-from jaxpursuit.train import write_json_atomic
+from jaxpursuit.runs.atomic import write_json_atomic
 
 RESULTS = Path(__file__).with_name("results")
 

@@ -29,14 +29,14 @@ RUN = ["env.max_obstacles=2", "env.max_steps=20", "curriculum.stages.I.n_obstacl
 PROBE = """
 import hashlib, json, sys
 import jax, numpy as np
-from jaxpursuit import config, train
-from jaxpursuit.checkpoint import Checkpointer
+from jaxpursuit import config, training
+from jaxpursuit.experiment import Setup
+from jaxpursuit.runs import loading
+from jaxpursuit.runs.checkpoint import Checkpointer
 cfg = config.load(sys.argv[1:])
-train.run(cfg, progress=False)
-setup = train.Setup.create(cfg)
-init, _ = setup.make_train()
+training.run(cfg, progress=False)
 ckpt = Checkpointer(f"{cfg.run.dir}/{cfg.run.name}/checkpoints")
-runner, _, _ = train._restore(setup, init, ckpt, None)
+runner = loading.restore(Setup.create(cfg), ckpt, None).runner
 ckpt.close()
 digest = hashlib.sha256(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(runner.agent.actor_params)))
 last = [json.loads(line) for line in open(f"{cfg.run.dir}/{cfg.run.name}/metrics.jsonl")][-1]

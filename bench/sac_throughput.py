@@ -25,7 +25,7 @@ import jax.numpy as jnp
 
 from bench import report
 from jaxpursuit import config
-from jaxpursuit.train import Setup
+from jaxpursuit.experiment import Setup
 
 
 def seconds(fn) -> float:
@@ -69,7 +69,8 @@ def fused_case(cfg):
     """(run, info): one `train_chunk` of the default config, learning from the first iteration."""
     cfg = config.load(["train.learning_starts=0"], base=cfg)  # every iteration updates, as after warm-up
     setup = Setup.create(cfg)
-    init, train_chunk = setup.make_train()
+    programs = setup.programs()
+    init, train_chunk = programs.init, programs.chunk
     params = setup.stages[0].env_params
     hyper = config.make_hyper(cfg, setup.env)
     upi = jnp.int32(cfg.train.updates_per_iter)

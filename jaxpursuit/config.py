@@ -12,7 +12,6 @@ and raises `ConfigError` naming the key - all on the host, before anything compi
 from __future__ import annotations
 
 import dataclasses
-import os
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -29,8 +28,6 @@ from jaxpursuit.env import params as params_lib
 from jaxpursuit.env.params import EnvParams
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
-# EnvParams fields each curriculum stage sets (curriculum.env_overrides); env.* must leave them alone.
-STAGE_FIELDS = ("b_mix", "n_obstacles_min", "n_obstacles_max", "obstacle_size_min", "obstacle_size_max", "start_size")
 
 
 class ConfigError(ValueError):
@@ -201,7 +198,8 @@ def load(overrides: Sequence[str] = (), base: DictConfig | dict | None = None,
     return cfg
 
 
-def _need(cond: bool, key: str, what: str, value: Any) -> None:
+def need(cond: bool, key: str, what: str, value: Any) -> None:
+    """Raise ConfigError "<key> <what> (got <value>)" unless `cond`."""
     if not cond:
         raise ConfigError(f"{key} {what} (got {value!r})")
 
@@ -213,68 +211,66 @@ def validate(cfg: DictConfig) -> None:
         previous = curriculum.previous_stage(cfg)
     except curriculum.CurriculumError as e:
         raise ConfigError(str(e)) from None
-    _need(previous is None or cfg.curriculum.init_from is not None, "curriculum.init_from",
+    need(previous is None or cfg.curriculum.init_from is not None, "curriculum.init_from",
           f"is needed: stage {stages[0].name} continues from the end of stage {previous}; pass "
           f"curriculum.init_from=<the run directory that trained {previous}>", cfg.curriculum.init_from)
-    _need(previous is not None or cfg.curriculum.init_from is None, "curriculum.init_from",
+    need(previous is not None or cfg.curriculum.init_from is None, "curriculum.init_from",
           "applies only to a run that starts after the curriculum's first stage", cfg.curriculum.init_from)
-    _need(bool(cfg.run.name) and "/" not in cfg.run.name and cfg.run.name not in (".", ".."), "run.name",
+    need(bool(cfg.run.name) and "/" not in cfg.run.name and cfg.run.name not in (".", ".."), "run.name",
           "must be a plain directory name", cfg.run.name)
-    _need(cfg.seeds >= 1, "seeds", "must be >= 1 (how many seeds train side by side)", cfg.seeds)
+    need(cfg.seeds >= 1, "seeds", "must be >= 1 (how many seeds train side by side)", cfg.seeds)
     # A PRNG key holds 32 bits of the seed: beyond them two seeds would give the same key.
-    _need(0 <= cfg.seed <= 2**32 - cfg.seeds, "seed", f"must lie in [0, 2**32 - seeds] = [0, {2**32 - cfg.seeds}]",
+    need(0 <= cfg.seed <= 2**32 - cfg.seeds, "seed", f"must lie in [0, 2**32 - seeds] = [0, {2**32 - cfg.seeds}]",
           cfg.seed)
-    _need(0 <= cfg.eval.seed < 2**32, "eval.seed", "must lie in [0, 2**32)", cfg.eval.seed)
+    need(0 <= cfg.eval.seed < 2**32, "eval.seed", "must lie in [0, 2**32)", cfg.eval.seed)
     _validate_dist(cfg.dist)
     t = cfg.train
     for k in ("num_envs", "updates_per_iter", "buffer_size", "iters_per_chunk", "checkpoint_every",
               "keep_checkpoints"):
-        _need(t[k] >= 1, f"train.{k}", "must be >= 1", t[k])
-    _need(t.total_env_steps is None or t.total_env_steps >= 1, "train.total_env_steps", "must be >= 1 or null",
+        need(t[k] >= 1, f"train.{k}", "must be >= 1", t[k])
+    need(t.total_env_steps is None or t.total_env_steps >= 1, "train.total_env_steps", "must be >= 1 or null",
           t.total_env_steps)
-    _need(t.total_env_steps is None or len(stages) == 1, "train.total_env_steps",
+    need(t.total_env_steps is None or len(stages) == 1, "train.total_env_steps",
           "sets the budget of a single-stage run; for several stages use curriculum.stage_env_steps",
           t.total_env_steps)
     total = sum(s.env_steps for s in stages)
-    _need(t.learning_starts >= 0, "train.learning_starts", "must be >= 0", t.learning_starts)
-    _need(t.learning_starts <= total, "train.learning_starts",
+    need(t.learning_starts >= 0, "train.learning_starts", "must be >= 0", t.learning_starts)
+    need(t.learning_starts <= total, "train.learning_starts",
           f"must not exceed the run's budget of {total} env steps", t.learning_starts)
-    _need(t.num_envs <= t.buffer_size, "train.num_envs", f"must not exceed train.buffer_size={t.buffer_size}",
+    need(t.num_envs <= t.buffer_size, "train.num_envs", f"must not exceed train.buffer_size={t.buffer_size}",
           t.num_envs)
-    _need(t.buffer_size < 2**31, "train.buffer_size", "must be < 2**31 (int32 ring-buffer indices)", t.buffer_size)
+    need(t.buffer_size < 2**31, "train.buffer_size", "must be < 2**31 (int32 ring-buffer indices)", t.buffer_size)
     budget = sum(stage_chunks(s.env_steps, t) * t.num_envs * t.iters_per_chunk for s in stages)
     budget_key = ("train.total_env_steps" if t.total_env_steps is not None else "curriculum.stage_env_steps"
                   if cfg.curriculum.stage_env_steps is not None else "curriculum.stages.<name>.env_steps")
-    _need(budget < 2**31 and budget // t.num_envs * t.updates_per_iter < 2**31, budget_key,
+    need(budget < 2**31 and budget // t.num_envs * t.updates_per_iter < 2**31, budget_key,
           f"gives a run of {budget} env steps ({budget // t.num_envs * t.updates_per_iter} updates); the int32 "
           "step and update counters hold < 2**31", budget)
     s = cfg.sac
-    n_dev = device_count(cfg)
-    _need(t.num_envs % n_dev == 0, "train.num_envs", f"must be a multiple of train.devices={n_dev} (each device "
-          "steps its share of the envs)", t.num_envs)
-    _need(s.batch_size % n_dev == 0, "sac.batch_size", f"must be a multiple of train.devices={n_dev} (each device "
-          "takes its share of the batch)", s.batch_size)
-    _need(s.batch_size >= 1, "sac.batch_size", "must be >= 1", s.batch_size)
-    _need(s.batch_size <= t.buffer_size, "sac.batch_size", f"must not exceed train.buffer_size={t.buffer_size}",
+    devices = t.devices
+    need(devices == "auto" or (isinstance(devices, int) and not isinstance(devices, bool) and devices >= 1),
+         "train.devices", "must be 'auto' or a whole number >= 1 (the machine's count is checked when training "
+         "starts)", devices)
+    need(s.batch_size >= 1, "sac.batch_size", "must be >= 1", s.batch_size)
+    need(s.batch_size <= t.buffer_size, "sac.batch_size", f"must not exceed train.buffer_size={t.buffer_size}",
           s.batch_size)
-    _need(len(s.hidden) >= 1 and all(h >= 1 for h in s.hidden), "sac.hidden", "must be a non-empty list of "
+    need(len(s.hidden) >= 1 and all(h >= 1 for h in s.hidden), "sac.hidden", "must be a non-empty list of "
           "positive widths", list(s.hidden))
-    _need(s.lr > 0, "sac.lr", "must be > 0", s.lr)
-    _need(s.lr_per_seed is None or (len(s.lr_per_seed) == cfg.seeds and all(v > 0 for v in s.lr_per_seed)),
+    need(s.lr > 0, "sac.lr", "must be > 0", s.lr)
+    need(s.lr_per_seed is None or (len(s.lr_per_seed) == cfg.seeds and all(v > 0 for v in s.lr_per_seed)),
           "sac.lr_per_seed", f"must be null or a list of seeds={cfg.seeds} positive step sizes, one per seed",
           None if s.lr_per_seed is None else list(s.lr_per_seed))
-    _need(0 <= s.gamma < 1, "sac.gamma", "must lie in [0, 1)", s.gamma)
-    _need(0 < s.tau <= 1, "sac.tau", "must lie in (0, 1]", s.tau)
-    _need(s.init_alpha > 0, "sac.init_alpha", "must be > 0", s.init_alpha)
-    _need(s.grad_clip is None or s.grad_clip > 0, "sac.grad_clip", "must be > 0 or null", s.grad_clip)
-    _need(cfg.eval.episodes >= 1, "eval.episodes", "must be >= 1", cfg.eval.episodes)
-    for name in STAGE_FIELDS:
+    need(0 <= s.gamma < 1, "sac.gamma", "must lie in [0, 1)", s.gamma)
+    need(0 < s.tau <= 1, "sac.tau", "must lie in (0, 1]", s.tau)
+    need(s.init_alpha > 0, "sac.init_alpha", "must be > 0", s.init_alpha)
+    need(s.grad_clip is None or s.grad_clip > 0, "sac.grad_clip", "must be > 0 or null", s.grad_clip)
+    need(cfg.eval.episodes >= 1, "eval.episodes", "must be >= 1", cfg.eval.episodes)
+    for name in curriculum.STAGE_FIELDS:
         given, default = OmegaConf.to_container(cfg.env)[name], params_lib.DEFAULTS[name]
-        _need(list(given) == list(default) if isinstance(given, list) else given == default, f"env.{name}",
+        need(list(given) == list(default) if isinstance(given, list) else given == default, f"env.{name}",
               "is set per stage: change curriculum.stages.<name>.{b_mix, n_obstacles, obstacle_size, start_size} "
               "instead", given)
     env = make_env(cfg, opponent=(lambda p, obs: obs[..., :2], {}))  # a stand-in: only its presence counts
-    _check_buffer_fits(cfg, env)
     for stage in stages:  # those this run trains (a resume cannot change `stage`)
         try:
             make_env_params(cfg, env, **stage.env_overrides)
@@ -291,46 +287,15 @@ def stage_chunks(env_steps: int, train: DictConfig) -> int:
     return -(-env_steps // (train.num_envs * train.iters_per_chunk))
 
 
-def _check_buffer_fits(cfg: DictConfig, env: PursuitEnv) -> None:
-    """On CPU, refuse a replay buffer larger than the machine's memory before XLA tries to allocate it."""
-    import jax
-
-    if jax.default_backend() != "cpu":  # an accelerator's own out-of-memory error names the allocation
-        return
-    per_transition = 4 * (2 * env.obs_size + env.action_size + 2)  # obs, next_obs, action, reward, terminated
-    need = cfg.seeds * cfg.train.buffer_size * per_transition
-    have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    _need(need < have, "train.buffer_size", f"needs {need / 2**30:.1f} GiB of replay buffer (seeds x buffer_size x "
-          f"{per_transition} B), more than this machine's {have / 2**30:.1f} GiB of memory", cfg.train.buffer_size)
-
-
 def _validate_dist(d: DictConfig) -> None:
     n = d.num_processes
-    _need(n == "auto" or (isinstance(n, int) and not isinstance(n, bool) and n >= 1), "dist.num_processes",
+    need(n == "auto" or (isinstance(n, int) and not isinstance(n, bool) and n >= 1), "dist.num_processes",
           "must be 'auto' or a whole number >= 1", n)
     if isinstance(n, int) and n > 1:
-        _need(d.coordinator is not None and ":" in str(d.coordinator), "dist.coordinator",
+        need(d.coordinator is not None and ":" in str(d.coordinator), "dist.coordinator",
               "must be 'host:port' of process 0 when dist.num_processes > 1", d.coordinator)
-        _need(d.process_id is not None and 0 <= d.process_id < n, "dist.process_id",
+        need(d.process_id is not None and 0 <= d.process_id < n, "dist.process_id",
               f"must be this process's rank, 0 .. {n - 1}", d.process_id)
-
-
-def device_count(cfg: DictConfig) -> int:
-    """How many devices train.devices asks for ("auto": all of them, over every process of a
-    multi-process run); refused naming the key. Joins the processes of `dist` first (once)."""
-    import jax
-
-    from jaxpursuit import parallel
-
-    parallel.initialize(cfg.dist)
-    value, available = cfg.train.devices, jax.device_count()
-    if value == "auto":
-        return available
-    ok = isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= available
-    _need(ok, "train.devices", f"must be 'auto' or a whole number from 1 to the {available} device(s)", value)
-    _need(jax.process_count() == 1 or value == available, "train.devices",
-          f"must be 'auto' or all {available} devices of the {jax.process_count()} processes", value)
-    return value
 
 
 def static_env_options(cfg: DictConfig) -> dict[str, Any]:

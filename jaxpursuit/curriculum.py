@@ -18,6 +18,10 @@ from omegaconf import DictConfig
 from jaxpursuit.env.params import B_POLICY, DEFAULTS
 
 BASELINE_B_MIX = (0.0, 0.0, 1.0, 0.0)  # random maneuvering
+# The EnvParams fields of a stage's scene (obstacles and start area; eval.scene takes them from a stage),
+# and all the fields every stage sets (env.* must leave them alone).
+SCENE_FIELDS = ("n_obstacles_min", "n_obstacles_max", "obstacle_size_min", "obstacle_size_max", "start_size")
+STAGE_FIELDS = ("b_mix", *SCENE_FIELDS)
 
 
 class CurriculumError(ValueError):
@@ -33,6 +37,7 @@ class StageSpec:
     self_play: bool
     eval_overrides: dict[str, Any]  # EnvParams field -> value of the end-of-stage evaluation
     reset_buffer: bool = False  # the replay buffer is emptied when this stage begins
+    number: int | None = None  # its 1-based place in the curriculum (its stage checkpoint); None: the baseline
 
 
 def names(cfg: DictConfig) -> list[str]:
@@ -91,8 +96,6 @@ def env_overrides(cfg: DictConfig, name: str) -> dict[str, Any]:
     return out
 
 
-SCENE_FIELDS = ("n_obstacles_min", "n_obstacles_max", "obstacle_size_min", "obstacle_size_max", "start_size")
-
 
 def eval_overrides(cfg: DictConfig, overrides: dict[str, Any]) -> dict[str, Any]:
     """The env values of an evaluation after a stage whose own are `overrides`: eval.scene (a stage name)
@@ -130,7 +133,7 @@ def specs(cfg: DictConfig) -> list[StageSpec]:
         reset = cfg.curriculum.reset_buffer if reset is None else reset
         out.append(StageSpec(name=name, env_overrides=own, env_steps=int(budget), target_entropy=s.target_entropy,
                              self_play=bool(s.b_mix[B_POLICY] > 0), eval_overrides=eval_overrides(cfg, own),
-                             reset_buffer=reset))
+                             reset_buffer=reset, number=number(cfg, name)))
     if cfg.curriculum.progressive:
         return out
     # The non-progressive baseline (the paper's Figure 6): the same total budget spent directly in the

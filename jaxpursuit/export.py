@@ -16,31 +16,31 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxpursuit import cli
+from jaxpursuit import cli, config
+from jaxpursuit.agents import networks
 from jaxpursuit.numpy_policy import FORMAT
+from jaxpursuit.runs import loading
+from jaxpursuit.runs.atomic import write_bytes_atomic
 
 
 def arrays(actor_params: dict) -> dict[str, np.ndarray]:
-    """The npz entries of one actor's flax parameters (the layout of `agents.networks.Actor`)."""
+    """The npz entries of one actor's flax parameters, by the layers' names in `agents.networks.Actor`."""
     p = jax.device_get(actor_params)["params"]
-    mlp = p["MLP_0"]
-    out = {"n_hidden": np.array(len(mlp))}
-    for i in range(len(mlp)):
-        out[f"hidden_{i}/kernel"] = np.asarray(mlp[f"Dense_{i}"]["kernel"], np.float32)
-        out[f"hidden_{i}/bias"] = np.asarray(mlp[f"Dense_{i}"]["bias"], np.float32)
-    out["mean/kernel"] = np.asarray(p["Dense_0"]["kernel"], np.float32)  # Dense_1 is the log-std head
-    out["mean/bias"] = np.asarray(p["Dense_0"]["bias"], np.float32)
+    trunk = p[networks.ACTOR_TRUNK]
+    out = {"n_hidden": np.array(len(trunk))}
+    for i, name in enumerate(networks.hidden_names(len(trunk))):
+        out[f"hidden_{i}/kernel"] = np.asarray(trunk[name]["kernel"], np.float32)
+        out[f"hidden_{i}/bias"] = np.asarray(trunk[name]["bias"], np.float32)
+    out["mean/kernel"] = np.asarray(p[networks.ACTOR_MEAN]["kernel"], np.float32)
+    out["mean/bias"] = np.asarray(p[networks.ACTOR_MEAN]["bias"], np.float32)
     return out
 
 
-def export(run: Path, out: Path, step: int | None = None, seed: int = 0) -> Path:
-    from jaxpursuit import config, policy, train
-
-    run = policy.SHIPPED if str(run) == "shipped" else Path(run)
-    if not (run / "config.yaml").exists():
-        raise ValueError(f"run: {run} has no config.yaml (not a run or policy directory)")
-    cfg = config.load([], base=config.OmegaConf.load(run / "config.yaml"))
-    _, env_params, actor, _, step = train.load_actor(cfg, run, step)
+def export(run: Path | str, out: Path, step: int | None = None, seed: int = 0) -> Path:
+    run = loading.resolve(run)
+    cfg = loading.load_config(run)
+    loaded = loading.load_actor(run, step, cfg=cfg)
+    env_params, actor, step = loaded.env_params, loaded.actor, loaded.step
     seeds = jax.tree.leaves(actor)[0].shape[0]
     if not 0 <= seed < seeds:
         raise ValueError(f"seed: {run} has {seeds} seed(s) (0..{seeds - 1}), got {seed}")
@@ -52,12 +52,9 @@ def export(run: Path, out: Path, step: int | None = None, seed: int = 0) -> Path
         **{f"meta/{k}": np.array(str(v)) for k, v in {"obs_mode": cfg.env.obs_mode, "n_rays": cfg.env.n_rays,
                                                       "run": run, "checkpoint": step, "seed": cfg.seed + seed}.items()},
     )
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     np.savez(buf, **entries)
-    train.write_bytes_atomic(out, buf.getvalue())  # never a half-written file under the final name
-    return out
+    return write_bytes_atomic(out, buf.getvalue())  # never a half-written file under the final name
 
 
 USAGE = "usage: python -m jaxpursuit.export run=runs/<name>|shipped out=policy.npz [checkpoint=<step>] [seed=<i>]"
@@ -69,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
     try:
         path = export(Path(args["run"]), Path(args["out"]), int(args["checkpoint"]) if "checkpoint" in args else None,
                       int(args.get("seed", 0)))
-    except ValueError as e:
+    except (ValueError, config.ConfigError) as e:
         raise SystemExit(str(e)) from None
     print(f"{path}: {path.stat().st_size / 1e6:.2f} MB")
     return path

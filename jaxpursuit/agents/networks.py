@@ -17,6 +17,13 @@ import jax
 import jax.numpy as jnp
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+# The actor's layers by name (an export reads them by these names, not by flax's automatic numbering).
+ACTOR_TRUNK, ACTOR_MEAN, ACTOR_LOG_STD = "trunk", "mean", "log_std"
+
+
+def hidden_names(n: int) -> list[str]:
+    """The names of an MLP's `n` hidden layers, input side first."""
+    return [f"hidden_{i}" for i in range(n)]
 
 
 class MLP(nn.Module):
@@ -24,8 +31,8 @@ class MLP(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        for width in self.hidden:
-            x = nn.relu(nn.Dense(width)(x))
+        for width, name in zip(self.hidden, hidden_names(len(self.hidden)), strict=True):
+            x = nn.relu(nn.Dense(width, name=name)(x))
         return x
 
 
@@ -37,9 +44,9 @@ class Actor(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
-        h = MLP(self.hidden)(obs)
-        mean = nn.Dense(self.action_dim)(h)
-        raw = nn.Dense(self.action_dim)(h)
+        h = MLP(self.hidden, name=ACTOR_TRUNK)(obs)
+        mean = nn.Dense(self.action_dim, name=ACTOR_MEAN)(h)
+        raw = nn.Dense(self.action_dim, name=ACTOR_LOG_STD)(h)
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (jnp.tanh(raw) + 1.0)
         return mean, log_std
 

@@ -1,7 +1,7 @@
 """Classical controllers on the same egocentric observation the learned actor sees, usable as A or as B.
 
 `act(params, obs) -> action in [-1, 1]^2` has the actor's signature, so a controller drives A in
-`evaluate.make_evaluator(env, act, ...)` and B through `PursuitEnv(opponent_apply=act,
+`metrics.make_evaluator(env, act, ...)` and B through `PursuitEnv(opponent_apply=act,
 opponent_params=make(...))`. The kind is a traced value: one compiled program serves all three.
 
 - pure pursuit (kind 0): steer along the arc to the other car's best attack point p0 (eq 6),

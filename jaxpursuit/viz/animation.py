@@ -3,7 +3,8 @@ a hit, dotted where nothing is in range) and B's attack sector, frame by frame.
 
 The static scene (arena, obstacles, axes) is rendered once on the Agg canvas; each frame restores it
 and draws only the moving artists (blitting), so a 500-step episode takes seconds. GIF goes through
-Pillow (a matplotlib dependency, always present); MP4 through ffmpeg where it is installed.
+Pillow (a matplotlib dependency, always present); MP4 through ffmpeg: the one on PATH, else the binary
+of the imageio-ffmpeg wheel (the dev extra installs it).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from PIL import Image
 
+from jaxpursuit.runs.atomic import replacing
 from jaxpursuit.viz import draw
 from jaxpursuit.viz.figures import frame, outcome
 from jaxpursuit.viz.record import Episode
@@ -33,8 +35,9 @@ def animate(ep: Episode, out: Path | str, stride: int = 2, fps: int | None = Non
         raise ValueError(f"out: {out} must end in one of {WRITERS}")
     if stride < 1:
         raise ValueError(f"stride must be >= 1, got {stride}")
-    if out.suffix == ".mp4" and shutil.which("ffmpeg") is None:
-        raise ValueError(f"out: {out} needs ffmpeg on PATH for MP4; write a .gif instead")
+    if out.suffix == ".mp4" and ffmpeg() is None:
+        raise ValueError(f"out: {out} needs ffmpeg (on PATH, or pip install imageio-ffmpeg) for MP4; write a "
+                         ".gif instead")
     fps = fps or max(1, round(1.0 / (ep.params["dt"] * stride)))
     frames = list(range(0, ep.steps + 1, stride))
     if frames[-1] != ep.steps:
@@ -88,18 +91,32 @@ def animate(ep: Episode, out: Path | str, stride: int = 2, fps: int | None = Non
         for artist in update(i):
             ax.draw_artist(artist)
         images.append(np.asarray(canvas.buffer_rgba())[..., :3].copy())
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")  # never a half-written file under the final name
-    if out.suffix == ".gif":
+    with replacing(out) as tmp:  # never a half-written file under the final name
+        _write(images, tmp, fps)
+    return out
+
+
+def ffmpeg() -> str | None:
+    """An ffmpeg executable: the one on PATH, else the one the imageio-ffmpeg wheel ships, else None."""
+    found = shutil.which("ffmpeg")
+    if found is None:
+        try:
+            import imageio_ffmpeg
+        except ImportError:
+            return None
+        found = imageio_ffmpeg.get_ffmpeg_exe()
+    return found
+
+
+def _write(images: list[np.ndarray], tmp: Path, fps: int) -> None:
+    if tmp.suffix == ".gif":
         # One palette from the first frame for all: quantising each frame alone costs more and flickers.
         first = Image.fromarray(images[0]).quantize(colors=64)
         pil = [first, *(Image.fromarray(im).quantize(palette=first) for im in images[1:])]
         pil[0].save(tmp, format="GIF", save_all=True, append_images=pil[1:], duration=round(1000 / fps), loop=0)
     else:
         h, w = images[0].shape[:2]
-        cmd = ["ffmpeg", "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
+        cmd = [ffmpeg(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
                "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2",
                "-f", "mp4", str(tmp)]
         subprocess.run(cmd, input=b"".join(im.tobytes() for im in images), check=True)
-    tmp.replace(out)
-    return out

@@ -16,18 +16,16 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure  # not pyplot: no global backend or figure state, headless anywhere
 
+from jaxpursuit.runs.atomic import replacing
 from jaxpursuit.viz import draw
 from jaxpursuit.viz.record import Episode
 
 
 def save(fig: Figure, out: Path | str) -> Path:
-    """Write `fig` to `out` (format from the suffix) through a temporary file: never a half-written image."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
-    fig.savefig(tmp)
-    tmp.replace(out)
-    return out
+    """Write `fig` to `out` (format from the suffix) atomically: never a half-written image."""
+    with replacing(out) as tmp:
+        fig.savefig(tmp)
+    return Path(out)
 
 
 def view_box(ep: Episode, margin: float = 12.0) -> tuple[float, float, float, float]:

@@ -1,8 +1,8 @@
 """Record whole episodes for pictures: every state of both cars, their lidar, I1 (6) and the outcome.
 
-`make_recorder(env, act)` builds a pure function that plays one episode per key (no auto-reset, as the
-evaluation does: `episode_keys(key, n)` are the keys of the first n episodes of
-`evaluate.make_evaluator`'s evaluation with `key`) and stacks what the figures need; `record` runs it
+`make_recorder(env, act)` builds a pure function that plays one episode per key with the evaluation's own
+rollout (`metrics.make_rollout`: `episode_keys(key, n)` are the keys of the first n episodes of
+`metrics.make_evaluator`'s evaluation with `key`) and stacks what the figures need; `record` runs it
 jitted and returns one host-side `Episode` per key, cut at the step that ended it.
 """
 
@@ -16,8 +16,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxpursuit import metrics
 from jaxpursuit.env import EnvParams, PursuitEnv, dynamics, scene
-from jaxpursuit.evaluate import Act
+from jaxpursuit.metrics import Act
 
 
 @dataclass(frozen=True)
@@ -78,13 +79,12 @@ def used_obstacles(obstacles: Any) -> dict[str, np.ndarray]:
 
 def episode_keys(key: jax.Array, n: int, episodes: int = 100) -> jax.Array:
     """The keys of the first `n` of the `episodes` episodes an evaluation with `key` plays."""
-    return jax.random.split(key, episodes)[:n]
+    return metrics.episode_keys(key, episodes)[:n]
 
 
 def make_recorder(env: PursuitEnv, act: Act) -> Callable[[Any, EnvParams, jax.Array], dict]:
-    """A pure `recorder(actor_params, env_params, keys) -> stacked arrays`, one episode per key; jit it."""
-    vreset = jax.vmap(env.reset, in_axes=(0, None))
-    vstep = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))
+    """A pure `recorder(actor_params, env_params, keys) -> stacked arrays`, one episode per key: the
+    evaluation's rollout (`metrics.make_rollout`) with every step's states kept; jit it."""
 
     def snapshot(state, params):
         cars = []
@@ -96,20 +96,16 @@ def make_recorder(env: PursuitEnv, act: Act) -> Callable[[Any, EnvParams, jax.Ar
 
     vsnap = jax.vmap(snapshot, in_axes=(0, None))
 
+    def keep(state, params, info, reward, alive):
+        return {"state": vsnap(state, params), "i1": jnp.stack([info["I1_A"], info["I1_B"]], -1),
+                "reward": reward, "collided": jnp.stack([info["collision_A"], info["collision_B"]], -1),
+                "alive": alive}
+
+    rollout = metrics.make_rollout(env, act, keep)
+
     def recorder(actor_params: Any, env_params: EnvParams, keys: jax.Array) -> dict:
-        episodes = keys.shape[0]
-        obs, state = vreset(keys, env_params)
-
-        def step(carry, _):
-            obs, state, alive = carry
-            obs, state, reward, done, info = vstep(keys, state, act(actor_params, obs), env_params)
-            out = {"state": vsnap(state, env_params), "i1": jnp.stack([info["I1_A"], info["I1_B"]], -1),
-                   "reward": reward, "collided": jnp.stack([info["collision_A"], info["collision_B"]], -1),
-                   "alive": alive}
-            return (obs, state, alive & ~done), out
-
-        _, trace = jax.lax.scan(step, (obs, state, jnp.ones(episodes, bool)), None, length=env.max_steps)
-        return {"start": vsnap(state, env_params), "trace": trace, "obstacles": state.obstacles}
+        _, trace, first = rollout(actor_params, env_params, keys)
+        return {"start": vsnap(first, env_params), "trace": trace, "obstacles": first.obstacles}
 
     return recorder
 

@@ -10,16 +10,16 @@ from typing import Any
 import jax
 
 from jaxpursuit.env import EnvParams
+from jaxpursuit.experiment import Setup
+from jaxpursuit.report import curves
 from jaxpursuit.viz import animation, figures, record
 
 
-def episode_figures(setup: Any, env_params: EnvParams, actor_params: Any, opponent: Any, key: jax.Array,
+def episode_figures(setup: Setup, env_params: EnvParams, actor_params: Any, opponent: Any, key: jax.Array,
                     eval_episodes: int, out_dir: Path, n: int = 3, gif: bool = True,
                     run_dir: Path | None = None) -> list[Path]:
     """Write the figures of the first `n` of the `eval_episodes` episodes that an evaluation with `key`
     plays (seed 0's actor of a `seeds=K` run) into `out_dir`; returns the paths written."""
-    from jaxpursuit import plotting
-
     first = jax.tree.map(lambda x: x[0], (actor_params, opponent))
     params = env_params.replace(opponent_params=first[1])
     keys = record.episode_keys(key, min(n, eval_episodes), eval_episodes)
@@ -34,7 +34,7 @@ def episode_figures(setup: Any, env_params: EnvParams, actor_params: Any, oppone
         written.append(animation.animate(episodes[0], out_dir / "episode_0.gif"))
     if run_dir is not None and (Path(run_dir) / "metrics.jsonl").exists():
         try:
-            written.append(plotting.learning_curves([run_dir], out_dir / "learning_curve.png"))
+            written.append(curves.learning_curves([run_dir], out_dir / "learning_curve.png"))
         except ValueError:  # no finished episode logged yet: nothing to draw
             pass
     return written

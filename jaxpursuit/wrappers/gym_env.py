@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from jaxpursuit.env import EnvParams, PursuitEnv
-from jaxpursuit.wrappers import _core
+from jaxpursuit.wrappers import common
 
 
 class PursuitGymEnv(gym.Env):
@@ -25,24 +25,24 @@ class PursuitGymEnv(gym.Env):
     and collision flags (`PursuitEnv.step_env`).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": _core.RENDER_FPS}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": common.RENDER_FPS}
 
     def __init__(self, env: PursuitEnv | None = None, params: EnvParams | None = None,
                  render_mode: str | None = None, render_size: int = 400) -> None:
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.env, self.params = _core.env_and_params(env, params)
-        self.observation_space = spaces.Box(*_core.box_bounds(self.env, self.params), dtype=np.float32)
+        self.env, self.params = common.env_and_params(env, params)
+        self.observation_space = spaces.Box(*common.box_bounds(self.env, self.params), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (self.env.action_size,), dtype=np.float32)
         self.render_mode, self.render_size = render_mode, render_size
-        self._reset, self._step = _core.jitted_reset_and_step(self.env)
+        self._reset, self._step = common.jitted_reset_and_step(self.env)
         self._unused_key = jax.random.key(0)  # step_env keeps gymnax's key argument and ignores it
         self._state = None
 
     @classmethod
     def self_play(cls, run: str | Path = "shipped", seed_index: int = 0, **kwargs: Any) -> PursuitGymEnv:
         """A against B driven by `run`'s final actor, in that run's last-stage scene."""
-        env, params, _ = _core.policy_env(run, seed_index)
+        env, params, _ = common.policy_env(run, seed_index)
         return cls(env, params, **kwargs)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
@@ -57,7 +57,7 @@ class PursuitGymEnv(gym.Env):
         action = np.asarray(action, np.float32)
         obs, self._state, reward, _, info = self._step(self._unused_key, self._state, action, self.params)
         obs, reward, info = jax.device_get((obs, reward, info))
-        info = _core.host_info(info)
+        info = common.host_info(info)
         return np.asarray(obs), float(reward), info.pop("terminated"), info.pop("truncated"), info
 
     def render(self) -> np.ndarray | None:

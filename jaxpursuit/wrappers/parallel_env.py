@@ -11,7 +11,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from jaxpursuit.env import EnvParams, PursuitEnv
-from jaxpursuit.wrappers import _core
+from jaxpursuit.wrappers import common
 
 AGENTS = ("A", "B")
 
@@ -26,7 +26,7 @@ def _compiled(env: PursuitEnv):
 
     def step(state, action_a, action_b, params):
         obs, state, reward, _, info = env.step_env(None, state, action_a, params, action_b)
-        return (obs, env.observe_b(state, params)), state, (reward, _core.reward_b(env, state, info, params)), info
+        return (obs, env.observe_b(state, params)), state, (reward, common.reward_b(env, state, info, params)), info
 
     return jax.jit(reset), jax.jit(step)
 
@@ -38,18 +38,18 @@ class PursuitParallelEnv(ParallelEnv):
     B of `params`. The episode ends for both at once: terminated when either car collides, truncated
     at `env.max_steps`; the agents list is then empty until `reset`."""
 
-    metadata = {"name": "jaxpursuit_v0", "render_modes": ["rgb_array"], "render_fps": _core.RENDER_FPS,
+    metadata = {"name": "jaxpursuit_v0", "render_modes": ["rgb_array"], "render_fps": common.RENDER_FPS,
                 "is_parallelizable": True}
 
     def __init__(self, env: PursuitEnv | None = None, params: EnvParams | None = None,
                  render_mode: str | None = None, render_size: int = 400) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.env, self.params = _core.env_and_params(env, params)
+        self.env, self.params = common.env_and_params(env, params)
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         self.render_mode, self.render_size = render_mode, render_size
-        bounds = _core.box_bounds(self.env, self.params)
+        bounds = common.box_bounds(self.env, self.params)
         self._spaces = {a: (spaces.Box(*bounds, dtype=np.float32),
                             spaces.Box(-1.0, 1.0, (self.env.action_size,), dtype=np.float32)) for a in AGENTS}
         self._np_random, _ = seeding.np_random(None)
@@ -80,7 +80,7 @@ class PursuitParallelEnv(ParallelEnv):
         a, b = (np.asarray(actions[k], np.float32) for k in AGENTS)
         obs, self._state, rewards, info = self._step(self._state, a, b, self.params)
         obs, rewards, info = jax.device_get((obs, rewards, info))
-        info = _core.host_info(info)
+        info = common.host_info(info)
         term, trunc = info.pop("terminated"), info.pop("truncated")
         self.agents = [] if term or trunc else list(AGENTS)
         out = (dict(zip(AGENTS, map(np.asarray, obs), strict=True)),

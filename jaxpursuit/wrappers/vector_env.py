@@ -15,7 +15,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from jaxpursuit.env import EnvParams, PursuitEnv
-from jaxpursuit.wrappers import _core
+from jaxpursuit.wrappers import common
 
 MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 
@@ -55,7 +55,7 @@ class PursuitVectorEnv(gym.vector.VectorEnv):
     as `gymnasium.vector.SyncVectorEnv` over `PursuitGymEnv`s does, so the two give the same numbers.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": _core.RENDER_FPS, "autoreset_mode": MODES[0]}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": common.RENDER_FPS, "autoreset_mode": MODES[0]}
 
     def __init__(self, num_envs: int, env: PursuitEnv | None = None, params: EnvParams | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, render_mode: str | None = None,
@@ -67,12 +67,12 @@ class PursuitVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"autoreset_mode must be one of {[m.value for m in MODES]}, got {autoreset_mode!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.env, self.params = _core.env_and_params(env, params)
+        self.env, self.params = common.env_and_params(env, params)
         self.num_envs = num_envs
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.render_mode, self.render_size = render_mode, render_size
-        self.single_observation_space = spaces.Box(*_core.box_bounds(self.env, self.params), dtype=np.float32)
+        self.single_observation_space = spaces.Box(*common.box_bounds(self.env, self.params), dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.env.action_size,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)

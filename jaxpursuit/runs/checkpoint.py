@@ -9,13 +9,20 @@ A restore is checked three ways, each failure a `CheckpointError` that says what
 stored arrays' names, shapes and dtypes against the template (a checkpoint of another config: the
 first differing array is named), orbax's own reading (a truncated or missing file), and a CRC-32 of
 every array taken at save time (a file changed in place, which orbax would read without a word).
+Only a failed read of the stored data or a failed checksum is called damage (with the advice to delete
+the step); a read that may be transient (I/O, permissions, time-outs) is a `CheckpointError` that leaves
+the checkpoint alone, and any other error (out of memory, a sharding or template bug) propagates as it is.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
+import json
+import re
 import zlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +36,31 @@ CHECKSUMS = "_crc32"  # the meta entry holding each array's checksum (absent in 
 
 class CheckpointError(ValueError):
     """A checkpoint that does not fit the run's config, or cannot be read back as it was written."""
+
+
+# TensorStore's status codes: of the data itself (missing, cut short, undecodable), and of the way to it.
+_DAMAGE_CODES = re.compile(r"\b(OUT_OF_RANGE|DATA_LOSS|NOT_FOUND|INVALID_ARGUMENT)\b")
+_TRANSIENT_CODES = re.compile(r"\b(UNAVAILABLE|DEADLINE_EXCEEDED|PERMISSION_DENIED|ABORTED|UNKNOWN)\b")
+
+
+def read_failure(error: BaseException) -> str | None:
+    """"damaged" where `error` (or what caused it) says the stored data is missing, cut or undecodable;
+    "transient" where the read itself failed (I/O, permissions, a time-out); None for anything else."""
+    chain, e = [], error
+    while e is not None and len(chain) < 8:
+        chain.append(e)
+        e = e.__cause__ or e.__context__
+    for e in chain:
+        if isinstance(e, json.JSONDecodeError | FileNotFoundError | IsADirectoryError):
+            return "damaged"
+        if isinstance(e, KeyError) and "not found in the checkpoint" in str(e):
+            return "damaged"
+        if _DAMAGE_CODES.search(str(e)) and "rror reading" in str(e) or "rror decoding" in str(e):
+            return "damaged"
+    for e in chain:
+        if isinstance(e, OSError) or (_TRANSIENT_CODES.search(str(e)) and "rror reading" in str(e)):
+            return "transient"
+    return None
 
 
 def _is_key(x: Any) -> bool:
@@ -52,6 +84,11 @@ def _abstract(template: Any) -> Any:
 def _from_storable(tree: Any, template: Any) -> Any:
     return jax.tree.map(lambda x, t: jax.random.wrap_key_data(x) if _is_key(t) else x,
                         tree, template)
+
+
+def _describe(e: BaseException) -> str:
+    first = str(e).splitlines()[0].split(" See full TensorStore details")[0] if str(e) else ""
+    return f"{type(e).__name__}: {first}"[:300]
 
 
 def _name(path: tuple) -> str:
@@ -140,40 +177,63 @@ class Checkpointer:
         self._manager.wait_until_finished()
         release_free_memory()
 
-    def restore(self, template: Any, step: int | None = None) -> tuple[Any, dict]:
+    def restore(self, template: Any, step: int | None = None, partial: bool = False) -> tuple[Any, dict]:
         """Checkpoint `step` (default: the latest) as a pytree shaped like `template`, and its meta;
-        CheckpointError if it holds other arrays than `template` or does not read back as written."""
+        CheckpointError if it holds other arrays than `template` or does not read back as written.
+        `partial`: `template` may name a part of what was stored (e.g. the actor alone), and only that
+        part is read."""
         step = self.latest_step() if step is None else step
         if step is None:
             raise FileNotFoundError(f"no complete checkpoint under {self.directory}")
         abstract = _abstract(template)
-        try:
+        with self._reading(step):
             stored = self._manager.item_metadata(step)["state"]
-        except Exception as e:
-            raise self._unreadable(step, e) from None
         if stored is None:
-            raise self._unreadable(step, "its state is missing")
-        _check_fits(self.directory / str(step), _named(stored), _named(abstract))
-        try:
-            out = self._manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
-                                                                      meta=ocp.args.JsonRestore()))
-        except Exception as e:
-            raise self._unreadable(step, e) from None
-        meta = dict(out["meta"])
+            raise self._damaged(step, "its state is missing")
+        stored, wanted = _named(stored), _named(abstract)
+        if partial:
+            stored = {k: v for k, v in stored.items() if k in wanted}
+        _check_fits(self.directory / str(step), stored, wanted)
+        with self._reading(step):
+            if partial:
+                state = ocp.PyTreeCheckpointer().restore(
+                    self.directory / str(step) / "state",
+                    args=ocp.args.PyTreeRestore(item=abstract, partial_restore=True,
+                                                restore_args=ocp.checkpoint_utils.construct_restore_args(abstract)))
+                meta = self._manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+            else:
+                out = self._manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
+                                                                          meta=ocp.args.JsonRestore()))
+                state, meta = out["state"], out["meta"]
+        meta = dict(meta)
         expected = meta.pop(CHECKSUMS, None)
-        found = None if expected is None else checksums(out["state"])  # older checkpoints have none
+        found = None if expected is None else checksums(state)  # older checkpoints have none
         if found is not None:
-            changed = [k for k in expected if expected[k] != found.get(k)]
+            changed = [k for k in found if expected.get(k) != found[k]]
             if changed:
-                raise self._unreadable(step, f"{len(changed)} array(s) differ from what was written "
-                                       f"(checksum), first {changed[0]}")
-        return _from_storable(out["state"], template), meta
+                raise self._damaged(step, f"{len(changed)} array(s) differ from what was written "
+                                    f"(checksum), first {changed[0]}")
+        return _from_storable(state, template), meta
 
-    def _unreadable(self, step: int, why: object) -> CheckpointError:
+    @contextlib.contextmanager
+    def _reading(self, step: int) -> Iterator[None]:
+        """Name the step and what to do where orbax fails to read it: damage, or a read to try again."""
+        try:
+            yield
+        except Exception as e:
+            kind = read_failure(e)
+            if kind == "damaged":
+                raise self._damaged(step, e) from None
+            if kind == "transient":
+                raise CheckpointError(f"checkpoint {self.directory / str(step)} could not be read "
+                                      f"({_describe(e)}); this need not be damage: it was left as it is, "
+                                      "try again once the file system answers") from e
+            raise
+
+    def _damaged(self, step: int, why: object) -> CheckpointError:
         where = self.directory / str(step)
         if isinstance(why, BaseException):
-            first = str(why).splitlines()[0].split(" See full TensorStore details")[0] if str(why) else ""
-            why = f"{type(why).__name__}: {first}"[:300]
+            why = _describe(why)
         earlier = [s for s in self.all_steps() if s < step]
         hint = (f"delete {where} to resume from the checkpoint before it ({self.directory / str(earlier[-1])})"
                 if earlier else "no earlier checkpoint is left; start a new run.name")

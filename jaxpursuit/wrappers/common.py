@@ -48,16 +48,12 @@ def reward_b(env: PursuitEnv, state: EnvState, info: dict, params: EnvParams) ->
 def policy_env(run: str | Path = "shipped", seed_index: int = 0) -> tuple[PursuitEnv, EnvParams, Any]:
     """The env and evaluation params of `run`'s last stage (a run or policy directory; "shipped" is the
     package's policy) with B driven by that run's final actor A, and the actor's parameters."""
-    from jaxpursuit import config, policy, train
+    from jaxpursuit.runs import loading  # the run-directory layer only where a trained B is asked for
 
-    run_dir = policy.SHIPPED if str(run) == "shipped" else Path(run)
-    if not (run_dir / "config.yaml").exists():
-        raise ValueError(f"run: {run_dir} has no config.yaml (not a run or policy directory)")
-    cfg = config.load([], base=config.OmegaConf.load(run_dir / "config.yaml"))
-    setup, params, actor, _, _ = train.load_actor(cfg, run_dir)
-    actor = jax.tree.map(lambda x: x[seed_index], actor)
-    params = params.replace(opponent_params=actor, b_mix=jnp.array([0.0, 0.0, 0.0, 1.0], jnp.float32))
-    return setup.env, setup.env.validate(params), actor
+    loaded = loading.load_actor(loading.resolve(run))
+    actor = jax.tree.map(lambda x: x[seed_index], loaded.actor)
+    params = loaded.env_params.replace(opponent_params=actor, b_mix=jnp.array([0.0, 0.0, 0.0, 1.0], jnp.float32))
+    return loaded.setup.env, loaded.setup.env.validate(params), actor
 
 
 def host_info(info: dict) -> dict[str, Any]:

@@ -1,0 +1,66 @@
+"""The evaluation job: a run's actor (every seed of it) over fixed-seed episodes, in its last stage's env
+or with other opponents or obstacles, or head to head against another run's actor as B; the eval record
+(`metrics.summarise_seeds`, eqs (30)-(33)) and, if asked, the episode figures."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+from jaxpursuit import metrics
+from jaxpursuit.experiment import CompileCounter
+from jaxpursuit.runs import loading, policy_dir
+from jaxpursuit.runs.atomic import write_json_atomic
+
+POLICY_B = (0.0, 0.0, 0.0, 1.0)  # b_mix: B is always the opponent actor
+
+
+def results_dir(run_dir: Path) -> Path:
+    """Where a run's own evaluation files go: the run directory, or for a policy directory (maybe inside
+    the installed package, which is not written to) runs/<its name>/."""
+    return Path("runs") / run_dir.name if policy_dir.is_policy_dir(run_dir) else run_dir
+
+
+def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = None, opponent_run: str | None = None,
+                 out: Path | None = None, plot_episodes: int = 0) -> dict:
+    """Evaluate `run`'s actor with eval.* `overrides`; with `opponent_run`, against that run's actor as B
+    (head to head, seed i against seed i, or one opponent for every seed, among the first run's
+    last-stage obstacles). Writes the record to `out` (default: results_dir/eval.json) and, with
+    `plot_episodes` > 0, that many episodes' figures beside it."""
+    run_dir = loading.resolve(run)
+    cfg = loading.load_config(run_dir, overrides)
+    loaded = loading.load_actor(run_dir, step, cfg=cfg)
+    actor, opponent, env_params = loaded.actor, loaded.opponent, loaded.env_params
+    record = {"checkpoint": loaded.step, "seed": cfg.eval.seed}
+    if opponent_run is not None:
+        opp_dir = Path(opponent_run)
+        other = loading.load_actor(opp_dir, cfg=loading.load_config(opp_dir, key="opponent_run"))
+        opponent = other.actor
+        k_a, k_b = (jax.tree.leaves(p)[0].shape[0] for p in (actor, opponent))
+        if k_b == 1 and k_a > 1:  # one opponent for every seed of A
+            opponent = jax.tree.map(lambda x: jnp.broadcast_to(x, (k_a, *x.shape[1:])), opponent)
+        elif k_b != k_a:
+            raise SystemExit(f"opponent_run: {opp_dir} has {k_b} seeds and {run_dir} {k_a}; pair equal counts or "
+                             "use a one-seed opponent")
+        if jax.tree.map(jnp.shape, opponent) != jax.tree.map(jnp.shape, actor):
+            raise SystemExit(f"opponent_run: {opp_dir}'s actor has other shapes (sac.hidden, env obs) than {run_dir}'s")
+        env_params = env_params.replace(b_mix=jnp.array(POLICY_B, jnp.float32))
+        record.update(run=str(run_dir), opponent_run=str(opp_dir), opponent_checkpoint=other.step)
+    evaluator = jax.jit(loaded.setup.evaluator(cfg.eval.episodes))
+    with CompileCounter() as compiled:
+        per_episode = evaluator(actor, opponent, env_params, jax.random.key(cfg.eval.seed))
+    record.update(metrics.summarise_seeds(per_episode))
+    record["compilations"] = dict(compiled.counts)
+    plot_dir = results_dir(run_dir) / "plots" if out is None else Path(out).with_name(f"{Path(out).stem}_plots")
+    out = results_dir(run_dir) / "eval.json" if out is None else Path(out)
+    write_json_atomic(out, record)
+    if plot_episodes:
+        from jaxpursuit.viz.run_figures import episode_figures  # matplotlib only when asked
+
+        record["plots"] = [str(p) for p in episode_figures(
+            loaded.setup, env_params, actor, opponent, jax.random.key(cfg.eval.seed), cfg.eval.episodes, plot_dir,
+            n=plot_episodes, run_dir=run_dir if opponent_run is None else None)]
+    return record

@@ -1,0 +1,246 @@
+"""The experiment: a validated config -> the env, the agent, the stages and the jitted programs a run builds.
+
+No I/O. `Setup.create(cfg)` builds the env (static options), one `Stage` per curriculum stage (traced
+`EnvParams` and `SACHyper` values, so that every stage shares the programs), and the agent; `programs()`
+gives the three programs of a run, each under its own name so that `CompileCounter` can count XLA's
+compilations of each from `jax.monitoring`'s events: `runner_init`, `train_chunk`, `evaluate_policy`.
+`check_resources(cfg)` is the one place that asks the machine (devices, processes, memory); training
+calls it before compiling, while loading a saved config for evaluation never does.
+"""
+
+from __future__ import annotations
+
+import collections
+import functools
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from omegaconf import DictConfig
+
+from jaxpursuit import config, curriculum, metrics, parallel
+from jaxpursuit.agents.sac import SAC, SACHyper
+from jaxpursuit.env import PursuitEnv
+from jaxpursuit.env.params import EnvParams
+from jaxpursuit.loop import RunnerState, make_train, over_seeds
+
+PROGRAMS = ("runner_init", "train_chunk", "evaluate_policy")  # the names XLA's compile events carry
+_BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
+_COMPILE_EVENTS = (_BACKEND_COMPILE, "/jax/core/compile/jaxpr_trace_duration",
+                   "/jax/core/compile/jaxpr_to_mlir_module_duration")
+
+
+class CompileCounter:
+    """XLA's compilations of each named program while active, from `jax.monitoring`'s own events (a
+    compile served by the persistent compilation cache still builds an executable, and counts).
+
+        with CompileCounter() as counter:
+            ...
+        counter.counts["train_chunk"], counter.seconds["train_chunk"]
+    """
+
+    def __init__(self, names: tuple[str, ...] = PROGRAMS, others: bool = False) -> None:
+        self.names, self.others = names, others  # others: count every other program too, by its own name
+        self.counts: collections.Counter[str] = collections.Counter()
+        self.seconds: collections.Counter[str] = collections.Counter()
+
+    def _listen(self, event: str, duration: float, **kwargs: Any) -> None:
+        if event not in _COMPILE_EVENTS:
+            return
+        name = str(kwargs.get("fun_name", ""))
+        name = name[4:-1] if name.startswith("jit(") and name.endswith(")") else name
+        if name in self.names or self.others:
+            self.seconds[name] += duration  # tracing, lowering and compiling
+            if event == _BACKEND_COMPILE:
+                self.counts[name] += 1
+
+    def total_seconds(self) -> float:
+        return float(sum(self.seconds.values()))
+
+    def __enter__(self) -> CompileCounter:
+        jax.monitoring.register_event_duration_secs_listener(self._listen)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        jax.monitoring.unregister_event_duration_listener(self._listen)
+
+
+def named(fn: Callable, name: str) -> Callable:
+    """`fn` under `name`: the name jit gives the program, and so its compile events."""
+
+    @functools.wraps(fn)
+    def program(*args: Any) -> Any:
+        return fn(*args)
+
+    program.__name__ = program.__qualname__ = name
+    return program
+
+
+@dataclass
+class Stage:
+    """A curriculum stage (`curriculum.StageSpec`: name, budget, self-play, buffer reset) as the values it
+    trains and is evaluated with."""
+
+    spec: curriculum.StageSpec
+    env_params: EnvParams  # with the template opponent; a self-play stage swaps in A's actor at its start
+    eval_params: EnvParams  # of the end-of-stage evaluation (the stage's own unless eval.b_mix / eval.scene)
+    hyper: SACHyper
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def env_steps(self) -> int:
+        return self.spec.env_steps
+
+    @property
+    def self_play(self) -> bool:
+        return self.spec.self_play
+
+    @property
+    def reset_buffer(self) -> bool:
+        return self.spec.reset_buffer
+
+
+@dataclass
+class Programs:
+    """The pure functions a run jits, over the seed axis (every per-seed array has a leading axis of
+    `seeds` entries, also for one seed):
+
+    - init(keys, env_params) -> RunnerState
+    - chunk(runner, env_params, opponent, hyper, updates_per_iter) -> (runner, metrics)
+    - evaluate(actor_params, opponent, env_params, key) -> per-episode counts
+    """
+
+    init: Callable
+    chunk: Callable
+    evaluate: Callable
+
+
+@dataclass
+class Setup:
+    """Everything a run builds from its config before compiling."""
+
+    cfg: DictConfig
+    env: PursuitEnv
+    agent: SAC
+    stages: list[Stage]
+
+    @classmethod
+    def create(cls, cfg: DictConfig) -> Setup:
+        agent = config.make_agent(cfg, config.make_env(cfg))
+        # Every run's env can take a policy B, so that any stage sequence shares one compiled chunk; a
+        # stage without self-play skips the network (its b_mix gives the policy no weight), so its slot
+        # holds zeros of the actor's shapes (from eval_shape: an eager init compiles dozens of tiny ops,
+        # seconds at every start of a process).
+        shapes = jax.eval_shape(agent.init, jax.random.key(0)).actor_params
+        template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
+        env = config.make_env(cfg, opponent=(agent.deterministic_action, template))
+        stages = [Stage(spec=s, env_params=config.make_env_params(cfg, env, **s.env_overrides),
+                        eval_params=config.make_env_params(cfg, env, **s.eval_overrides),
+                        hyper=config.make_hyper(cfg, env, s.target_entropy)) for s in curriculum.specs(cfg)]
+        return cls(cfg=cfg, env=env, agent=agent, stages=stages)
+
+    @property
+    def seeds(self) -> int:
+        return self.cfg.seeds
+
+    @functools.cached_property
+    def mesh(self) -> Any:
+        """The device mesh of train.devices > 1, else None (the plain single-device program)."""
+        n = device_count(self.cfg)
+        return parallel.make_mesh(n) if n > 1 else None
+
+    def keys(self) -> jax.Array:
+        """One PRNG key per seed: seed, seed + 1, ..."""
+        data = [jax.random.key_data(jax.random.key(self.cfg.seed + i)) for i in range(self.seeds)]
+        return jax.random.wrap_key_data(jnp.stack(data))
+
+    def opponent_template(self) -> Any:
+        """The opponent slot of a stage without self-play, one copy per seed."""
+        template = self.stages[0].env_params.opponent_params
+        return jax.tree.map(lambda x: jnp.broadcast_to(x, (self.seeds, *x.shape)), template)
+
+    def runner_shapes(self) -> RunnerState:
+        """The runner's shapes and dtypes (no computation)."""
+        return jax.eval_shape(self.programs(sharded=False).init, self.keys(), self.stages[0].env_params)
+
+    def programs(self, sharded: bool = True) -> Programs:
+        """The run's pure programs; `sharded`: each SAC batch split over `mesh` where there is one."""
+        t, s = self.cfg.train, self.cfg.sac
+        mesh = self.mesh if sharded else None
+        init, train_chunk = make_train(self.env, self.agent, num_envs=t.num_envs, buffer_size=t.buffer_size,
+                                       batch_size=s.batch_size, learning_starts=t.learning_starts,
+                                       iters_per_chunk=t.iters_per_chunk,
+                                       shard_batch=None if mesh is None else parallel.batch_constraint(mesh))
+
+        def chunk(runner, env_params, opponent, hyper, updates_per_iter):
+            return train_chunk(runner, env_params.replace(opponent_params=opponent), hyper, updates_per_iter)
+
+        init_seeds = over_seeds(init, self.seeds, (0, None))
+        if s.lr_per_seed is not None:  # each seed its own step size: a learning-rate sweep in one program
+            lrs = jnp.asarray(list(s.lr_per_seed), jnp.float32)
+            plain = init_seeds
+
+            def init_seeds(keys, env_params):
+                runner = plain(keys, env_params)
+                return runner.replace(agent=SAC.with_lr(runner.agent, lrs))
+
+        return Programs(init=named(init_seeds, PROGRAMS[0]),
+                        chunk=named(over_seeds(chunk, self.seeds, (0, None, 0, None, None)), PROGRAMS[1]),
+                        evaluate=self.evaluator(self.cfg.eval.episodes))
+
+    def evaluator(self, episodes: int) -> Callable:
+        """evaluate(actor_params, opponent, env_params, key) -> per-episode counts, per seed (jit it)."""
+        evaluator = metrics.make_evaluator(self.env, self.agent.deterministic_action, episodes)
+
+        def one(actor_params, opponent, env_params, key):
+            return evaluator(actor_params, env_params.replace(opponent_params=opponent), key)
+
+        return named(over_seeds(one, self.seeds, (0, 0, None, None)), PROGRAMS[2])
+
+    def stored(self, runner: RunnerState, opponent: Any) -> dict:
+        """What a checkpoint holds: the runner (without the buffer unless train.checkpoint_buffer) and
+        the current stage's opponent actor."""
+        if not self.cfg.train.checkpoint_buffer:
+            runner = runner.replace(buffer=None)
+        return {"runner": runner, "opponent": opponent}
+
+
+def device_count(cfg: DictConfig) -> int:
+    """How many devices train.devices asks for ("auto": all of them, over every process of a
+    multi-process run); refused naming the key. Joins the processes of `dist` first (once)."""
+    parallel.initialize(cfg.dist)
+    value, available = cfg.train.devices, jax.device_count()
+    if value == "auto":
+        return available
+    config.need(1 <= value <= available, "train.devices",
+                f"must be 'auto' or a whole number from 1 to the {available} device(s)", value)
+    config.need(jax.process_count() == 1 or value == available, "train.devices",
+                f"must be 'auto' or all {available} devices of the {jax.process_count()} processes", value)
+    return value
+
+
+def check_resources(cfg: DictConfig) -> None:
+    """What the config asks of this machine, checked before anything compiles (ConfigError naming the
+    key): the devices and processes of train.devices and dist, and on CPU the replay buffer's memory."""
+    n_dev = device_count(cfg)
+    t, s = cfg.train, cfg.sac
+    config.need(t.num_envs % n_dev == 0, "train.num_envs", f"must be a multiple of train.devices={n_dev} (each "
+                "device steps its share of the envs)", t.num_envs)
+    config.need(s.batch_size % n_dev == 0, "sac.batch_size", f"must be a multiple of train.devices={n_dev} (each "
+                "device takes its share of the batch)", s.batch_size)
+    if jax.default_backend() != "cpu":  # an accelerator's own out-of-memory error names the allocation
+        return
+    env = config.make_env(cfg)
+    per_transition = 4 * (2 * env.obs_size + env.action_size + 2)  # obs, next_obs, action, reward, terminated
+    need = cfg.seeds * t.buffer_size * per_transition
+    have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    config.need(need < have, "train.buffer_size", f"needs {need / 2**30:.1f} GiB of replay buffer (seeds x "
+                f"buffer_size x {per_transition} B), more than this machine's {have / 2**30:.1f} GiB of memory",
+                t.buffer_size)

@@ -1,0 +1,140 @@
+"""The paper's performance indexes (30)-(33) over fixed-seed episodes: one rollout, its counts, their summaries.
+
+`make_rollout(env, act, record)` builds a pure function that plays one episode per key in parallel (no
+auto-reset) with a deterministic policy for A, counting per episode; `make_evaluator` is its counts
+alone and `jaxpursuit.viz.record` its per-step trace. `summarise` turns the counts into the `eval` record:
+
+- A.time_ratio = p1 and B.time_ratio = p3, eq (31): the share of an episode's steps with
+  Delta I1 = I1_A - I1_B > 0 (resp. < 0), averaged over episodes; ties.time_ratio = p2. M is the
+  number of steps the episode lasted (M = max_steps unless a collision ended it).
+- A.episode_ratio = P1, B.episode_ratio = P3, ties.episode_ratio = P2, eq (33): the share of
+  episodes whose cumulative advantage (32) is > 0 (< 0, = 0).
+- collision_rate: the share of episodes that ended with that car hitting an obstacle or a wall.
+- A.mean_return: the mean undiscounted return of A, eq (25).
+
+Over several seeds, `summarise_seeds` gives each figure's mean and its sample standard deviation
+(ddof=1, `mean_sd`): with 3 seeds the population formula would understate the spread by 1.22x.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxpursuit.env import EnvState, PursuitEnv
+from jaxpursuit.env.params import EnvParams
+
+# act(actor_params, obs) -> action in [-1, 1]^2, e.g. SAC.deterministic_action (tanh of the mean).
+Act = Callable[[Any, jax.Array], jax.Array]
+# record(state, env_params, info, reward, alive) -> what a trace keeps of one step (after it), per env.
+Record = Callable[[EnvState, EnvParams, dict, jax.Array, jax.Array], Any]
+
+
+def empty_counts(episodes: int) -> dict:
+    """The per-episode counts before the first step."""
+    zeros_i = jnp.zeros(episodes, jnp.int32)
+    zeros_b = jnp.zeros(episodes, bool)
+    return {"steps": zeros_i, "m1": zeros_i, "m2": zeros_i, "m3": zeros_i, "advantage": jnp.zeros(episodes),
+            "return": jnp.zeros(episodes), "collision_A": zeros_b, "collision_B": zeros_b}
+
+
+def count_step(acc: dict, alive: jax.Array, delta: jax.Array, reward: jax.Array, collision_a: jax.Array,
+               collision_b: jax.Array) -> dict:
+    """Add one step to the counts of the episodes still `alive`: delta = Delta I1 (30) goes to m1/m2/m3
+    by its sign (31) and to the cumulative advantage (32)."""
+    live = alive.astype(jnp.int32)
+    return {
+        "steps": acc["steps"] + live,
+        "m1": acc["m1"] + live * (delta > 0), "m2": acc["m2"] + live * (delta == 0),
+        "m3": acc["m3"] + live * (delta < 0),
+        "advantage": acc["advantage"] + jnp.where(alive, delta, 0.0),
+        "return": acc["return"] + jnp.where(alive, reward, 0.0),
+        "collision_A": acc["collision_A"] | (alive & collision_a),
+        "collision_B": acc["collision_B"] | (alive & collision_b),
+    }
+
+
+def make_rollout(env: PursuitEnv, act: Act, record: Record | None = None) -> Callable:
+    """A pure `rollout(actor_params, env_params, keys) -> (counts, trace, first_state)`: one episode per
+    key, `env.max_steps` steps, each episode counted only while alive; `trace` stacks `record` of every
+    step (None without one), `first_state` is the batched state after the reset. Jit it."""
+    vreset = jax.vmap(env.reset, in_axes=(0, None))
+    vstep = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))
+
+    def rollout(actor_params: Any, env_params: EnvParams, keys: jax.Array) -> tuple[dict, Any, EnvState]:
+        episodes = keys.shape[0]
+        obs, first = vreset(keys, env_params)
+
+        def step(carry, _):
+            obs, state, alive, acc = carry
+            obs, state, reward, done, info = vstep(keys, state, act(actor_params, obs), env_params)
+            acc = count_step(acc, alive, info["I1_A"] - info["I1_B"], reward, info["collision_A"],
+                             info["collision_B"])
+            out = None if record is None else record(state, env_params, info, reward, alive)
+            return (obs, state, alive & ~done, acc), out
+
+        init = (obs, first, jnp.ones(episodes, bool), empty_counts(episodes))
+        (_, _, _, acc), trace = jax.lax.scan(step, init, None, length=env.max_steps)
+        return acc, trace, first
+
+    return rollout
+
+
+def episode_keys(key: jax.Array, episodes: int) -> jax.Array:
+    """The keys of the `episodes` episodes an evaluation with `key` plays (their first n: the first n episodes)."""
+    return jax.random.split(key, episodes)
+
+
+def make_evaluator(env: PursuitEnv, act: Act, episodes: int) -> Callable[[Any, EnvParams, jax.Array], dict]:
+    """A pure `evaluate(actor_params, env_params, key) -> per-episode counts` of `episodes` episodes; jit it."""
+    rollout = make_rollout(env, act)
+
+    def evaluate(actor_params: Any, env_params: EnvParams, key: jax.Array) -> dict:
+        return rollout(actor_params, env_params, episode_keys(key, episodes))[0]
+
+    return evaluate
+
+
+def summarise(per_episode: dict) -> dict:
+    """The `eval` record of eqs (31) and (33) from `make_evaluator`'s per-episode arrays (host side)."""
+    e = {k: np.asarray(v) for k, v in jax.device_get(per_episode).items()}
+    steps = np.maximum(e["steps"], 1)
+    adv = e["advantage"]
+
+    def f(x):
+        return float(np.mean(x))
+
+    return {
+        "episodes": int(len(steps)),
+        "A": {"time_ratio": f(e["m1"] / steps), "episode_ratio": f(adv > 0), "collision_rate": f(e["collision_A"]),
+              "mean_return": f(e["return"])},
+        "B": {"time_ratio": f(e["m3"] / steps), "episode_ratio": f(adv < 0), "collision_rate": f(e["collision_B"])},
+        "ties": {"time_ratio": f(e["m2"] / steps), "episode_ratio": f(adv == 0)},
+        "mean_length": f(e["steps"]),
+    }
+
+
+def mean_sd(values: Sequence[float] | np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(mean, sample standard deviation with ddof=1) along `axis`; the sd of a single value is 0."""
+    x = np.asarray(values, dtype=float)
+    sd = np.std(x, axis=axis, ddof=1) if x.shape[axis] > 1 else np.zeros_like(np.mean(x, axis=axis))
+    return np.mean(x, axis=axis), sd
+
+
+def summarise_seeds(per_episode: dict) -> dict:
+    """The `eval` record of per-episode arrays with a leading seed axis: one seed's record, or for K > 1
+    seeds the mean of each figure over the seeds, with "spread" (their sample standard deviation,
+    ddof=1, same layout), "seeds" and "per_seed" (each seed's record)."""
+    e = {k: np.asarray(v) for k, v in jax.device_get(per_episode).items()}
+    seeds = len(e["steps"])
+    records = [summarise({k: v[i] for k, v in e.items()}) for i in range(seeds)]
+    if seeds == 1:
+        return records[0]
+    figures = [{k: v for k, v in r.items() if k != "episodes"} for r in records]
+    return {"episodes": records[0]["episodes"], "seeds": seeds,
+            **jax.tree.map(lambda *xs: float(mean_sd(xs)[0]), *figures),
+            "spread": jax.tree.map(lambda *xs: float(mean_sd(xs)[1]), *figures), "per_seed": records}

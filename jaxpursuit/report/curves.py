@@ -1,0 +1,83 @@
+"""Learning curves from run directories (host side, headless), like the paper's Figure 6.
+
+`learning_curves` reads each run's `metrics.jsonl` (one line per chunk: the mean return of the episodes
+that ended in it, and how many) and draws the return per episode against episodes (or env steps), one
+line per run on one axis: the raw per-chunk values faint, a moving average over about 5% of the run
+on top (within each stage), a band of one sample standard deviation (ddof=1) over the seeds for a
+`seeds=K` run, and the stage boundaries of a curriculum run as dotted lines named by stage.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure  # not pyplot: no global backend or figure state, so headless anywhere
+
+from jaxpursuit.metrics import mean_sd
+from jaxpursuit.runs.metrics_log import MetricsLog
+from jaxpursuit.viz.figures import save
+
+X_AXES = ("episodes", "env_steps")
+
+
+def smooth(y: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average that keeps the length (shorter windows at the ends)."""
+    window = min(window, len(y))  # np.convolve's "same" output is as long as the longer input
+    if window <= 1:
+        return y.astype(float)
+    kernel = np.ones(window)
+    num = np.convolve(y, kernel, mode="same")
+    den = np.convolve(np.ones(len(y)), kernel, mode="same")
+    return num / den
+
+
+def smooth_stages(y: np.ndarray, stages: Sequence[str], window: int) -> np.ndarray:
+    """`smooth` within each run of equal stage names, so that a stage change is not averaged away."""
+    out = np.empty(len(y))
+    start = 0
+    for end in range(1, len(y) + 1):
+        if end == len(y) or stages[end] != stages[start]:
+            out[start:end] = smooth(y[start:end], window)
+            start = end
+    return out
+
+
+def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | None = None, x: str = "episodes",
+                    title: str = "Return per episode during training") -> Path:
+    """Write a PNG of the runs' learning curves on one axis (the paper's Figure 6); returns `out`."""
+    if x not in X_AXES:
+        raise ValueError(f"x must be one of {X_AXES}, got {x!r}")
+    labels = list(labels) if labels is not None else [Path(r).name for r in runs]
+    fig = Figure(figsize=(8, 4.5), dpi=120)
+    ax = fig.subplots()
+    for i, (run, label) in enumerate(zip(runs, labels, strict=True)):
+        lines = [r for r in MetricsLog(Path(run) / "metrics.jsonl").read() if r["episodes"] > 0]
+        if not lines:
+            raise ValueError(f"{run}: no finished episodes in metrics.jsonl to plot")
+        color = f"C{i}"
+        xs = np.cumsum([r["episodes"] for r in lines]) if x == "episodes" else np.array([r["env_steps"] for r in lines])
+        ys = np.array([r["mean_return"] for r in lines])
+        stages = [r["stage"] for r in lines]
+        window = max(1, len(ys) // 20)
+        mean = smooth_stages(ys, stages, window)
+        ax.plot(xs, ys, color=color, alpha=0.2, linewidth=0.8)
+        ax.plot(xs, mean, color=color, linewidth=2.0, label=label)
+        if "per_seed" in lines[0]:
+            sd = smooth_stages(np.array([mean_sd(r["per_seed"]["mean_return"])[1] for r in lines]), stages, window)
+            ax.fill_between(xs, mean - sd, mean + sd, color=color, alpha=0.15, linewidth=0)
+        starts = [j for j in range(len(stages)) if j == 0 or stages[j] != stages[j - 1]]
+        for j in starts if len(starts) > 1 else []:  # a one-stage run has no boundaries to name
+            at = xs[max(j - 1, 0)]
+            if j > 0:
+                ax.axvline(at, color=color, linestyle=":", linewidth=1.0)
+            ax.text(at, 0.99 - 0.05 * i, f" {stages[j]}", color=color, va="top", fontsize=8,
+                    transform=ax.get_xaxis_transform())
+    ax.set_xlabel("episodes" if x == "episodes" else "env steps")
+    ax.set_ylabel("return per episode")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    return save(fig, out)

@@ -1,0 +1,401 @@
+"""The training job: the host loop around the jitted chunk, as named steps over one `LoopState`.
+
+    run(cfg) -> summary
+      Session.start        a fresh runner (or curriculum.init_from's), or the latest checkpoint's on resume
+      for each stage:
+        begin_stage        self-play: B becomes a frozen copy of A; the replay buffer is emptied if asked
+        for each chunk:
+          run_chunk        one call of the jitted `train_chunk` (env steps and SAC updates); its metrics line
+          watchdog         stop (Diverged) before a non-finite value reaches a checkpoint
+          checkpoint       every train.checkpoint_every chunks
+        end_stage          evaluate (eqs (30)-(33)), stage checkpoint, results.json/md, learning curve
+      summary              summary.json: counters, timings, XLA's compilations of each program, stage records
+
+Per chunk the host syncs once: it updates the progress bar and appends a line to
+`runs/<name>/metrics.jsonl`. `resume=true` continues from the last complete checkpoint with the same RNG
+stream and buffer, so a resumed run equals an uninterrupted one. SIGINT/SIGTERM stop at the next chunk
+boundary with a checkpoint. Compilations are counted from XLA's own compile events (`CompileCounter`),
+per program: a stage change that recompiled the chunk would show as a second `train_chunk`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from omegaconf import DictConfig
+from tqdm import tqdm
+
+from jaxpursuit import config, experiment, parallel
+from jaxpursuit.agents.sac import SAC
+from jaxpursuit.experiment import PROGRAMS, CompileCounter, Setup, Stage
+from jaxpursuit.loop import RunnerState
+from jaxpursuit.metrics import summarise_seeds
+from jaxpursuit.report import tables
+from jaxpursuit.runs import loading
+from jaxpursuit.runs.atomic import write_json_atomic, write_text_atomic
+from jaxpursuit.runs.checkpoint import Checkpointer
+from jaxpursuit.runs.metrics_log import MetricsLog
+
+TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
+COUNT_KEYS = ("env_steps", "updates", "episodes", "collisions_A", "collisions_B", "nonfinite_params", "nonfinite_obs")
+OTHER = "other"  # compilations of anything but the named programs (small eager ops on the host side)
+
+
+class Diverged(RuntimeError):
+    """Training produced a non-finite loss, parameter or observation; the message names the chunk and what."""
+
+
+class StopSignals:
+    """Once installed (in the main thread), SIGINT and SIGTERM ask the run to stop at the next chunk
+    boundary instead of killing it; the first one puts the previous handlers back, so a second one acts
+    at once (Ctrl-C twice: KeyboardInterrupt, leaving the last complete checkpoint)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: str | None = None
+        self.previous: dict = {}
+
+    def install(self) -> None:
+        if threading.current_thread() is threading.main_thread():  # elsewhere Python refuses handlers
+            self.previous = {s: signal.signal(s, self.handle) for s in self.SIGNALS}
+
+    def restore(self) -> None:
+        for s, handler in self.previous.items():
+            signal.signal(s, handler)
+        self.previous = {}
+
+    def handle(self, signum: int, frame: object) -> None:
+        self.received = signal.Signals(signum).name
+        self.restore()
+        print(f"\n{self.received}: saving a checkpoint after this chunk, then stopping (again: stop at once)",
+              file=sys.stderr)
+
+    def requested(self) -> bool:
+        """Whether to stop now; over several processes, whether any of them was signalled (all agree,
+        so that none waits in a collective for the others)."""
+        asked = self.received is not None
+        if jax.process_count() > 1:
+            from jax.experimental import multihost_utils
+
+            asked = bool(np.any(multihost_utils.process_allgather(np.int32(asked))))
+        return asked
+
+
+@dataclass
+class LoopState:
+    """Where the host loop stands, saved in every checkpoint's meta and restored on resume. Timings and
+    compilations are totals over every session of the run so far."""
+
+    chunk: int = 0  # chunks trained, over all stages
+    stage_index: int = 0
+    stage_chunks: int = 0  # chunks trained in the current stage
+    stages: list[dict] = field(default_factory=list)  # the finished stages' records
+    sessions: int = 0  # processes that trained this run (1 + resumes)
+    train_s: float = 0.0
+    compile_s: float = 0.0
+    wall_s: float = 0.0
+    compilations: dict[str, int] = field(default_factory=dict)  # XLA's, per program
+    start_env_steps: int = 0  # the counters a curriculum.init_from run starts at (not its throughput)
+    start_updates: int = 0
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> LoopState:
+        known = {f.name for f in dataclasses.fields(cls)}
+        state = cls(**{k: v for k, v in meta.items() if k in known})
+        if not isinstance(state.compilations, dict):  # checkpoints before per-program counts
+            state.compilations = {}
+        return state
+
+
+def nonfinite(rec: dict) -> list[str]:
+    """What in a metrics line is not finite: losses and other means by name; parameters (the whole agent
+    state: networks, targets, optimisers, alpha) and transitions (everything the chunk put into the replay
+    buffer) by their count of non-finite entries, summed over seeds."""
+    bad = [k for k, v in rec.items() if isinstance(v, float) and not math.isfinite(v) and k not in TIMING_KEYS]
+    for key, what in (("nonfinite_params", "agent state (networks, targets, optimisers)"),
+                      ("nonfinite_obs", "transitions")):
+        total = sum(rec["per_seed"][key]) if "per_seed" in rec else rec[key]
+        if total:
+            bad.append(f"{what} ({int(total)} non-finite entries)")
+    return bad
+
+
+def chunk_record(m: dict, chunk: int, stage: str) -> dict:
+    """A metrics.jsonl line from the chunk's per-seed metrics: the values of one seed, or for several
+    their mean and, under "per_seed", each seed's."""
+    rec = {"chunk": chunk, "stage": stage}
+    seeds = len(m["env_steps"])
+    for k, v in m.items():
+        one_count = k == "env_steps" or (k in COUNT_KEYS and seeds == 1)  # env_steps is the same for all seeds
+        rec[k] = int(v[0]) if one_count else float(v.mean())
+    if seeds > 1:
+        rec["per_seed"] = {k: [int(x) if k in COUNT_KEYS else float(x) for x in v] for k, v in m.items()
+                           if k != "env_steps"}
+    return rec
+
+
+class Session:
+    """One process's part of a run: the jitted programs, the runner and opponent it trains, the loop
+    state, the run directory's files. Its methods are the loop's named steps (see the module doc)."""
+
+    def __init__(self, cfg: DictConfig, run_dir: Path, ckpt: Checkpointer, stage_ckpt: Checkpointer,
+                 counter: CompileCounter, progress: bool) -> None:
+        self.cfg, self.run_dir, self.ckpt, self.stage_ckpt, self.counter = cfg, run_dir, ckpt, stage_ckpt, counter
+        self.wall0 = time.perf_counter()
+        self.primary = parallel.is_primary()  # of several processes, only process 0 writes the run's files
+        experiment.check_resources(cfg)  # devices, processes, memory: refused before anything compiles
+        self.setup = Setup.create(cfg)
+        self.mesh = self.setup.mesh
+        programs = self.setup.programs()
+        t = cfg.train
+        self.steps_per_chunk = t.num_envs * t.iters_per_chunk
+        self.chunks_per_stage = [config.stage_chunks(s.env_steps, t) for s in self.setup.stages]
+        self.updates_per_iter = jnp.int32(t.updates_per_iter)
+        self.log = MetricsLog(run_dir / "metrics.jsonl")
+        if self.mesh is None:
+            self.shardings = None
+            self.init = jax.jit(programs.init)
+            self.chunk_fn = jax.jit(programs.chunk, donate_argnums=0)
+        else:
+            self.shardings = parallel.runner_shardings(self.setup.runner_shapes(), self.mesh)
+            self.init = jax.jit(programs.init, out_shardings=self.shardings)
+            self.chunk_fn = jax.jit(programs.chunk, donate_argnums=0,
+                                    out_shardings=(self.shardings, parallel.replicated(0, self.mesh)))
+        self.evaluate = jax.jit(programs.evaluate)
+        self.state = LoopState()
+        self.earlier = LoopState()  # the totals of the sessions before this one
+        self.runner: RunnerState | None = None
+        self.opponent: Any = None
+        self.bar: tqdm | None = None
+        self.progress = progress
+
+    # -- placing arguments on the mesh (nothing to do on one device) --
+
+    def replicate(self, tree: Any) -> Any:
+        """`tree` replicated on the mesh (as the chunk's replicated outputs are); as it is on one device."""
+        return tree if self.mesh is None else parallel.put(tree, parallel.replicated(tree, self.mesh))
+
+    def placed(self, runner: RunnerState, *rest: Any) -> tuple:
+        """The chunk's arguments on the mesh: the runner's per-env arrays split, the rest replicated."""
+        return (runner if self.mesh is None else parallel.put(runner, self.shardings), *self.replicate(rest))
+
+    # -- the named steps --
+
+    def start(self) -> None:
+        """A fresh runner (or the end of curriculum.init_from's previous stage), or on resume the latest
+        checkpoint's runner, opponent and loop state."""
+        if self.cfg.train.debug_nans:  # every jitted op checks its outputs and raises at the first NaN (slow)
+            jax.config.update("jax_debug_nans", True)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.opponent = self.replicate(self.setup.opponent_template())  # until a self-play stage begins
+        if self.ckpt.latest_step() is not None:
+            restored = loading.restore(self.setup, self.ckpt, None, sharded=True)
+            self.runner, self.opponent = restored.runner, restored.opponent
+            self.earlier = LoopState.from_meta(restored.meta)
+            self.state = dataclasses.replace(self.earlier, stages=list(self.earlier.stages))
+            if self.primary:
+                self.log.truncate(self.state.chunk)
+            print(f"resumed {self.run_dir} at chunk {self.state.chunk} ({int(self.runner.env_steps[0])} env steps)",
+                  file=sys.stderr)
+        else:
+            if self.cfg.curriculum.init_from is not None:
+                restored = loading.continue_from(self.setup, self.cfg)
+                self.runner, self.opponent = restored.runner, restored.opponent
+                # the counters go on from the earlier run; its steps are not this run's throughput
+                self.state.start_env_steps = int(self.runner.env_steps[0])
+                self.state.start_updates = int(self.runner.agent.updates[0])
+            else:
+                self.runner = self.init(self.setup.keys(), self.setup.stages[0].env_params)
+            if self.primary:
+                write_text_atomic(self.run_dir / "config.yaml", config.to_yaml(self.cfg))
+                self.log.path.unlink(missing_ok=True)
+        self.state.sessions = self.earlier.sessions + 1
+        self.bar = tqdm(total=sum(self.chunks_per_stage) * self.steps_per_chunk,
+                        initial=self.state.chunk * self.steps_per_chunk, unit="step", unit_scale=True,
+                        dynamic_ncols=True, disable=not (self.progress and self.primary), desc=self.cfg.run.name)
+
+    def begin_stage(self, stage: Stage) -> None:
+        """At a stage's first chunk (a resume mid-stage keeps the saved opponent and buffer): a self-play
+        stage's B becomes a frozen copy of A as it is now; the buffer is emptied where the stage asks."""
+        if self.state.stage_chunks:
+            return
+        if stage.self_play:
+            self.opponent = jax.tree.map(jnp.copy, self.runner.agent.actor_params)
+        if stage.reset_buffer and (self.state.stage_index > 0 or self.cfg.curriculum.init_from is not None):
+            buffer = self.runner.buffer  # fresh arrays each: the chunk donates its inputs, one buffer twice fails
+            self.runner = self.runner.replace(buffer=buffer.replace(pos=jnp.zeros_like(buffer.pos),
+                                                                    size=jnp.zeros_like(buffer.size)))
+
+    def run_chunk(self, stage: Stage) -> dict:
+        """One jitted chunk; its metrics line (appended to metrics.jsonl) with its throughput. The time
+        XLA spent compiling during the call counts as compile time, not as training."""
+        compiling = self.counter.total_seconds()
+        t0 = time.perf_counter()
+        args = self.placed(self.runner, stage.env_params, self.opponent, stage.hyper, self.updates_per_iter)
+        self.runner, metrics = self.chunk_fn(*args)
+        metrics = jax.device_get(metrics)
+        seconds = max(time.perf_counter() - t0 - (self.counter.total_seconds() - compiling), 1e-9)
+        self.state.train_s += seconds
+        self.state.chunk += 1
+        self.state.stage_chunks += 1
+        rec = chunk_record(metrics, self.state.chunk, stage.name)
+        seeds = self.setup.seeds
+        rec.update(time_s=seconds, env_steps_per_s=seeds * self.steps_per_chunk / seconds,  # all seeds
+                   updates_per_s=seeds * rec["updates"] / seconds)
+        if self.primary:
+            self.log.append(rec)
+        return rec
+
+    def watchdog(self, rec: dict, stage: Stage) -> None:
+        """Stop before this chunk's state can reach a checkpoint where anything in it is not finite."""
+        bad = nonfinite(rec)
+        if not bad:
+            return
+        last = self.ckpt.latest_step()
+        raise Diverged(f"chunk {self.state.chunk} (stage {stage.name}): {', '.join(bad)} not finite; training "
+                       "stopped. " + ("No checkpoint was written before it." if last is None else
+                                      f"The last good checkpoint, chunk {last}, is intact in "
+                                      f"{self.run_dir / 'checkpoints'}.") +
+                       " To find the cause: train.debug_nans=true (jax_debug_nans, slow).")
+
+    def show(self, rec: dict) -> None:
+        self.bar.update(self.steps_per_chunk)
+        self.bar.set_postfix(ep=rec["episodes"], ret=f"{rec['mean_return']:.1f}", p1=f"{rec['time_ratio_A']:.2f}",
+                             alpha=f"{rec['alpha']:.3f}", refresh=False)
+
+    def end_stage(self, stage: Stage) -> None:
+        """Evaluate the deterministic policy on the stage's evaluation params, keep a stage checkpoint
+        (for curriculum.init_from), write results.json/md and the learning curve, and checkpoint."""
+        per_episode = self.evaluate(*self.replicate((self.runner.agent.actor_params, self.opponent,
+                                                     stage.eval_params, jax.random.key(self.cfg.eval.seed))))
+        record = summarise_seeds(per_episode)
+        env_steps = int(self.runner.env_steps[0])
+        self.state.stages.append({"name": stage.name, "env_steps": env_steps, "eval": record})
+        self.bar.write(f"stage {stage.name} done at {env_steps} env steps: {tables.format_record(record)}")
+        if stage.spec.number is not None:  # the baseline's one stage is no curriculum stage to continue from
+            self.stage_ckpt.save(stage.spec.number, self.setup.stored(self.runner, self.opponent),
+                                 {"stage": stage.name, "run": str(self.run_dir)})
+        if self.primary:
+            write_json_atomic(self.run_dir / "results.json", self.state.stages)
+            write_text_atomic(self.run_dir / "results.md", tables.results_markdown(self.state.stages))
+            self.plot_learning_curve()
+        self.state.stage_index += 1
+        self.state.stage_chunks = 0
+        self.save()
+
+    def plot_learning_curve(self) -> None:
+        from jaxpursuit.report import curves  # matplotlib is imported only when a stage ends
+
+        out = self.run_dir / "plots" / "learning_curve.png"
+        try:
+            curves.learning_curves([self.run_dir], out, labels=[self.run_dir.name])
+        except Exception as e:  # a figure must never cost the run: say so and go on
+            self.bar.write(f"warning: could not draw {out}: {e}")
+
+    def totals(self) -> LoopState:
+        """The loop state with this session's compilations and wall time added to the earlier ones'."""
+        counts = dict(self.earlier.compilations)
+        for name, n in self.counter.counts.items():
+            key = name if name in PROGRAMS else OTHER
+            counts[key] = counts.get(key, 0) + n
+        return dataclasses.replace(self.state, compilations=counts,
+                                   compile_s=self.earlier.compile_s + self.counter.total_seconds(),
+                                   wall_s=self.earlier.wall_s + time.perf_counter() - self.wall0)
+
+    def save(self) -> None:
+        """A checkpoint of the runner, the opponent and the loop state at the current chunk."""
+        self.ckpt.save(self.state.chunk, self.setup.stored(self.runner, self.opponent),
+                       dataclasses.asdict(self.totals()))
+
+    def train(self, stop_after_chunks: int | None, signals: StopSignals) -> str | None:
+        """The loop over stages and chunks; returns why it stopped early ("stop_after_chunks" or a
+        signal's name), None when the run is complete."""
+        stages = self.setup.stages
+        while self.state.stage_index < len(stages):
+            stage = stages[self.state.stage_index]
+            self.begin_stage(stage)
+            budget = self.chunks_per_stage[self.state.stage_index]
+            while self.state.stage_chunks < budget:
+                if stop_after_chunks is not None and self.state.chunk >= stop_after_chunks:
+                    return "stop_after_chunks"
+                if signals.requested():
+                    if self.ckpt.latest_step() != self.state.chunk:
+                        self.save()  # the chunk just finished is the one a resume continues from
+                    return signals.received or "a signal to another process"
+                rec = self.run_chunk(stage)
+                self.watchdog(rec, stage)
+                self.show(rec)
+                if self.state.chunk % self.cfg.train.checkpoint_every == 0 and self.state.stage_chunks < budget:
+                    self.save()  # the stage's end saves after its evaluation
+            self.end_stage(stage)
+        return None
+
+    def summary(self, stopped: str | None) -> dict:
+        """summary.json (written by process 0), and eval.json of the last stage of a complete run."""
+        state = self.totals()
+        env_steps, updates = int(self.runner.env_steps[0]), int(self.runner.agent.updates[0])  # per seed
+        seeds, train_s = self.setup.seeds, state.train_s
+        summary = {
+            "seeds": seeds,
+            "lr_per_seed": [float(f"{v:.7g}") for v in SAC.lr(self.runner.agent).reshape(-1)],  # as given
+            "devices": 1 if self.mesh is None else self.mesh.size,
+            "processes": jax.process_count(),
+            "envs_per_device": int(self.runner.obs.addressable_shards[0].data.shape[1]),
+            "sessions": state.sessions,
+            "compilations": state.compilations,  # XLA's compile events, per program, over all sessions
+            "compile_s": state.compile_s,
+            "wall_time_s": state.wall_s,
+            "env_steps": env_steps,
+            "updates": updates,
+            "env_steps_per_s": seeds * (env_steps - state.start_env_steps) / train_s if train_s else 0.0,
+            "updates_per_s": seeds * (updates - state.start_updates) / train_s if train_s else 0.0,
+            "complete": stopped is None,
+            "chunks": state.chunk,
+            "interrupted": None if stopped == "stop_after_chunks" else stopped,  # the signal that stopped it
+            "stages": state.stages,
+        }
+        if self.primary and state.stages and not stopped:
+            write_json_atomic(self.run_dir / "eval.json", state.stages[-1]["eval"])
+        if self.primary:
+            write_json_atomic(self.run_dir / "summary.json", summary)
+        return summary
+
+
+def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = True) -> dict:
+    """Train as `cfg` says; returns the summary (also written to summary.json). `stop_after_chunks`
+    ends the session early after that many chunks in total, as a kill would (used by tests)."""
+    run_dir = Path(cfg.run.dir) / cfg.run.name
+    ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
+    stage_ckpt = None
+    signals = StopSignals()
+    session = None
+    try:  # whatever ends the run (its end, a signal, Diverged, a bad checkpoint, any error) closes everything
+        if ckpt.latest_step() is not None and not cfg.resume:
+            raise config.ConfigError(f"run.name: {run_dir} already holds a run; pass resume=true to continue it "
+                                     "or choose another run.name")
+        stage_ckpt = Checkpointer(run_dir / "stage_checkpoints", keep=None)  # each stage's end, kept for init_from
+        with CompileCounter(PROGRAMS, others=True) as counter:
+            session = Session(cfg, run_dir, ckpt, stage_ckpt, counter, progress)
+            session.start()
+            signals.install()
+            stopped = session.train(stop_after_chunks, signals)
+            return session.summary(stopped)
+    finally:
+        signals.restore()
+        if session is not None and session.bar is not None:
+            session.bar.close()
+        if stage_ckpt is not None:
+            stage_ckpt.close()
+        ckpt.close()
