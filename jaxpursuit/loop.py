@@ -25,6 +25,14 @@ from jaxpursuit.env.params import EnvParams
 UPDATE_METRICS = ("critic_loss", "q_mean", "actor_loss", "entropy", "alpha_loss", "alpha")
 
 
+def nonfinite(tree: object) -> jax.Array:
+    """int32 count of the NaN and inf entries of `tree`'s floating-point leaves (integer and bool leaves,
+    such as Adam's step count or `terminated`, cannot hold one)."""
+    counts = [jnp.sum(~jnp.isfinite(x), dtype=jnp.int32) for x in jax.tree.leaves(tree)
+              if jnp.issubdtype(jnp.result_type(x), jnp.inexact)]
+    return sum(counts, jnp.zeros((), jnp.int32))
+
+
 @struct.dataclass
 class RunnerState:
     agent: SACState
@@ -71,8 +79,9 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
         action = jnp.where(runner.env_steps < learning_starts, random_action, policy_action)
         obs, env_state, reward, done, info, final_obs = vstep(jax.random.split(k_env, num_envs), runner.env_state,
                                                               action, env_params)
-        buffer = replay.add(runner.buffer, {"obs": runner.obs, "action": action, "reward": reward,
-                                            "next_obs": final_obs, "terminated": info["terminated"]})
+        transition = {"obs": runner.obs, "action": action, "reward": reward, "next_obs": final_obs,
+                      "terminated": info["terminated"]}
+        buffer = replay.add(runner.buffer, transition)
         env_steps = runner.env_steps + num_envs
         ready = (env_steps >= learning_starts) & (buffer.size >= batch_size)
         n_updates = jnp.where(ready, updates_per_iter, 0)
@@ -100,6 +109,9 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
             "finished_p1": finished(ep_adv_steps / ep_length), "finished_P1": finished(ep_adv > 0),
             "collisions_A": jnp.sum(info["collision_A"]), "collisions_B": jnp.sum(info["collision_B"]),
             "updates": n_updates, **sums,
+            # every transition is checked as it enters the buffer: a NaN that a reset wipes from the
+            # envs before the chunk ends would still be in the buffer, sampled by every later update
+            "nonfinite_obs": nonfinite(transition),
         }
 
         def restart(x):
@@ -124,10 +136,12 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
             "time_ratio_A": total["finished_p1"] / finished,  # p1 (31) of the episodes finished in the chunk
             "episode_ratio_A": total["finished_P1"] / finished,  # P1 (33)
             **{k: total[k] / n_up for k in UPDATE_METRICS},
-            # for the host's watchdog: a loss's mean turns NaN by itself, a parameter or observation may not
-            "nonfinite_params": sum(jnp.sum(~jnp.isfinite(x)) for x in jax.tree.leaves(
-                (runner.agent.actor_params, runner.agent.critic_params, runner.agent.log_alpha))),
-            "nonfinite_obs": jnp.sum(~jnp.isfinite(runner.obs)),
+            # For the host's watchdog, which stops before a checkpoint keeps a NaN: a loss's mean turns NaN
+            # by itself, a value that no loss has read yet may not. `nonfinite_params` covers the whole
+            # agent state a checkpoint saves (target critics and actor, Adam's moments, log alpha);
+            # `nonfinite_obs` every entry the chunk added to the buffer, and the obs the next chunk starts from.
+            "nonfinite_params": nonfinite(runner.agent),
+            "nonfinite_obs": total["nonfinite_obs"] + nonfinite(runner.obs),
         }
         return runner, metrics
 
