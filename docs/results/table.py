@@ -1,0 +1,92 @@
+"""Print a run's per-stage evaluation against the paper's Tables 2-4 as a markdown table.
+
+    python docs/results/table.py docs/results/stageall-seed0.json
+    python docs/results/table.py docs/results/<run>/results.json   # a several-seed run: "mean ± sd"
+
+The input is a run's `results.json` (a list of stage records) or a policy directory's `policy.json`
+(`{"stages": [...]}`); the paper's figures and the targets come from docs/results/targets.json. The
+table starts with its `<!-- results: ... -->` line, so that tests/test_docs.py checks every number
+and every verdict in it against those two files. Paste it where it belongs; nothing is rewritten.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = Path(__file__).with_name("targets.json")
+
+
+def pct(x: float) -> str:
+    """A fraction as the tables show it: one decimal, none when it is .0 (96.4%, 100%, 4%)."""
+    text = f"{x:.1%}"
+    return text.replace(".0%", "%")
+
+
+def cell(rec: dict, car: str, key: str) -> str:
+    text = pct(rec[car][key])
+    return f"{text} ± {pct(rec['spread'][car][key])}" if "spread" in rec else text
+
+
+def field(record: dict, path: str) -> float:
+    for part in path.split("."):
+        record = record[part]
+    return record
+
+
+def met(target: dict, stage: dict, by_name: dict) -> bool:
+    value = field(stage, target["field"])
+    if "min" in target:
+        return value >= target["min"]
+    if "max" in target:
+        return value <= target["max"]
+    return value > field(by_name[target["above_stage"]], target["field"])
+
+
+def target_text(target: dict) -> str:
+    name = {"A.episode_ratio": "P1", "A.time_ratio": "p1", "A.collision_rate": "A collisions"}
+    what = name[target["field"].removeprefix("eval.")]
+    if "min" in target:
+        return f"{what} ≥ {pct(target['min'])}"
+    if "max" in target:
+        return f"{what} ≤ {pct(target['max'])}"
+    return f"{what} above {target['above_stage']}"
+
+
+def b_kind(mix: list[float], previous: str | None) -> str:
+    kinds = [k for k, w in zip(("straight", "circle", "random", "policy"), mix, strict=True) if w > 0]
+    return f"A after {previous}" if kinds == ["policy"] else " / ".join(kinds)
+
+
+def table(results: Path) -> str:
+    data = json.loads(results.read_text())
+    stages = data["stages"] if isinstance(data, dict) else data
+    by_name = {s["name"]: s for s in stages}
+    paper = {s["name"]: s for s in json.loads(PAPER.read_text())["stages"]}
+    import yaml  # PyYAML, which OmegaConf and mkdocs depend on
+
+    curriculum = yaml.safe_load((ROOT / "configs" / "curriculum.yaml").read_text())["stages"]
+    rows = [f"<!-- results: {results.resolve().relative_to(ROOT)} {PAPER.relative_to(ROOT)} -->",
+            "| after | B | A p1 | A P1 | A collisions | B collisions | paper (car A) | target | |",
+            "|---|---|---:|---:|---:|---:|---|---|---|"]
+    previous = None
+    for s in stages:
+        rec, p = s["eval"], paper.get(s["name"], {})
+        b = b_kind(curriculum[s["name"]]["b_mix"], previous) if s["name"] in curriculum else ""
+        shown = ", ".join(f"{label} {pct(p['paper']['A'][key])}" for label, key in
+                          (("p1", "time_ratio"), ("P1", "episode_ratio"))
+                          if key in p.get("paper", {}).get("A", {}))
+        paper_text = f"{shown} (Table {p['table']})" if p else ""
+        targets = p.get("targets", [])
+        verdict = ("met" if all(met(t, s, by_name) for t in targets) else "**not met**") if targets else ""
+        rows.append(f"| {s['name']} | {b} | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
+                    f"{cell(rec, 'A', 'collision_rate')} | {cell(rec, 'B', 'collision_rate')} | {paper_text} | "
+                    f"{', '.join(target_text(t) for t in targets)} | {verdict} |")
+        previous = s["name"]
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    print(table(Path(sys.argv[1])))
