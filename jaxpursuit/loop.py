@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxpursuit.agents import replay
-from jaxpursuit.agents.sac import SAC, SACHyper, SACState
+from jaxpursuit.agents.sac import SAC, SACHyper, SACState, check_hyper
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
 
@@ -51,10 +51,10 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
                learning_starts: int, iters_per_chunk: int,
                shard_batch: Callable | None = None) -> tuple[Callable, Callable]:
     """`shard_batch`, if given, is applied to each sampled batch (`parallel.batch_constraint`)."""
-    for name, v in (("num_envs", num_envs), ("buffer_size", buffer_size), ("batch_size", batch_size),
-                    ("iters_per_chunk", iters_per_chunk)):
+    for name, v in (("num_envs", num_envs), ("buffer_size", buffer_size), ("iters_per_chunk", iters_per_chunk)):
         if not isinstance(v, int) or v < 1:
             raise ValueError(f"train.{name} must be a positive int, got {v!r}")
+    check_hyper(batch_size=batch_size)
     if batch_size > buffer_size:
         raise ValueError(f"sac.batch_size ({batch_size}) must not exceed train.buffer_size ({buffer_size})")
     if num_envs > buffer_size:

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpursuit.agents.sac import SAC, SACHyper
+from jaxpursuit.agents.sac import SAC, SACHyper, check_hyper
 
 OBS, ACT, B = 5, 2, 32
 
@@ -77,11 +77,40 @@ def test_update_learns_a_fixed_batch_and_compiles_once(agent):
     assert len(traces) == 1
 
 
-def test_bad_hyperparameters_are_refused():
-    with pytest.raises(ValueError, match="gamma"):
-        SACHyper.create(gamma=1.5)
-    with pytest.raises(ValueError, match="lr"):
-        SAC(OBS, ACT, lr=0.0)
+@pytest.mark.parametrize("field,bad,good", [
+    ("gamma", [1.0, -0.1, 1.5, float("nan")], [0.0, 0.999]),  # [0, 1)
+    ("tau", [0.0, 1.01, -0.5, float("nan")], [1.0, 1e-4]),  # (0, 1]
+    ("lr", [0.0, -1e-3], [1e-9]),
+    ("init_alpha", [0.0, -1.0], [1e-6]),
+    ("grad_clip", [0.0, -1.0], [None, 10.0]),
+    ("batch_size", [0, -1, 1.5, True], [1, 256]),
+    ("hidden", [(), (16, 0), (8.5,)], [(4,), (256, 256)]),
+])
+def test_hyperparameter_bounds_are_config_s(field, bad, good):
+    """check_hyper holds config's bounds, in its wording "sac.<field> <bound> (got <value>)"."""
+    wording = {"gamma": "must lie in [0, 1)", "tau": "must lie in (0, 1]", "lr": "must be > 0",
+               "init_alpha": "must be > 0", "grad_clip": "must be > 0 or null", "batch_size": "must be >= 1",
+               "hidden": "must be a non-empty list of positive widths"}[field]
+    for v in bad:
+        with pytest.raises(ValueError) as err:
+            check_hyper(**{field: v})
+        shown = list(v) if field == "hidden" else v
+        assert str(err.value) == f"sac.{field} {wording} (got {shown!r})"
+    for v in good:
+        check_hyper(**{field: v})
+    with pytest.raises(ValueError, match="unknown SAC hyperparameter 'gama'"):
+        check_hyper(gama=0.9)
+
+
+def test_sac_and_its_hyperparameters_refuse_what_config_refuses():
+    for kwargs in (dict(gamma=1.0), dict(tau=0.0), dict(gamma=1.5)):
+        with pytest.raises(ValueError, match=f"^sac.{next(iter(kwargs))} must lie in"):
+            SACHyper.create(**kwargs)
+    for kwargs in (dict(lr=0.0), dict(init_alpha=0.0), dict(grad_clip=0.0), dict(hidden=())):
+        with pytest.raises(ValueError, match=f"^sac.{next(iter(kwargs))} must"):
+            SAC(OBS, ACT, **kwargs)
+    SACHyper.create(gamma=0.0, tau=1.0)
+    SAC(OBS, ACT, hidden=(4,), grad_clip=None)
 
 
 def test_target_policy_option_is_polyak_averaged_and_drives_the_target():

@@ -9,7 +9,8 @@ y = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s')), a' ~ 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import numbers
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import jax
@@ -25,6 +26,40 @@ def _injected(x: Any) -> bool:
     return hasattr(x, "hyperparams")
 
 
+def _is_count(v: Any) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= 1
+
+
+# The one definition of SAC's hyperparameter bounds, in config's wording, for every caller (SAC, SACHyper,
+# make_train, config.validate's sac.* keys): name -> (holds, wording).
+# gamma < 1 keeps the soft Q of eq (13) a finite discounted sum; tau = 0 would freeze the target critics.
+HYPER_BOUNDS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "gamma": (lambda v: 0 <= v < 1, "must lie in [0, 1)"),
+    "tau": (lambda v: 0 < v <= 1, "must lie in (0, 1]"),
+    "lr": (lambda v: v > 0, "must be > 0"),
+    "init_alpha": (lambda v: v > 0, "must be > 0"),
+    "grad_clip": (lambda v: v is None or v > 0, "must be > 0 or null"),
+    "batch_size": (_is_count, "must be >= 1"),
+    "hidden": (lambda v: len(v) >= 1 and all(_is_count(h) for h in v), "must be a non-empty list of positive widths"),
+}
+
+
+def check_hyper(**values: Any) -> None:
+    """Refuse any of `values` (keys of HYPER_BOUNDS) out of its bounds: ValueError "sac.<name> <bound>
+    (got <value>)", config's wording. A NaN, or a value of the wrong type (a string), is out of bounds too."""
+    for name, value in values.items():
+        if name not in HYPER_BOUNDS:
+            raise ValueError(f"unknown SAC hyperparameter {name!r}; known: {sorted(HYPER_BOUNDS)}")
+        holds, what = HYPER_BOUNDS[name]
+        try:
+            ok = bool(holds(value))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            shown = list(value) if name == "hidden" and isinstance(value, Sequence) else value
+            raise ValueError(f"sac.{name} {what} (got {shown!r})")
+
+
 @struct.dataclass
 class SACHyper:
     """Traced hyperparameters: a stage may change them without recompiling."""
@@ -35,9 +70,7 @@ class SACHyper:
 
     @classmethod
     def create(cls, gamma: float = 0.99, tau: float = 0.005, target_entropy: float = -2.0) -> SACHyper:
-        for name, v, lo, hi in (("gamma", gamma, 0.0, 1.0), ("tau", tau, 0.0, 1.0)):
-            if not lo <= v <= hi:
-                raise ValueError(f"sac.{name} must lie in [{lo}, {hi}], got {v}")
+        check_hyper(gamma=gamma, tau=tau)
         return cls(gamma=jnp.float32(gamma), tau=jnp.float32(tau), target_entropy=jnp.float32(target_entropy))
 
 
@@ -59,14 +92,11 @@ class SAC:
 
     def __init__(self, obs_size: int, action_dim: int, hidden: Sequence[int] = (256, 256), lr: float = 3e-4,
                  grad_clip: float | None = None, init_alpha: float = 1.0, target_policy: bool = False) -> None:
-        if lr <= 0:
-            raise ValueError(f"sac.lr must be > 0, got {lr}")
-        if init_alpha <= 0:
-            raise ValueError(f"sac.init_alpha must be > 0, got {init_alpha}")
+        check_hyper(hidden=hidden, lr=lr, grad_clip=grad_clip, init_alpha=init_alpha)
         self.obs_size, self.action_dim = obs_size, action_dim
         self.actor = networks.Actor(action_dim=action_dim, hidden=tuple(hidden))
         self.critic = networks.TwinCritic(hidden=tuple(hidden))
-        chain = [optax.clip_by_global_norm(grad_clip)] if grad_clip else []
+        chain = [] if grad_clip is None else [optax.clip_by_global_norm(grad_clip)]
         # the step size lives in the optimiser state (a traced value), so that runs side by side in one
         # program may each have their own (`with_lr`, sac.lr_per_seed)
         self.opt = optax.chain(*chain, optax.inject_hyperparams(optax.adam)(learning_rate=lr))
