@@ -46,11 +46,23 @@ def test_shapes_and_independent_twin_critics():
 
 
 def test_actor_params_drive_the_env_opponent_without_conversion():
+    """An actor's own parameters as the env's opponent: B then moves exactly as when it is handed the
+    actor's deterministic action tanh(mean) on B's observation, and other parameters move it elsewhere."""
     actor = networks.Actor(action_dim=2, hidden=(16,))
     env0 = PursuitEnv(max_obstacles=2)
     params = actor.init(jax.random.key(0), jnp.zeros(env0.obs_size))
-    env = PursuitEnv(max_obstacles=2, opponent_apply=networks.deterministic_apply(actor), opponent_params=params)
+    apply = networks.deterministic_apply(actor)
+    env = PursuitEnv(max_obstacles=2, opponent_apply=apply, opponent_params=params)
     p = env.make_params(n_obstacles_max=2, b_mix=(0.0, 0.0, 0.0, 1.0))
-    obs, s = jax.jit(env.reset)(jax.random.key(1), p)
-    obs, s, r, d, info = jax.jit(env.step_env)(None, s, jnp.zeros(2), p)
-    assert np.all(np.isfinite(np.asarray(obs))) and int(s.opponent.kind) == 3
+    _, s = jax.jit(env.reset)(jax.random.key(1), p)
+    assert int(s.opponent.kind) == 3
+    step = jax.jit(env.step_env)
+    b_action = apply(params, env.observe_b(s, p))
+    mean, _ = actor.apply(params, env.observe_b(s, p))
+    np.testing.assert_allclose(np.asarray(b_action), np.tanh(np.asarray(mean)), atol=1e-6)
+    by_policy = step(None, s, jnp.zeros(2), p)[1].car_b
+    by_hand = step(None, s, jnp.zeros(2), p, b_action)[1].car_b
+    np.testing.assert_allclose(np.asarray(jnp.stack(jax.tree.leaves(by_policy))),
+                               np.asarray(jnp.stack(jax.tree.leaves(by_hand))), atol=1e-6)
+    other = p.replace(opponent_params=actor.init(jax.random.key(7), jnp.zeros(env0.obs_size)))
+    assert abs(float(step(None, s, jnp.zeros(2), other)[1].car_b.delta) - float(by_policy.delta)) > 1e-3

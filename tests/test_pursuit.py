@@ -1,6 +1,8 @@
 """PursuitEnv: API, auto-reset (single env, small batch, compacted batch, overflow), flags, NaN safety,
 compile-once, vmap == loop."""
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -66,16 +68,53 @@ def test_collision_terminates_and_truncation_at_max_steps(env, params):
     assert bool(info["truncated"]) and not bool(info["terminated"]) and bool(done)
 
 
-def test_reward_is_eq25_of_the_info(env, params):
-    _, step_env, _, vreset, _ = jitted(env)
-    _, states = vreset(jax.random.split(jax.random.key(3), 8), params)
-    p = params
-    for i in range(8):
-        s = jax.tree.map(lambda a, i=i: a[i], states)
-        _, _, r, _, info = step_env(jax.random.key(0), s, jnp.array([0.5, 0.3]), p)
-        expect = p.k1 * info["I1_A"] + p.k2 * info["I2_A"] + p.k3 * info["penalty"] - p.collision_penalty * info[
-            "collision_A"]
-        assert float(r) == pytest.approx(float(expect), abs=1e-5)
+def hand_psi(car, p) -> float:
+    """Movement direction psi = phi + beta, tan(beta) = l_r / (l_r + l_f) tan(delta), eq (5)."""
+    return float(car.phi) + math.atan(float(p.l_r) / float(p.l_r + p.l_f) * math.tan(float(car.delta)))
+
+
+def hand_wall_ray(x, y, psi, p) -> float:
+    """Distance from (x, y) inside the empty arena along psi to its walls."""
+    c, s = math.cos(psi), math.sin(psi)
+    ts = [(float(p.x_max) - x) / c if c > 1e-9 else (float(p.x_min) - x) / c if c < -1e-9 else math.inf,
+          (float(p.y_max) - y) / s if s > 1e-9 else (float(p.y_min) - y) / s if s < -1e-9 else math.inf]
+    return min(ts)
+
+
+def hand_reward(a, b, p) -> float:
+    """r_A of eq (25) for the cars a, b after a step in an arena without obstacles, from the geometry alone:
+    I1 (6), I2 (7) with the front ray to the walls, P (24), and collision_penalty when A's disc meets a wall."""
+    f = {k: float(getattr(p, k)) for k in ("w1", "w2", "w4", "d0", "k1", "k2", "k3", "attack_dist", "lidar_range",
+                                           "car_radius", "collision_penalty", "x_min", "x_max", "y_min", "y_max")}
+    pa, pb = np.array([float(a.x), float(a.y)]), np.array([float(b.x), float(b.y)])
+    psi_a, psi_b = hand_psi(a, p), hand_psi(b, p)
+    ua, ub = np.array([math.cos(psi_a), math.sin(psi_a)]), np.array([math.cos(psi_b), math.sin(psi_b)])
+    los = pb - pa
+    p0_b = pb - f["attack_dist"] * ub
+    i1 = (f["w1"] * ua @ ub + f["w2"] * ua @ los / np.linalg.norm(los)) / (np.linalg.norm(pa - p0_b) + f["d0"])
+    d = hand_wall_ray(pa[0], pa[1], psi_a, p)
+    i2 = -abs(float(a.v)) / (d + f["d0"]) if d <= f["lidar_range"] else 0.0
+    half_diagonal = 0.5 * math.hypot(f["x_max"] - f["x_min"], f["y_max"] - f["y_min"])
+    penalty = -f["w4"] if np.linalg.norm(los) > half_diagonal else 0.0
+    wall = min(pa[0] - f["x_min"], f["x_max"] - pa[0], pa[1] - f["y_min"], f["y_max"] - pa[1])
+    return f["k1"] * i1 + f["k2"] * i2 + f["k3"] * penalty - f["collision_penalty"] * (wall <= f["car_radius"])
+
+
+@pytest.mark.parametrize("a,b,action", [
+    ((-12.0, 3.0, 0.2, 6.0), (0.0, 0.0, 0.0, 4.0), (0.5, 0.8)),  # A behind B, steering: I1 > 0, psi != phi
+    ((30.0, -5.0, 0.1, 8.0), (0.0, 10.0, 2.5, 5.0), (-0.3, -0.6)),  # A 20 m from the east wall: I2 < 0
+    ((-45.0, -45.0, -2.0, 3.0), (45.0, 45.0, 1.0, 7.0), (0.0, 0.0)),  # farther than half the diagonal: P = -w4
+    ((48.4, 0.0, 0.0, 5.0), (10.0, 0.0, 3.0, 5.0), (1.0, 0.0)),  # A hits the east wall
+    ((5.0, 5.0, 2.0, 4.0), (0.0, -2.0, 2.0, 6.0), (0.2, -1.0)),  # A ahead of B: B has the advantage
+])
+def test_reward_is_eq25_of_the_geometry(env, params, a, b, action):
+    """The step's reward equals eq (25) computed by hand from the cars the step reached (NumPy, float64)."""
+    reset, step_env, _, _, _ = jitted(env)
+    _, state = reset(jax.random.key(0), params)
+    state = env.refresh(put_cars(state.replace(obstacles=empty_obstacles()), a=a, b=b), params)
+    _, new, r, _, info = step_env(None, state, jnp.asarray(action, jnp.float32), params)
+    expect = hand_reward(new.car_a, new.car_b, params)
+    assert float(r) == pytest.approx(expect, rel=1e-4, abs=1e-4), (float(r), expect, info)
 
 
 def test_external_b_action_drives_b(env, params):
@@ -264,12 +303,32 @@ def test_policy_opponent_follows_its_params_without_recompiling(selfplay_env):
     assert len(traces) == 1
 
 
-def test_b_observation_is_a_view_from_b(selfplay_env):
-    env = selfplay_env
-    p = env.make_params()
-    _, s = jax.jit(env.reset)(jax.random.key(4), p)
-    swapped = s.replace(car_a=s.car_b, car_b=s.car_a)
-    np.testing.assert_allclose(np.asarray(env.observe_b(s, p)), np.asarray(env.observe(swapped, p)), atol=1e-6)
+@pytest.mark.parametrize("mode", ["egocentric", "paper"])
+def test_b_observation_is_a_view_from_b(mode):
+    """observe_b against values written out by hand: A at the origin facing east, B at (10, 20) facing
+    north and steering left, so B sees A behind it on its left and its own lidar (30 m to the north wall,
+    unlike A's 50 m) - a view from A, or A's lidar, gives other numbers."""
+    env = small_env(obs_mode=mode)
+    p = env.make_params(lidar_range=40.0)
+    _, s = jitted(env)[0](jax.random.key(4), p)
+    s = put_cars(s.replace(obstacles=empty_obstacles()), a=(0.0, 0.0, 0.0, 5.0), b=(10.0, 20.0, math.pi / 2, 3.0))
+    s = s.replace(car_b=s.car_b.replace(delta=jnp.float32(0.2)))
+    psi_b = math.pi / 2 + math.atan(0.5 * math.tan(0.2))  # eq (5), l_r = l_f
+    c, sn = math.cos(psi_b), math.sin(psi_b)
+    lidar_b = min(30.0 / sn, (-50.0 - 10.0) / c) / 40.0  # the north wall is nearer than the west wall
+
+    def local(x, y):
+        return c * x + sn * y, -sn * x + c * y
+
+    if mode == "egocentric":
+        diagonal = math.hypot(100.0, 100.0)
+        rel = local(0.0 - 10.0, 0.0 - 20.0)
+        p0 = local(0.0 - 5.0 - 10.0, 0.0 - 20.0)  # A's best attack point is 5 m behind A
+        expect = [rel[0] / diagonal, rel[1] / diagonal, p0[0] / diagonal, p0[1] / diagonal, *local(1.0, 0.0),
+                  3.0 / 10.0, 5.0 / 10.0, 10.0 / 50.0, 20.0 / 50.0, c, sn, lidar_b]
+    else:
+        expect = [10.0 / 50.0, 20.0 / 50.0, 0.5, 3.0 / 10.0, 0.0, 0.0, 0.0, 5.0 / 10.0, lidar_b]
+    np.testing.assert_allclose(np.asarray(jax.jit(env.observe_b)(s, p)), expect, atol=1e-5)
 
 
 # ---------------------------------------------------------------- NaN / inf safety
@@ -300,12 +359,21 @@ def test_degenerate_states_stay_finite(mode):
         assert np.all(np.isfinite(np.asarray(env.observe(s, params))))
 
 
-def test_zero_obstacle_env_runs():
-    env = PursuitEnv(max_obstacles=0, max_steps=10)
-    p = env.make_params(n_obstacles_min=0, n_obstacles_max=0)
-    obs, s = jax.jit(env.reset)(jax.random.key(0), p)
-    obs, s, r, d, info = jax.jit(env.step)(jax.random.key(1), s, jnp.ones(2), p)
-    assert np.all(np.isfinite(np.asarray(obs))) and np.isfinite(float(r))
+def test_zero_obstacle_env_runs_as_an_env_with_its_slots_empty():
+    """max_obstacles = 0 (no obstacle arrays at all) steps exactly as an env whose slots are all unused."""
+    env0, env = PursuitEnv(max_obstacles=0, n_rays=1, max_steps=50), small_env()
+    p0, p = env0.make_params(n_obstacles_min=0, n_obstacles_max=0), env.make_params(n_obstacles_min=0)
+    _, s0 = jax.jit(env0.reset)(jax.random.key(0), p0)
+    _, s = jitted(env)[0](jax.random.key(0), p)
+    s = s.replace(obstacles=empty_obstacles())
+    for a, b in (((40.0, 0.0, 0.0, 9.0), (-40.0, 10.0, 3.0, 9.0)), ((0.0, 0.0, 0.0, 5.0), (8.0, 1.0, 0.3, 2.0))):
+        # one maneuver for both envs' B (their resets draw different ones)
+        cars = {"a": a, "b": b}
+        s0 = env0.refresh(put_cars(s0, **cars).replace(opponent=s.opponent), p0)
+        got = jax.jit(env0.step_env)(None, s0, jnp.array([0.7, -0.4]), p0)
+        want = jitted(env)[1](None, env.refresh(put_cars(s, **cars), p), jnp.array([0.7, -0.4]), p)
+        assert tree_allclose((got[0], got[1].car_a, got[1].car_b, got[2], got[4]),
+                             (want[0], want[1].car_a, want[1].car_b, want[2], want[4]), atol=1e-5)
 
 
 # ---------------------------------------------------------------- bad input
