@@ -11,6 +11,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from jaxpursuit.runs.atomic import write_text_atomic
+
 README = Path(__file__).with_name("README.md")
 
 
@@ -33,6 +35,4 @@ def write_section(name: str, markdown: str) -> None:
         text = re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda _: block, text, flags=re.S)
     else:
         text = text.rstrip("\n") + f"\n\n## {name}\n\n{block}\n"
-    tmp = README.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    tmp.replace(README)  # atomic: a killed run leaves the old table, never half of one
+    write_text_atomic(README, text)  # a killed run leaves the old table, never half of one

@@ -99,6 +99,8 @@ PANELS = [  # (key, title, x label, y label, log x)
 def plot(curves: dict, path: Path, title: str) -> None:
     from matplotlib.figure import Figure
 
+    from jaxpursuit.viz.figures import save
+
     fig = Figure(figsize=(15, 8.5), layout="constrained")
     axes = fig.subplots(2, 3).ravel()
     for ax, (key, panel_title, xlabel, ylabel, logx) in zip(axes, PANELS, strict=True):
@@ -128,10 +130,8 @@ def plot(curves: dict, path: Path, title: str) -> None:
         if len(series) > 1:
             ax.legend(fontsize=8)
     fig.suptitle(title)
-    path.parent.mkdir(exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=90)
-    tmp.replace(path)
+    fig.set_dpi(90)
+    save(fig, path)
 
 
 def markdown(result: dict, plot_path: str) -> str:

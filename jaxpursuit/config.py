@@ -21,8 +21,8 @@ from typing import Any
 from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from jaxpursuit import curriculum
-from jaxpursuit.agents.sac import SAC, SACHyper
+from jaxpursuit import curriculum, parallel
+from jaxpursuit.agents.sac import SAC, SACHyper, check_hyper
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env import params as params_lib
 from jaxpursuit.env.params import EnvParams
@@ -173,8 +173,11 @@ def _omegaconf_error(e: OmegaConfBaseException) -> ConfigError:
 
 
 def load(overrides: Sequence[str] = (), base: DictConfig | dict | None = None,
-         config_dir: Path = CONFIG_DIR) -> DictConfig:
-    """The defaults (or `base`, e.g. a run's saved config.yaml) with `key=value` overrides, validated."""
+         config_dir: Path = CONFIG_DIR, join: bool = False) -> DictConfig:
+    """The defaults (or `base`, e.g. a run's saved config.yaml) with `key=value` overrides, validated.
+    Loading asks nothing of the machine, except with `join`: a config that trains over several processes
+    (dist.*) then joins them first, since JAX must join before its first computation and validation
+    computes (the training CLI loads with join=True; evaluating or exporting such a run never joins)."""
     schema = OmegaConf.structured(Config)
     try:
         cfg = OmegaConf.merge(schema, _defaults(config_dir) if base is None else base)
@@ -194,6 +197,9 @@ def load(overrides: Sequence[str] = (), base: DictConfig | dict | None = None,
         flat = "" if cfg.curriculum.progressive else "-baseline"
         seeds = f"seed{cfg.seed}" if cfg.seeds == 1 else f"seeds{cfg.seed}-{cfg.seed + cfg.seeds - 1}"
         cfg.run.name = f"stage{cfg.stage}{flat}-{seeds}"
+    if join:
+        _validate_dist(cfg.dist)
+        parallel.initialize(cfg.dist)
     validate(cfg)
     return cfg
 
@@ -251,19 +257,16 @@ def validate(cfg: DictConfig) -> None:
     need(devices == "auto" or (isinstance(devices, int) and not isinstance(devices, bool) and devices >= 1),
          "train.devices", "must be 'auto' or a whole number >= 1 (the machine's count is checked when training "
          "starts)", devices)
-    need(s.batch_size >= 1, "sac.batch_size", "must be >= 1", s.batch_size)
+    try:  # SAC's own bounds, one definition (agents.sac.HYPER_BOUNDS)
+        check_hyper(batch_size=s.batch_size, hidden=list(s.hidden), lr=s.lr, gamma=s.gamma, tau=s.tau,
+                    init_alpha=s.init_alpha, grad_clip=s.grad_clip)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
     need(s.batch_size <= t.buffer_size, "sac.batch_size", f"must not exceed train.buffer_size={t.buffer_size}",
-          s.batch_size)
-    need(len(s.hidden) >= 1 and all(h >= 1 for h in s.hidden), "sac.hidden", "must be a non-empty list of "
-          "positive widths", list(s.hidden))
-    need(s.lr > 0, "sac.lr", "must be > 0", s.lr)
+         s.batch_size)
     need(s.lr_per_seed is None or (len(s.lr_per_seed) == cfg.seeds and all(v > 0 for v in s.lr_per_seed)),
-          "sac.lr_per_seed", f"must be null or a list of seeds={cfg.seeds} positive step sizes, one per seed",
-          None if s.lr_per_seed is None else list(s.lr_per_seed))
-    need(0 <= s.gamma < 1, "sac.gamma", "must lie in [0, 1)", s.gamma)
-    need(0 < s.tau <= 1, "sac.tau", "must lie in (0, 1]", s.tau)
-    need(s.init_alpha > 0, "sac.init_alpha", "must be > 0", s.init_alpha)
-    need(s.grad_clip is None or s.grad_clip > 0, "sac.grad_clip", "must be > 0 or null", s.grad_clip)
+         "sac.lr_per_seed", f"must be null or a list of seeds={cfg.seeds} positive step sizes, one per seed",
+         None if s.lr_per_seed is None else list(s.lr_per_seed))
     need(cfg.eval.episodes >= 1, "eval.episodes", "must be >= 1", cfg.eval.episodes)
     for name in curriculum.STAGE_FIELDS:
         given, default = OmegaConf.to_container(cfg.env)[name], params_lib.DEFAULTS[name]

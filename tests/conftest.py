@@ -79,12 +79,13 @@ def tree_allclose(a, b, atol=1e-6) -> bool:
 
 @contextlib.contextmanager
 def backend_compilations():
-    """The list of XLA backend compilations made inside the block (empty: nothing compiled)."""
+    """The names of the programs XLA compiled inside the block, one entry per compilation (empty:
+    nothing compiled), from jax.monitoring's backend-compile events (e.g. "jit(train_chunk)")."""
     compiles = []
 
     def listener(event, *args, **kwargs):
         if "backend_compile" in event:
-            compiles.append(event)
+            compiles.append(str(kwargs.get("fun_name", event)))
 
     jax.monitoring.register_event_duration_secs_listener(listener)
     try:

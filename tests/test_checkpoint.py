@@ -9,12 +9,13 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import orbax.checkpoint as ocp
 import pytest
 
 from jaxpursuit.agents.sac import SAC, SACHyper
-from jaxpursuit.checkpoint import Checkpointer, CheckpointError, release_free_memory
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.loop import make_train
+from jaxpursuit.runs.checkpoint import Checkpointer, CheckpointError, release_free_memory
 
 
 @pytest.fixture(scope="module")
@@ -162,3 +163,51 @@ def test_a_save_gives_the_freed_heap_back_to_the_os(setup, tmp_path):
     ckpt.close()
     assert before - rss_mb() > 100, (before, rss_mb())
     assert release_free_memory() and len(kept) == 2000
+
+
+def test_only_a_failed_read_or_checksum_is_called_damage(setup, tmp_path, monkeypatch):
+    """Out of memory, a template or sharding bug propagate as they are; a read that may be transient is a
+    CheckpointError that does not advise deleting anything; only damage says "delete"."""
+    _, _, init, params, runner = setup
+    ckpt = Checkpointer(tmp_path / "ck")
+    ckpt.save(1, runner, {"chunk": 1})
+    template = jax.eval_shape(init, jax.random.key(0), params)
+    manager = ocp.CheckpointManager  # orbax failing underneath, as each error would arrive
+
+    def failing(error):
+        def restore(*args, **kwargs):
+            raise error
+        return restore
+
+    for error in (MemoryError("out of memory"), TypeError("bad template"),
+                  ValueError("RESOURCE_EXHAUSTED: Out of memory allocating 74 MB")):
+        monkeypatch.setattr(manager, "restore", failing(error))
+        with pytest.raises(type(error), match=str(error)):
+            ckpt.restore(template)
+    monkeypatch.setattr(manager, "restore", failing(ValueError(
+        'UNAVAILABLE: Error reading "a/0" in OCDBT database at local file "/x/": [OS error: Input/output error]')))
+    with pytest.raises(CheckpointError, match="could not be read.*this need not be damage: it was left as it is") as e:
+        ckpt.restore(template)
+    assert "delete" not in str(e.value)
+    monkeypatch.setattr(manager, "restore", failing(ValueError(
+        'OUT_OF_RANGE: Error reading "a/0" in OCDBT database at local file "/x/": Requested byte range')))
+    with pytest.raises(CheckpointError, match="truncated or corrupted.*no earlier checkpoint is left"):
+        ckpt.restore(template)
+    ckpt.close()
+
+
+def test_a_partial_restore_reads_the_part_asked_for(setup, tmp_path):
+    _, _, init, params, runner = setup
+    ckpt = Checkpointer(tmp_path / "ck")
+    ckpt.save(3, {"runner": runner, "opponent": runner.agent.actor_params}, {"chunk": 3})
+    shapes = jax.eval_shape(init, jax.random.key(0), params)
+    template = {"runner": {"agent": {"actor_params": shapes.agent.actor_params}}}
+    part, meta = ckpt.restore(template, partial=True)
+    assert meta == {"chunk": 3}
+    assert jax.tree.structure(part) == jax.tree.structure(template)  # the actor alone: no buffer, no critics
+    assert leaves_equal(jax.tree.map(jnp.asarray, part["runner"]["agent"]["actor_params"]), runner.agent.actor_params)
+    wrong = {"runner": {"agent": {"actor_params": jax.tree.map(
+        lambda s: jax.ShapeDtypeStruct((s.shape[0] + 1, *s.shape[1:]), s.dtype), shapes.agent.actor_params)}}}
+    with pytest.raises(CheckpointError, match="written by another config"):
+        ckpt.restore(wrong, partial=True)
+    ckpt.close()

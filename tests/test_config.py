@@ -10,6 +10,7 @@ from conftest import backend_compilations
 from jaxpursuit import config
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import DEFAULTS
+from jaxpursuit.experiment import Setup
 
 
 def test_defaults_load_and_build():
@@ -139,23 +140,22 @@ def test_non_progressive_baseline_spends_the_whole_budget_in_the_last_scene():
 
 
 def test_a_stage_may_set_its_own_collision_penalty():
-    from jaxpursuit import curriculum, train
+    from jaxpursuit import curriculum
 
     cfg = config.load(["stage=all", "curriculum.stages.III.collision_penalty=20"])
     penalties = [s.env_overrides.get("collision_penalty") for s in curriculum.specs(cfg)]
     assert penalties == [10.0, None, 20.0, None, None, None]  # I's default, III's override, the rest env's
-    setup = train.Setup.create(cfg)
+    setup = Setup.create(cfg)
     assert [float(s.env_params.collision_penalty) for s in setup.stages] == [10.0, 50.0, 20.0, 50.0, 50.0, 50.0]
     with pytest.raises(config.ConfigError, match="curriculum.stages.II.*collision_penalty"):
         config.load(["stage=all", "curriculum.stages.II.collision_penalty=-1"])
 
 
 def test_a_stage_may_set_any_traced_env_value():
-    from jaxpursuit import train
 
     cfg = config.load(["stage=all", "curriculum.stages.V.env.v_min=2.0", "curriculum.stages.V.env.v_init_min=2.0",
                        "curriculum.stages.VI.env.attack_angle=0.4"])
-    stages = train.Setup.create(cfg).stages
+    stages = Setup.create(cfg).stages
     assert [float(s.env_params.v_min) for s in stages] == [0.0] * 4 + [2.0, 0.0]
     assert [float(s.eval_params.v_min) for s in stages] == [0.0] * 4 + [2.0, 0.0]  # its evaluation plays by its rules
     assert float(stages[5].env_params.attack_angle) == pytest.approx(0.4)
@@ -170,7 +170,6 @@ def test_a_stage_may_set_any_traced_env_value():
 def test_lr_per_seed_gives_each_seed_its_step_size():
     """seeds=3 sac.lr_per_seed=[...]: the runner's optimisers hold seed i's own step size; a list of
     another length is refused naming the key."""
-    from jaxpursuit import train
     from jaxpursuit.agents.sac import SAC
 
     small = ["env.max_obstacles=3", "train.num_envs=2", "train.buffer_size=64", "sac.batch_size=8",
@@ -179,7 +178,18 @@ def test_lr_per_seed_gives_each_seed_its_step_size():
         config.load([*small, "seeds=2", "sac.lr_per_seed=[1e-3,1e-4,1e-5]"])
     with pytest.raises(config.ConfigError, match="sac.lr_per_seed"):
         config.load([*small, "seeds=2", "sac.lr_per_seed=[1e-3,0]"])
-    setup = train.Setup.create(config.load([*small, "seeds=3", "sac.lr_per_seed=[1e-3,3e-4,1e-4]"]))
-    init, _ = setup.make_train()
-    runner = jax.jit(init)(setup.keys(), setup.stages[0].env_params)
+    setup = Setup.create(config.load([*small, "seeds=3", "sac.lr_per_seed=[1e-3,3e-4,1e-4]"]))
+    runner = jax.jit(setup.programs().init)(setup.keys(), setup.stages[0].env_params)
     np.testing.assert_allclose(np.asarray(SAC.lr(runner.agent)), [1e-3, 3e-4, 1e-4], rtol=1e-6)
+
+
+@pytest.mark.parametrize("key,value", [("gamma", 1.0), ("tau", 0.0), ("lr", 0.0), ("init_alpha", -1.0),
+                                       ("grad_clip", 0.0)])
+def test_config_and_sac_refuse_the_same_hyperparameters_in_the_same_words(key, value):
+    from jaxpursuit.agents.sac import check_hyper
+
+    with pytest.raises(ValueError) as from_sac:
+        check_hyper(**{key: value})
+    with pytest.raises(config.ConfigError) as from_config:
+        config.load([f"sac.{key}={value}"])
+    assert str(from_config.value) == str(from_sac.value)

@@ -12,10 +12,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from omegaconf import ListConfig
 
-from jaxpursuit import config, train
+from jaxpursuit import config, train, training
+from jaxpursuit.experiment import Setup
+from jaxpursuit.runs import loading
 
 DEFAULT = config.load([])
-FLAT = {k: config.OmegaConf.select(DEFAULT, k) for k in train._flat_keys(DEFAULT)}
+FLAT = {k: config.OmegaConf.select(DEFAULT, k) for k in loading.flat_keys(DEFAULT)}
 NAMES = {part for k in FLAT for part in k.split(".")}
 STAGES = list(DEFAULT.curriculum.stages)
 SIZES = ["seeds", "train.num_envs", "train.buffer_size", "train.iters_per_chunk", "train.checkpoint_every",
@@ -83,7 +85,7 @@ def test_every_bad_config_is_one_line_naming_its_key_before_compiling(noise, bad
         message = str(err.value)
         assert "\n" not in message and any(k in message for k in keys), (overrides, message)
         # The CLI says the same in one line, and never starts the run.
-        with mock.patch.object(train, "run", side_effect=AssertionError("a bad config reached train.run")):
+        with mock.patch.object(training, "run", side_effect=AssertionError("a bad config reached training.run")):
             with pytest.raises(SystemExit) as cli:
                 train.main([*noise, *overrides])
         assert str(cli.value) == f"config error: {message}"
@@ -94,8 +96,9 @@ def test_every_bad_config_is_one_line_naming_its_key_before_compiling(noise, bad
 @given(overrides=VALID)
 def test_every_valid_config_builds_and_traces(overrides):
     cfg = config.load(["stage=all", *overrides])
-    setup = train.Setup.create(cfg)
-    init, chunk = setup.make_train()
+    setup = Setup.create(cfg)
+    programs = setup.programs()
+    init, chunk = programs.init, programs.chunk
     runner = jax.eval_shape(init, setup.keys(), setup.stages[0].env_params)
     stage = setup.stages[-1]
     jax.eval_shape(chunk, runner, stage.env_params, setup.opponent_template(), stage.hyper, 1)

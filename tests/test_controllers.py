@@ -7,7 +7,7 @@ import jax
 import numpy as np
 import pytest
 
-from jaxpursuit import evaluate
+from jaxpursuit import metrics
 from jaxpursuit.baselines import controllers as C
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.viz import record
@@ -19,11 +19,11 @@ CLUTTER = {"n_obstacles_min": 8, "n_obstacles_max": 15, "obstacle_size_min": 4.0
 
 @functools.cache
 def evaluator(env):
-    return jax.jit(evaluate.make_evaluator(env, C.act, 40))  # one compilation per env for all its calls
+    return jax.jit(metrics.make_evaluator(env, C.act, 40))  # one compilation per env for all its calls
 
 
 def summary(env, cp, params):
-    return evaluate.summarise(evaluator(env)(cp, params, jax.random.key(0)))
+    return metrics.summarise(evaluator(env)(cp, params, jax.random.key(0)))
 
 
 def test_pursuers_close_on_a_straight_line_b_in_an_open_arena():
@@ -59,7 +59,7 @@ def test_evasive_b_is_harder_than_random_b():
 
 def test_every_kind_runs_in_one_compiled_program():
     params = ENV.make_params(**CLUTTER, b_mix=(0.0, 0.0, 1.0, 0.0))
-    run = jax.jit(evaluate.make_evaluator(ENV, C.act, 8))
+    run = jax.jit(metrics.make_evaluator(ENV, C.act, 8))
     compiled = run.lower(C.make(ENV, params, C.KINDS[0]), params, jax.random.key(0)).compile()
     results = {kind: compiled(C.make(ENV, params, kind, nav_gain=4.0), params, jax.random.key(0))["m1"].sum()
                for kind in C.KINDS}  # a Compiled refuses, never retraces, a different structure

@@ -7,8 +7,10 @@ import jax
 import numpy as np
 import pytest
 
-from jaxpursuit import config, train
-from jaxpursuit.checkpoint import Checkpointer
+from jaxpursuit import config, evaluate, metrics, policy, training
+from jaxpursuit.experiment import Setup
+from jaxpursuit.runs import loading
+from jaxpursuit.runs.checkpoint import Checkpointer
 
 TINY_ALL = ["stage=all", "env.max_obstacles=17", "env.max_steps=20", "train.num_envs=4", "train.iters_per_chunk=8",
             "curriculum.stage_env_steps=32", "train.learning_starts=16", "train.buffer_size=256",
@@ -20,22 +22,21 @@ TINY_ALL = ["stage=all", "env.max_obstacles=17", "env.max_steps=20", "train.num_
 def all_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
     cfg = config.load([*TINY_ALL, f"run.dir={root}", "run.name=all"])
-    return cfg, train.run(cfg, progress=False), root
+    return cfg, training.run(cfg, progress=False), root
 
 
 def test_tiny_stage_all_compiles_once_and_hands_a_to_b(all_run):
     cfg, summary, tmp_path = all_run
-    assert summary["compilations"] == 1 and summary["complete"]
+    assert summary["compilations"]["train_chunk"] == 1 and summary["complete"]
     assert [s["name"] for s in summary["stages"]] == ["I", "II", "III", "IV", "V", "VI"]
     assert [s["env_steps"] for s in summary["stages"]] == [32, 64, 96, 128, 160, 192]
-    setup = train.Setup.create(cfg)
-    init, _ = setup.make_train()
+    setup = Setup.create(cfg)
     ckpt = Checkpointer(tmp_path / "all" / "checkpoints")
     assert ckpt.latest_step() == 6  # one chunk per stage, each stage's end checkpointed
 
     def at(chunk):
-        runner, opponent, meta = train._restore(setup, init, ckpt, chunk)
-        return runner.agent.actor_params, opponent
+        restored = loading.restore(setup, ckpt, chunk)
+        return restored.runner.agent.actor_params, restored.opponent
 
     template = setup.opponent_template()
     for chunk in (1, 2, 3, 4):  # I-IV: B is scripted or random; the opponent slot holds the template
@@ -46,8 +47,8 @@ def test_tiny_stage_all_compiles_once_and_hands_a_to_b(all_run):
 
 
 def buffer_size(cfg, run_dir, chunk=None) -> int:
-    setup = train.Setup.create(cfg)
-    runner, _, _ = train._restore(setup, setup.make_train()[0], Checkpointer(run_dir / "checkpoints"), chunk)
+    setup = Setup.create(cfg)
+    runner = loading.restore(setup, Checkpointer(run_dir / "checkpoints"), chunk).runner
     return int(np.asarray(runner.buffer.size).ravel()[0])
 
 
@@ -57,9 +58,9 @@ def test_a_later_stage_continues_from_the_end_of_the_one_before(all_run, tmp_pat
     with pytest.raises(config.ConfigError, match="curriculum.init_from.*stage V"):
         config.load(base)
     with pytest.raises(config.ConfigError, match="no checkpoint of the end of stage V"):
-        train.run(config.load([*base, f"curriculum.init_from={tmp_path / 'nothing'}"]), progress=False)
+        training.run(config.load([*base, f"curriculum.init_from={tmp_path / 'nothing'}"]), progress=False)
     cfg = config.load([*base, f"curriculum.init_from={root / 'all'}", "run.name=six"])
-    summary = train.run(cfg, progress=False)
+    summary = training.run(cfg, progress=False)
     (stage,) = summary["stages"]
     assert stage["name"] == "VI" and stage["env_steps"] == 160 + 32  # counters continue from the end of V
     # It started from V's end state: its result equals the stage=all run's stage VI, bit for bit.
@@ -71,7 +72,6 @@ def test_a_later_stage_continues_from_the_end_of_the_one_before(all_run, tmp_pat
 
 
 def test_head_to_head_plays_one_runs_actor_against_anothers(all_run, tmp_path):
-    from jaxpursuit import evaluate
 
     _, _, root = all_run
     out = tmp_path / "h2h.json"
@@ -84,17 +84,15 @@ def test_head_to_head_plays_one_runs_actor_against_anothers(all_run, tmp_path):
 
 
 def test_a_policy_directory_holds_the_runs_actors_and_plots_are_written(all_run, tmp_path):
-    from jaxpursuit import evaluate, policy
 
     _, summary_all, root = all_run
     pol = policy.main([f"run={root / 'all'}", f"out={tmp_path / 'pol'}", "command=python -m jaxpursuit.train ..."])
     assert sum(f.stat().st_size for f in pol.iterdir()) < 1_000_000  # actors only
     info = json.loads((pol / "policy.json").read_text())
     assert info["checkpoint"] == 6 and [s["name"] for s in info["stages"]][-1] == "VI"
-    cfg = config.load([], base=config.OmegaConf.load(pol / "config.yaml"))
-    from_run, from_policy = (train.load_actor(cfg, d)[2:] for d in (root / "all", pol))
+    from_run, from_policy = ((lo.actor, lo.opponent, lo.step) for lo in map(loading.load_actor, (root / "all", pol)))
     assert tree_equal(from_policy, from_run)  # the same actors, opponent and checkpoint, bit for bit
-    with pytest.raises(config.ConfigError, match="policy directory"):
+    with pytest.raises(SystemExit, match="config error: checkpoint: .* is a policy directory"):
         evaluate.main([f"run={pol}", "checkpoint=3", f"out={tmp_path / 'x.json'}"])
     other = config.OmegaConf.load(pol / "config.yaml")
     other.sac.hidden = [8, 8]  # another network than the one stored
@@ -119,8 +117,8 @@ def tree_equal(a, b) -> bool:
 def test_tiny_baseline_run_trains_the_last_scene_for_the_whole_budget(tmp_path):
     cfg = config.load([*TINY_ALL, f"run.dir={tmp_path}", "curriculum.progressive=false"])
     assert cfg.run.name == "stageall-baseline-seed0"
-    summary = train.run(cfg, progress=False)
-    assert summary["complete"] and summary["compilations"] == 1
+    summary = training.run(cfg, progress=False)
+    assert summary["complete"] and summary["compilations"]["train_chunk"] == 1
     (stage,) = summary["stages"]
     assert stage["name"] == "baseline" and stage["env_steps"] == 6 * 32
     run_dir = tmp_path / cfg.run.name
@@ -130,7 +128,6 @@ def test_tiny_baseline_run_trains_the_last_scene_for_the_whole_budget(tmp_path):
 
 
 def test_cross_play_matrix_plays_every_pairing_in_one_program(all_run, tmp_path):
-    from jaxpursuit import evaluate, policy
     from jaxpursuit.baselines import controllers
 
     cfg, _, root = all_run
@@ -150,11 +147,11 @@ def test_cross_play_matrix_plays_every_pairing_in_one_program(all_run, tmp_path)
     assert (rec["P1_A"][vi][vi], rec["collision_A"][vi][vi]) == (h2h["A"]["episode_ratio"],
                                                                  h2h["A"]["collision_rate"])
     # A controller pairing is an evaluation with the controllers driving both cars.
-    setup = train.Setup.create(cfg)
+    setup = Setup.create(cfg)
     params = setup.stages[-1].eval_params
     pp, pn = (controllers.make(setup.env, params, k) for k in ("pure_pursuit", "proportional_navigation"))
     env = config.make_env(cfg, opponent=(controllers.act, pp))
-    direct = evaluate.summarise(jax.jit(evaluate.make_evaluator(env, controllers.act, 6))(
+    direct = metrics.summarise(jax.jit(metrics.make_evaluator(env, controllers.act, 6))(
         pp, env.validate(params.replace(opponent_params=pn, b_mix=np.array([0, 0, 0, 1], np.float32))),
         jax.random.key(cfg.eval.seed)))
     i, j = names.index("pure pursuit"), names.index("prop. navigation")

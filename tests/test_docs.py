@@ -366,13 +366,16 @@ def _top_level_names(path: Path) -> set[str]:
     return names
 
 
+PATH_NAME = r"\b((?:jaxpursuit|bench|tests|examples|notebooks|configs|docs)(?:/[a-z0-9_.][\w.-]*)+)(?![\w*<])"
+
+
 def test_docs_name_modules_and_public_names_that_exist():
     """Every `jaxpursuit.x.y`, `jaxpursuit/x.py`, `python -m bench.x` the docs name exists, and no private
     name of a module (`module._name`) is shown as something to use."""
     errors = []
     for page in PAGES:
         spans = " ".join(CODE_SPAN.findall(page.read_text())) + " " + page.read_text()
-        for path in set(re.findall(r"\b((?:jaxpursuit|bench|tests|examples|notebooks|configs|docs)(?:/[a-z0-9_.][\w.-]*)+)(?![\w*<])", spans)):
+        for path in set(re.findall(PATH_NAME, spans)):
             if not (ROOT / path).exists():
                 errors.append(f"{page.relative_to(ROOT)}: {path} does not exist")
         for dotted in set(re.findall(r"\b((?:jaxpursuit|bench)(?:\.\w+)+)", spans)):

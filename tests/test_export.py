@@ -8,14 +8,15 @@ import jax
 import numpy as np
 import pytest
 
-from jaxpursuit import config, export, numpy_policy, policy, train
+from jaxpursuit import export, numpy_policy
+from jaxpursuit.runs import loading
 
 
 @pytest.fixture(scope="module")
 def shipped(tmp_path_factory):
     out = export.main(["run=shipped", f"out={tmp_path_factory.mktemp('export') / 'policy.npz'}"])
-    cfg = config.load([], base=config.OmegaConf.load(policy.SHIPPED / "config.yaml"))
-    setup, env_params, actor, _, _ = train.load_actor(cfg, policy.SHIPPED)
+    loaded = loading.load_actor("shipped")
+    setup, env_params, actor = loaded.setup, loaded.env_params, loaded.actor
     return out, setup, env_params, jax.tree.map(lambda x: x[0], actor)
 
 

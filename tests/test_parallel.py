@@ -12,7 +12,7 @@ import sys
 import jax
 import pytest
 
-from jaxpursuit import config, train
+from jaxpursuit import config, experiment, training
 from tests.test_train import TINY, metric_lines
 
 COMPARED = ("episodes", "collisions_A", "mean_return", "critic_loss", "actor_loss", "alpha", "q_mean")
@@ -22,7 +22,7 @@ COMPARED = ("episodes", "collisions_A", "mean_return", "critic_loss", "actor_los
 def one_device(tmp_path_factory):
     """The metric lines of the tiny run on one device (4 chunks, checkpoints at chunks 2 and 4)."""
     root = tmp_path_factory.mktemp("runs")
-    train.run(config.load([*TINY, f"run.dir={root}", "run.name=one"]), progress=False)
+    training.run(config.load([*TINY, f"run.dir={root}", "run.name=one"]), progress=False)
     return metric_lines(root / "one")
 
 
@@ -35,16 +35,16 @@ def assert_same_metrics(lines, reference):
 
 TWO_PROCESSES = """
 import json, sys
-from jaxpursuit import config, train
+from jaxpursuit import config, experiment, training
 tiny, run_dir, port, pid = json.loads(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4]
 args = [*tiny, "run.dir=" + run_dir, "run.name=mh", "train.devices=auto", "dist.coordinator=127.0.0.1:" + port,
         "dist.num_processes=2", "dist.process_id=" + pid]
-try:
-    config.load([*args, "train.num_envs=6"])
+try:  # the machine's devices are asked when training starts, not when a config loads
+    experiment.check_resources(config.load([*args, "train.num_envs=6"], join=True))
 except config.ConfigError as e:
     print(e)
-train.run(config.load(args), stop_after_chunks=3, progress=False)  # as if killed after chunk 3 (saved at 2)
-print(json.dumps(train.run(config.load([*args, "resume=true"]), progress=False)))
+training.run(config.load(args, join=True), stop_after_chunks=3, progress=False)  # as if killed after 3 (saved at 2)
+print(json.dumps(training.run(config.load([*args, "resume=true"], join=True), progress=False)))
 """
 
 
@@ -68,7 +68,7 @@ def test_two_processes_of_two_devices_train_and_resume_as_one_device_does(one_de
     summaries = [json.loads(out.strip().splitlines()[-1]) for out, _ in outs]
     for s in summaries:
         assert s["processes"] == 2 and s["devices"] == 4 and s["envs_per_device"] == 1 and s["complete"]
-        assert s["compilations"] == 2  # one per session: the killed one and the resumed one
+        assert s["sessions"] == 2 and s["compilations"]["train_chunk"] == 2  # one per session (XLA's count)
     assert summaries[0]["stages"] == summaries[1]["stages"]  # both evaluated the same actor
     assert_same_metrics(metric_lines(tmp_path / "mh"), one_device)
 
@@ -84,5 +84,6 @@ def test_bad_dist_settings_are_refused_before_joining(extra, key):
 
 
 def test_more_devices_than_there_are_is_refused():
+    too_many = config.load([*TINY, f"train.devices={jax.device_count() + 1}"])  # loads: no machine is asked
     with pytest.raises(config.ConfigError, match="train.devices"):
-        config.load([*TINY, f"train.devices={jax.device_count() + 1}"])
+        experiment.check_resources(too_many)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from jaxpursuit import plotting
+from jaxpursuit.report import curves
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -30,19 +31,35 @@ def write_run(path, stages, per_seed=False):
 def test_learning_curves_write_a_png(tmp_path):
     runs = [write_run(tmp_path / "prog", ["I", "II", "III"]), write_run(tmp_path / "base", ["baseline"]),
             write_run(tmp_path / "seeds", ["I", "II"], per_seed=True)]
-    for x in plotting.X_AXES:
-        out = plotting.learning_curves(runs, tmp_path / "plots" / f"fig6_{x}.png", x=x)
-        data = out.read_bytes()
-        assert data.startswith(PNG) and len(data) > 20_000
+    for x in curves.X_AXES:
+        out = curves.learning_curves(runs, tmp_path / "plots" / f"fig6_{x}.png", x=x)
+        assert out.read_bytes().startswith(PNG)
         assert not list(out.parent.glob(".*"))  # no temporary file left behind
+
+
+def test_learning_curves_draw_the_smoothed_return_and_a_sample_sd_band(tmp_path):
+    run = write_run(tmp_path / "seeds", ["I", "II"], per_seed=True)
+    ax = curves.learning_curves_figure([run], labels=["seeds"]).axes[0]
+    lines = [r for r in json.loads("[" + ",".join((run / "metrics.jsonl").read_text().splitlines()[:-1]) + "]")
+             if r["episodes"] > 0]
+    ys, stages = np.array([r["mean_return"] for r in lines]), [r["stage"] for r in lines]
+    smoothed = next(line for line in ax.lines if line.get_label() == "seeds")
+    np.testing.assert_allclose(smoothed.get_xdata(), np.cumsum([r["episodes"] for r in lines]))
+    np.testing.assert_allclose(smoothed.get_ydata(), curves.smooth_stages(ys, stages, max(1, len(ys) // 20)))
+    # each chunk's two seeds are mean -+ 1: the band is one sample sd (sqrt 2) each side, not the population's 1
+    v = ax.collections[0].get_paths()[0].vertices  # the band's polygon: one edge forwards, the other back
+    n = len(smoothed.get_xdata())
+    for edge in (v[1 : n + 1], v[n + 2 : 2 * n + 2][::-1]):
+        np.testing.assert_allclose(edge[:, 0], smoothed.get_xdata())
+        np.testing.assert_allclose(np.abs(edge[:, 1] - smoothed.get_ydata()), np.sqrt(2), rtol=1e-6)
 
 
 def test_smooth_keeps_length_and_constants():
     y = np.array([1.0, 1.0, 1.0, 1.0, 1.0])
-    np.testing.assert_allclose(plotting.smooth(y, 3), y)
-    np.testing.assert_allclose(plotting.smooth(np.array([0.0, 3.0, 0.0]), 3), [1.5, 1.0, 1.5])
+    np.testing.assert_allclose(curves.smooth(y, 3), y)
+    np.testing.assert_allclose(curves.smooth(np.array([0.0, 3.0, 0.0]), 3), [1.5, 1.0, 1.5])
     # Within each stage only: the step between stages stays a step.
-    got = plotting.smooth_stages(np.array([0.0, 0.0, 0.0, 9.0, 9.0]), ["I", "I", "I", "II", "II"], 3)
+    got = curves.smooth_stages(np.array([0.0, 0.0, 0.0, 9.0, 9.0]), ["I", "I", "I", "II", "II"], 3)
     np.testing.assert_allclose(got, [0.0, 0.0, 0.0, 9.0, 9.0])
 
 

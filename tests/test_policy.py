@@ -4,27 +4,32 @@ on fixed seeds."""
 import json
 
 import jax
+import numpy as np
 
-from jaxpursuit import config, evaluate, policy, train
+from jaxpursuit import metrics
+from jaxpursuit.runs import loading, policy_dir
 
 
 def test_shipped_policy_is_small_and_documented():
-    files = {p.name: p.stat().st_size for p in policy.SHIPPED.iterdir()}
+    files = {p.name: p.stat().st_size for p in policy_dir.SHIPPED.iterdir()}
     assert {"config.yaml", "policy.msgpack", "policy.json"} <= set(files)
     assert sum(files.values()) < 3_000_000
-    info = json.loads((policy.SHIPPED / "policy.json").read_text())
+    info = json.loads((policy_dir.SHIPPED / "policy.json").read_text())
     assert "python -m jaxpursuit.train stage=all" in info["command"]
     assert [s["name"] for s in info["stages"]] == ["I", "II", "III", "IV", "V", "VI"]
 
 
 def test_shipped_policy_beats_an_untrained_actor():
-    cfg = config.load([], base=config.OmegaConf.load(policy.SHIPPED / "config.yaml"))
-    setup, _, actor, opponent, _ = train.load_actor(cfg, policy.SHIPPED)
-    untrained = jax.tree.map(lambda x: x[None], setup.agent.init(jax.random.key(0)).actor_params)
+    loaded = loading.load_actor("shipped")
+    setup, actor, opponent = loaded.setup, loaded.actor, loaded.opponent
     scene = {s.name: s for s in setup.stages}["II"].eval_params  # random B among stage II's obstacles
-    run = jax.jit(setup.make_evaluator(20))
+    run = jax.jit(setup.evaluator(20))
     key = jax.random.key(2024)
-    trained, fresh = (evaluate.summarise_seeds(run(a, opponent, scene, key)) for a in (actor, untrained))
-    assert trained["A"]["episode_ratio"] >= 0.8 and trained["A"]["episode_ratio"] > fresh["A"]["episode_ratio"] + 0.3
-    assert trained["A"]["time_ratio"] > fresh["A"]["time_ratio"] + 0.3
+    trained = metrics.summarise_seeds(run(actor, opponent, scene, key))
+    # untrained actors differ a lot from one init to the next (P1 0.3-0.7 here): against the mean of five
+    fresh = [metrics.summarise_seeds(run(jax.tree.map(lambda x: x[None], setup.agent.init(jax.random.key(k))
+                                                      .actor_params), opponent, scene, key))["A"] for k in range(5)]
+    assert trained["A"]["episode_ratio"] >= 0.8
+    assert trained["A"]["episode_ratio"] > np.mean([f["episode_ratio"] for f in fresh]) + 0.3
+    assert trained["A"]["time_ratio"] > np.mean([f["time_ratio"] for f in fresh]) + 0.3
     assert trained["A"]["collision_rate"] <= 0.15

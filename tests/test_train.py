@@ -8,8 +8,10 @@ import jax
 import numpy as np
 import pytest
 
-from jaxpursuit import config, evaluate, train
-from jaxpursuit.checkpoint import Checkpointer
+from jaxpursuit import config, evaluate, train, training
+from jaxpursuit.experiment import Setup
+from jaxpursuit.runs import loading
+from jaxpursuit.runs.checkpoint import Checkpointer
 from tests.test_checkpoint import flip_bits
 
 TINY = ["env.max_obstacles=2", "env.max_steps=20", "curriculum.stages.I.n_obstacles=[1,2]", "train.num_envs=4",
@@ -26,24 +28,24 @@ def full_run(tmp_path_factory):
     """One uninterrupted run of 4 chunks (checkpoints at chunks 2 and 4)."""
     root = tmp_path_factory.mktemp("runs")
     cfg = config.load([*TINY, f"run.dir={root}", "run.name=full"])
-    return cfg, train.run(cfg, progress=False), root / "full"
+    return cfg, training.run(cfg, progress=False), root / "full"
 
 
 def metric_lines(run_dir):
     lines = [json.loads(s) for s in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    return [{k: v for k, v in r.items() if k not in train.TIMING_KEYS} for r in lines]
+    return [{k: v for k, v in r.items() if k not in training.TIMING_KEYS} for r in lines]
 
 
 def final_state(cfg, run_dir):
-    setup = train.Setup.create(cfg)
-    init, _ = setup.make_train()
-    runner, _, meta = train._restore(setup, init, Checkpointer(run_dir / "checkpoints"), None)
+    setup = Setup.create(cfg)
+    restored = loading.restore(setup, Checkpointer(run_dir / "checkpoints"), None)
+    runner, meta = restored.runner, restored.meta
     return runner, meta
 
 
 def test_run_writes_its_directory_and_compiles_once(full_run):
     cfg, summary, run_dir = full_run
-    assert summary["compilations"] == 1 and summary["complete"]
+    assert summary["compilations"]["train_chunk"] == 1 and summary["complete"]
     assert summary["env_steps"] == 128 and summary["updates"] == 128 // 4 - 32 // 4 + 1
     for k in ("compile_s", "wall_time_s", "env_steps_per_s", "updates_per_s"):
         assert summary[k] > 0
@@ -68,11 +70,11 @@ def test_run_writes_its_directory_and_compiles_once(full_run):
 def test_resumed_run_equals_uninterrupted_run(full_run, tmp_path):
     cfg_full, summary_full, dir_full = full_run
     cfg = tiny(tmp_path, "run.name=cut")
-    cut = train.run(cfg, stop_after_chunks=3, progress=False)  # chunk 3 runs but only chunk 2 is checkpointed
+    cut = training.run(cfg, stop_after_chunks=3, progress=False)  # chunk 3 runs but only chunk 2 is checkpointed
     assert not cut["complete"] and Checkpointer(tmp_path / "cut" / "checkpoints").latest_step() == 2
     with open(tmp_path / "cut" / "metrics.jsonl", "a") as f:
         f.write('{"chunk": 4, "half a li')  # as if killed mid-write
-    resumed = train.run(train._resolve([*TINY, f"run.dir={tmp_path}", "run.name=cut", "resume=true"]),
+    resumed = training.run(loading.resume_config([*TINY, f"run.dir={tmp_path}", "run.name=cut", "resume=true"]),
                         progress=False)
     assert resumed["complete"] and resumed["env_steps"] == summary_full["env_steps"]
     assert resumed["updates"] == summary_full["updates"] and resumed["stages"] == summary_full["stages"]
@@ -89,14 +91,14 @@ def test_resumed_run_equals_uninterrupted_run(full_run, tmp_path):
 def test_existing_run_needs_resume_and_resume_keeps_the_config(full_run):
     cfg, _, run_dir = full_run
     with pytest.raises(config.ConfigError, match="run.name"):
-        train.run(cfg, progress=False)
+        training.run(cfg, progress=False)
     with pytest.raises(SystemExit, match=r"^config error: run.name: \S+full already holds a run; pass resume=true"):
         train.main([*TINY, f"run.dir={run_dir.parent}", "run.name=full"])  # one line from the CLI, no traceback
     base = [*TINY, f"run.dir={run_dir.parent}", "run.name=full", "resume=true"]
     with pytest.raises(SystemExit, match="train.num_envs"):
         train.main([*base, "train.num_envs=8"])
     # Only the keys the run was made with count: a resume that names nothing else keeps them.
-    resolved = train._resolve([f"run.dir={run_dir.parent}", "run.name=full", "resume=true"])
+    resolved = loading.resume_config([f"run.dir={run_dir.parent}", "run.name=full", "resume=true"])
     assert resolved.train.num_envs == 4 and list(resolved.sac.hidden) == [16, 16]
 
 
@@ -119,13 +121,13 @@ def test_seeds_train_side_by_side_in_one_program(full_run, tmp_path):
     _, summary_0, dir_0 = full_run
     cfg = tiny(tmp_path, "seeds=2")
     assert cfg.run.name == "stageI-seeds0-1"
-    summary = train.run(cfg, progress=False)
-    assert summary["compilations"] == 1 and summary["seeds"] == 2 and summary["env_steps"] == 128
+    summary = training.run(cfg, progress=False)
+    assert summary["compilations"]["train_chunk"] == 1 and summary["seeds"] == 2 and summary["env_steps"] == 128
     ev = summary["stages"][0]["eval"]
     assert ev["seeds"] == 2 and len(ev["per_seed"]) == 2 and ev["episodes"] == 4
     ratios = [r["A"]["time_ratio"] for r in ev["per_seed"]]
     assert ev["A"]["time_ratio"] == pytest.approx(np.mean(ratios))
-    assert ev["spread"]["A"]["time_ratio"] == pytest.approx(np.std(ratios))
+    assert ev["spread"]["A"]["time_ratio"] == pytest.approx(np.std(ratios, ddof=1))  # the sample sd
     assert "±" in (tmp_path / cfg.run.name / "results.md").read_text()
     lines = metric_lines(tmp_path / cfg.run.name)
     for rec, one in zip(lines, metric_lines(dir_0), strict=True):
@@ -134,8 +136,8 @@ def test_seeds_train_side_by_side_in_one_program(full_run, tmp_path):
     assert ev["per_seed"][0]["A"]["time_ratio"] == pytest.approx(summary_0["stages"][0]["eval"]["A"]["time_ratio"],
                                                                  abs=1e-6)
     # Seed i of the program is the run of seed + i: the same key a one-seed run of seed=1 starts from.
-    keys = train.Setup.create(cfg).keys()
-    one_seed = train.Setup.create(tiny(tmp_path, "seed=1")).keys()
+    keys = Setup.create(cfg).keys()
+    one_seed = Setup.create(tiny(tmp_path, "seed=1")).keys()
     np.testing.assert_array_equal(jax.random.key_data(keys[1]), jax.random.key_data(one_seed[0]))
     assert rec["per_seed"]["critic_loss"][0] != rec["per_seed"]["critic_loss"][1]
     record = evaluate.main([f"run={tmp_path / cfg.run.name}", "episodes=4"])
@@ -151,7 +153,7 @@ def test_evaluation_takes_another_opponent_and_scene(full_run):
         config.load([*wide, "eval.b_mix=[0,0,1]"])
     with pytest.raises(config.ConfigError, match="eval.*n_obstacles_max must be <= max_obstacles=2"):
         config.load([*TINY, "eval.scene=IV"])  # IV's up to 15 obstacles do not fit 2 slots
-    setup = train.Setup.create(config.load([*wide, "eval.scene=IV", "eval.b_mix=[0,0,1,0]"]))
+    setup = Setup.create(config.load([*wide, "eval.scene=IV", "eval.b_mix=[0,0,1,0]"]))
     p = setup.stages[0].eval_params
     assert (int(p.n_obstacles_min), int(p.n_obstacles_max)) == (8, 15) and float(p.start_size) == 60.0
     np.testing.assert_array_equal(np.asarray(p.b_mix), [0, 0, 1, 0])
@@ -183,5 +185,6 @@ def test_resume_refuses_a_checkpoint_of_another_config_or_a_damaged_one_in_one_l
     with pytest.raises(SystemExit, match=one_line):
         evaluate.main([f"run={damaged}", "episodes=4"])
     shutil.rmtree(damaged / "checkpoints" / "4")  # as the message says: resumes from chunk 2
-    resumed = train.run(train._resolve([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"]), progress=False)
+    resumed = training.run(loading.resume_config([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"]),
+                           progress=False)
     assert resumed["complete"] and resumed["env_steps"] == 128

@@ -3,18 +3,19 @@
 
 import jax
 
-from jaxpursuit import config, evaluate, train
+from jaxpursuit import config, metrics, training
+from jaxpursuit.experiment import Setup
 
 
 def test_short_stage_one_run_learns(tmp_path):
     """A small budget on stage I already beats the untrained policy on the same fixed-seed episodes."""
     cfg = config.load(LEARN + [f"run.dir={tmp_path}", "run.name=learn"])
-    summary = train.run(cfg, progress=False)
+    summary = training.run(cfg, progress=False)
     trained = summary["stages"][0]["eval"]
-    setup = train.Setup.create(cfg)
+    setup = Setup.create(cfg)
     untrained_params = setup.agent.init(jax.random.key(cfg.seed)).actor_params
-    evaluator = jax.jit(evaluate.make_evaluator(setup.env, setup.agent.deterministic_action, cfg.eval.episodes))
-    untrained = evaluate.summarise(evaluator(untrained_params, setup.stages[0].env_params,
+    evaluator = jax.jit(metrics.make_evaluator(setup.env, setup.agent.deterministic_action, cfg.eval.episodes))
+    untrained = metrics.summarise(evaluator(untrained_params, setup.stages[0].env_params,
                                              jax.random.key(cfg.eval.seed)))
     print("untrained", untrained, "trained", trained)
     assert trained["A"]["mean_return"] > untrained["A"]["mean_return"] + LEARN_RETURN_MARGIN

@@ -19,8 +19,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpursuit import config, train
-from jaxpursuit.checkpoint import Checkpointer
+from jaxpursuit import config, train, training
+from jaxpursuit.experiment import Setup
+from jaxpursuit.runs import loading
+from jaxpursuit.runs.checkpoint import Checkpointer
 from tests.test_train import TINY, metric_lines, tiny  # every line parsed: a torn line fails there
 
 CHUNKS, EVERY = 16, 4
@@ -38,7 +40,7 @@ def args(root, name, *extra):
 def reference(tmp_path_factory):
     """The run uninterrupted, in this process: (summary, metrics lines, final runner state)."""
     root = tmp_path_factory.mktemp("ref")
-    summary = train.run(config.load(args(root, "ref")), progress=False)
+    summary = training.run(config.load(args(root, "ref")), progress=False)
     return summary, metric_lines(root / "ref"), final_leaves(root, "ref")
 
 
@@ -52,10 +54,10 @@ def latest(run_dir):
 
 def final_leaves(root, name):
     cfg = config.load(args(root, name))
-    setup = train.Setup.create(cfg)
-    init, _ = setup.make_train()
+    setup = Setup.create(cfg)
     ckpt = Checkpointer(root / name / "checkpoints")
-    runner, opponent, meta = train._restore(setup, init, ckpt, None)
+    restored = loading.restore(setup, ckpt, None)
+    runner, opponent, meta = restored.runner, restored.opponent, restored.meta
     ckpt.close()
     leaves = [jax.random.key_data(x) if jax.numpy.issubdtype(x.dtype, jax.dtypes.prng_key) else x
               for x in jax.tree.leaves((runner, opponent))]
@@ -75,9 +77,9 @@ def assert_same_run(summary, run_dir, root, name, reference):
 def test_same_config_and_seed_give_identical_metrics_and_parameters(reference, tmp_path):
     """Bit for bit on one machine and install: every metric of every chunk, the networks, optimiser
     states, alpha, buffer, env states and RNG keys of the final checkpoint."""
-    summary = train.run(config.load(args(tmp_path, "again")), progress=False)
+    summary = training.run(config.load(args(tmp_path, "again")), progress=False)
     assert_same_run(summary, tmp_path / "again", tmp_path, "again", reference)
-    train.run(config.load(args(tmp_path, "seed1", "seed=1", "train.total_env_steps=64")), progress=False)
+    training.run(config.load(args(tmp_path, "seed1", "seed=1", "train.total_env_steps=64")), progress=False)
     assert metric_lines(tmp_path / "seed1")[-1] != reference[1][1]  # the seed matters: the test can fail
 
 
@@ -148,7 +150,7 @@ def test_a_non_finite_loss_stops_the_run_naming_the_chunk_and_keeps_the_last_goo
     turns the critic's target NaN at the first update (chunk 3): the run stops there with Diverged
     naming the chunk and the quantities, the chunk-2 checkpoint stays the latest, and the CLI exits
     with a one-line message."""
-    create = train.Setup.create
+    create = Setup.create
 
     def poisoned(cfg):
         setup = create(cfg)
@@ -156,11 +158,12 @@ def test_a_non_finite_loss_stops_the_run_naming_the_chunk_and_keeps_the_last_goo
             stage.hyper = stage.hyper.replace(gamma=jnp.float32(jnp.nan))
         return setup
 
-    monkeypatch.setattr(train.Setup, "create", staticmethod(poisoned))
+    monkeypatch.setattr(Setup, "create", staticmethod(poisoned))
     cfg = tiny(tmp_path, "run.name=nan", "train.learning_starts=68")  # the first update comes in chunk 3
-    expected = r"chunk 3 \(stage I\): .*critic_loss.*network parameters \(\d+ non-finite.*chunk 2, is intact"
-    with pytest.raises(train.Diverged, match=expected):
-        train.run(cfg, progress=False)
+    expected = (r"chunk 3 \(stage I\): .*critic_loss.*agent state \(networks, targets, optimisers\) "
+                r"\(\d+ non-finite.*chunk 2, is intact")
+    with pytest.raises(training.Diverged, match=expected):
+        training.run(cfg, progress=False)
     ckpt = Checkpointer(tmp_path / "nan" / "checkpoints")
     assert ckpt.latest_step() == 2
     ckpt.close()

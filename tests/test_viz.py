@@ -1,8 +1,6 @@
 """Episode pictures: the recorder plays exactly the evaluation's episodes, and each figure and the
 animation come out as valid, non-trivial image files (PNG, GIF; MP4 through ffmpeg's pipe)."""
 
-import os
-import stat
 
 import jax
 import jax.numpy as jnp
@@ -10,7 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from jaxpursuit import evaluate
+from jaxpursuit import metrics
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.viz import animation, draw, figures, record
 
@@ -29,7 +27,7 @@ def episodes():
                              start_size=50.0, b_mix=(0.0, 0.5, 0.5, 0.0))
     key = jax.random.key(7)
     eps = record.record(env, steer, None, params, record.episode_keys(key, 6, episodes=6))
-    counts = jax.jit(evaluate.make_evaluator(env, steer, 6))(None, params, key)
+    counts = jax.jit(metrics.make_evaluator(env, steer, 6))(None, params, key)
     return eps, jax.device_get(counts), env
 
 
@@ -66,11 +64,40 @@ def test_box_corners_and_sector_angles():
 def test_figures_write_pngs(episodes, tmp_path, kind):
     ep = max(episodes[0], key=lambda e: e.steps)
     out = getattr(figures, kind)(ep, tmp_path / "plots" / f"{kind}.png")
-    data = out.read_bytes()
-    assert data.startswith(PNG) and len(data) > 20_000
+    assert out.read_bytes().startswith(PNG)
     with Image.open(out) as im:
-        assert im.size[0] > 500 and len(np.unique(np.asarray(im.convert("L")))) > 20  # drawn on, not blank
+        assert im.size[0] > 500
     assert not list(out.parent.glob(".*"))  # no temporary file left behind
+
+
+def labelled(ax, label):
+    return next(line for line in ax.lines if line.get_label() == label)
+
+
+def test_trajectory_draws_both_paths_where_the_cars_went(episodes):
+    ep = max(episodes[0], key=lambda e: e.steps)
+    ax = figures.trajectory_figure(ep).axes[0]
+    for car, name in ((0, "Car A"), (1, "Car B")):
+        np.testing.assert_allclose(labelled(ax, name).get_xydata(), ep.pos[car])
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    assert x0 <= ep.pos[..., 0].min() and ep.pos[..., 0].max() <= x1  # both paths inside the view
+    assert y0 <= ep.pos[..., 1].min() and ep.pos[..., 1].max() <= y1
+    assert len(ax.patches) >= len(ep.obstacles["kinds"])  # every obstacle drawn (besides arena and cars)
+
+
+def test_timeseries_plots_distance_angles_and_shades_a_s_advantage(episodes):
+    ep = max(episodes[0], key=lambda e: e.steps)
+    ax_d, ax_a = figures.timeseries_figure(ep).axes
+    np.testing.assert_allclose(labelled(ax_d, "distance").get_ydata(), ep.distance, rtol=1e-6)
+    np.testing.assert_allclose(labelled(ax_a, "Car A").get_ydata(), np.degrees(ep.attack_angle[0]), rtol=1e-6)
+    np.testing.assert_allclose(labelled(ax_a, "Car B").get_ydata(), np.degrees(ep.attack_angle[1]), rtol=1e-6)
+    shaded = [c for c in ax_d.collections if c.get_label() == "A has the advantage"]
+    assert len(shaded) == 1
+    # the shaded stretches are where Delta I1 > 0: as many as the runs of advantage in the episode
+    ahead = (ep.delta_i1 > 0).astype(int)
+    runs = int(np.sum(np.diff(np.concatenate([[0], ahead])) == 1))
+    assert len(shaded[0].get_paths()) == runs
 
 
 def test_animation_writes_a_gif_with_one_frame_per_stride(episodes, tmp_path):
@@ -89,20 +116,28 @@ def test_animation_writes_a_gif_with_one_frame_per_stride(episodes, tmp_path):
             animation.animate(ep, bad, stride=0 if bad.suffix == ".gif" else 1)
 
 
-def test_mp4_goes_through_ffmpeg_or_says_it_is_missing(episodes, tmp_path, monkeypatch):
-    ep, path = episodes[0][0], os.environ["PATH"]
-    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
-    with pytest.raises(ValueError, match="needs ffmpeg"):
-        animation.animate(ep, tmp_path / "ep.mp4")
-    # A stand-in ffmpeg that stores the raw frames it is piped: the contract of the real one.
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    fake = bin_dir / "ffmpeg"
-    fake.write_text(f'#!/bin/sh\nfor a; do last="$a"; done\ncat > "$last"\necho "$@" > {tmp_path / "args"}\n')
-    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
-    monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{path}")
+def test_mp4_is_encoded_by_a_real_ffmpeg_or_says_it_is_missing(episodes, tmp_path, monkeypatch):
+    import sys
+
+    import imageio_ffmpeg
+
+    ep = episodes[0][0]
+    with monkeypatch.context() as m:  # no ffmpeg on PATH and no imageio-ffmpeg wheel: a clear refusal
+        m.setenv("PATH", str(tmp_path / "empty"))
+        m.setitem(sys.modules, "imageio_ffmpeg", None)
+        with pytest.raises(ValueError, match="needs ffmpeg"):
+            animation.animate(ep, tmp_path / "ep.mp4")
+        assert not (tmp_path / "ep.mp4").exists()
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))  # the wheel's binary is found without PATH
     out = animation.animate(ep, tmp_path / "ep.mp4", stride=5)
-    args = (tmp_path / "args").read_text().split()
-    w, h = map(int, args[args.index("-s") + 1].split("x"))
-    frames = len(range(0, ep.steps + 1, 5)) + (ep.steps % 5 != 0)
-    assert out.stat().st_size == w * h * 3 * frames
+    assert out.read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    reader = imageio_ffmpeg.read_frames(str(out))  # decoded by the real ffmpeg
+    meta = next(reader)
+    decoded = [np.frombuffer(f, np.uint8).reshape(meta["size"][1], meta["size"][0], 3) for f in reader]
+    assert len(decoded) == len(range(0, ep.steps + 1, 5)) + (ep.steps % 5 != 0)
+    gif = animation.animate(ep, tmp_path / "ep.gif", stride=5)  # the same frames through Pillow
+    with Image.open(gif) as im:
+        first = np.asarray(im.convert("RGB"), np.float32)
+    h, w = first.shape[:2]
+    assert np.mean(np.abs(decoded[0][:h, :w].astype(np.float32) - first)) < 12  # lossy, but the same picture
+    assert np.mean(np.abs(decoded[-1].astype(np.float32) - decoded[0])) > 0.5  # and the cars moved

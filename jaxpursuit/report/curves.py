@@ -44,9 +44,10 @@ def smooth_stages(y: np.ndarray, stages: Sequence[str], window: int) -> np.ndarr
     return out
 
 
-def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | None = None, x: str = "episodes",
-                    title: str = "Return per episode during training") -> Path:
-    """Write a PNG of the runs' learning curves on one axis (the paper's Figure 6); returns `out`."""
+def learning_curves_figure(runs: Sequence[Path], labels: Sequence[str] | None = None, x: str = "episodes",
+                           title: str = "Return per episode during training") -> Figure:
+    """The runs' learning curves on one axis (the paper's Figure 6): per run its raw line (faint), its
+    smoothed line (labelled), and for several seeds a band of one sample sd."""
     if x not in X_AXES:
         raise ValueError(f"x must be one of {X_AXES}, got {x!r}")
     labels = list(labels) if labels is not None else [Path(r).name for r in runs]
@@ -80,4 +81,10 @@ def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | Non
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
-    return save(fig, out)
+    return fig
+
+
+def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | None = None, x: str = "episodes",
+                    title: str = "Return per episode during training") -> Path:
+    """`learning_curves_figure` written to `out` as PNG (the paper's Figure 6); returns `out`."""
+    return save(learning_curves_figure(runs, labels, x, title), out)

@@ -39,7 +39,8 @@ class CheckpointError(ValueError):
 
 
 # TensorStore's status codes: of the data itself (missing, cut short, undecodable), and of the way to it.
-_DAMAGE_CODES = re.compile(r"\b(OUT_OF_RANGE|DATA_LOSS|NOT_FOUND|INVALID_ARGUMENT)\b")
+_DAMAGE_CODES = re.compile(r"\b(OUT_OF_RANGE|DATA_LOSS|NOT_FOUND|INVALID_ARGUMENT|FAILED_PRECONDITION)\b|corrupt",
+                           re.IGNORECASE)
 _TRANSIENT_CODES = re.compile(r"\b(UNAVAILABLE|DEADLINE_EXCEEDED|PERMISSION_DENIED|ABORTED|UNKNOWN)\b")
 
 
@@ -53,9 +54,9 @@ def read_failure(error: BaseException) -> str | None:
     for e in chain:
         if isinstance(e, json.JSONDecodeError | FileNotFoundError | IsADirectoryError):
             return "damaged"
-        if isinstance(e, KeyError) and "not found in the checkpoint" in str(e):
-            return "damaged"
-        if _DAMAGE_CODES.search(str(e)) and "rror reading" in str(e) or "rror decoding" in str(e):
+        if isinstance(e, KeyError) and ("not found in the checkpoint" in str(e) or "Unknown key" in str(e)):
+            return "damaged"  # an item's directory is gone
+        if _DAMAGE_CODES.search(str(e)) and ("rror reading" in str(e) or "rror decoding" in str(e)):
             return "damaged"
     for e in chain:
         if isinstance(e, OSError) or (_TRANSIENT_CODES.search(str(e)) and "rror reading" in str(e)):

@@ -64,7 +64,7 @@ def outcome(ep: Episode) -> str:
     return f"{ep.steps} steps ({end}); advantage to {who}, p1 {np.mean(ep.delta_i1 > 0):.0%}"
 
 
-def trajectory(ep: Episode, out: Path | str, marks: int = 6, title: str | None = None) -> Path:
+def trajectory_figure(ep: Episode, marks: int = 6, title: str | None = None) -> Figure:
     """Both cars' paths among the obstacles, the cars numbered at `marks` instants, B's attack sector."""
     fig = Figure(figsize=(6.4, 6.4), dpi=110)
     ax = fig.subplots()
@@ -83,7 +83,12 @@ def trajectory(ep: Episode, out: Path | str, marks: int = 6, title: str | None =
     ax.set_title(title or outcome(ep), fontsize=9)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    return save(fig, out)
+    return fig
+
+
+def trajectory(ep: Episode, out: Path | str, marks: int = 6, title: str | None = None) -> Path:
+    """`trajectory_figure` written to `out` as PNG."""
+    return save(trajectory_figure(ep, marks, title), out)
 
 
 def _shade(ax, t: np.ndarray, where: np.ndarray, label: str | None) -> None:
@@ -91,7 +96,7 @@ def _shade(ax, t: np.ndarray, where: np.ndarray, label: str | None) -> None:
                     transform=ax.get_xaxis_transform(), label=label)
 
 
-def timeseries(ep: Episode, out: Path | str, title: str | None = None) -> Path:
+def timeseries_figure(ep: Episode, title: str | None = None) -> Figure:
     """Distance between the cars and both attack angles against time, A's advantage shaded."""
     fig = Figure(figsize=(7.5, 5.5), dpi=110)
     ax_d, ax_a = fig.subplots(2, 1, sharex=True)
@@ -116,10 +121,15 @@ def timeseries(ep: Episode, out: Path | str, title: str | None = None) -> Path:
     for ax in (ax_d, ax_a):
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    return save(fig, out)
+    return fig
 
 
-def snapshot(ep: Episode, out: Path | str, i: int = 0, title: str | None = None) -> Path:
+def timeseries(ep: Episode, out: Path | str, title: str | None = None) -> Path:
+    """`timeseries_figure` written to `out` as PNG."""
+    return save(timeseries_figure(ep, title), out)
+
+
+def snapshot_figure(ep: Episode, i: int = 0, title: str | None = None) -> Figure:
     """The scene at state `i`: both cars, their paths so far, A's lidar rays and B's attack sector."""
     fig = Figure(figsize=(6.4, 6.4), dpi=110)
     ax = fig.subplots()
@@ -137,4 +147,9 @@ def snapshot(ep: Episode, out: Path | str, i: int = 0, title: str | None = None)
     ax.set_title(title or f"t = {ep.t[i]:.1f} s; A's lidar (m): {seen}", fontsize=8)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    return save(fig, out)
+    return fig
+
+
+def snapshot(ep: Episode, out: Path | str, i: int = 0, title: str | None = None) -> Path:
+    """`snapshot_figure` written to `out` as PNG."""
+    return save(snapshot_figure(ep, i, title), out)

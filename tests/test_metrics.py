@@ -5,7 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpursuit.evaluate import count_step, empty_counts, make_evaluator, results_markdown, summarise, summarise_seeds
+from jaxpursuit.metrics import count_step, empty_counts, make_evaluator, mean_sd, summarise, summarise_seeds
+from jaxpursuit.report.tables import results_markdown
 from tests.conftest import jitted, small_env
 
 
@@ -66,9 +67,23 @@ def test_summarise_seeds_gives_mean_and_spread():
     assert rec["seeds"] == 2 and rec["episodes"] == 2
     assert rec["per_seed"] == [summarise(one), summarise(two)]
     assert rec["A"]["time_ratio"] == pytest.approx((0.475 + 1.0) / 2)
-    assert rec["spread"]["A"]["time_ratio"] == pytest.approx((1.0 - 0.475) / 2)
+    # the sample sd (ddof=1): of two values, |a - b| / sqrt(2); the population sd would give |a - b| / 2
+    assert rec["spread"]["A"]["time_ratio"] == pytest.approx((1.0 - 0.475) / np.sqrt(2))
     assert rec["A"]["episode_ratio"] == 0.75 and rec["spread"]["A"]["collision_rate"] == 0.0
     assert summarise_seeds({k: v[:1] for k, v in stacked.items()}) == summarise(one)
+
+
+def test_three_seeds_spread_is_the_sample_sd():
+    base = {"steps": [10], "m1": [5], "m2": [0], "m3": [5], "advantage": [0.0], "return": [0.0],
+            "collision_A": [False], "collision_B": [False]}
+    stacked = {k: np.stack([np.asarray(v) for _ in range(3)]) for k, v in base.items()}
+    stacked["return"] = np.array([[1.0], [2.0], [6.0]])
+    rec = summarise_seeds(stacked)
+    assert rec["A"]["mean_return"] == pytest.approx(3.0)
+    assert rec["spread"]["A"]["mean_return"] == pytest.approx(np.sqrt(((1 - 3) ** 2 + (2 - 3) ** 2 + 3**2) / 2))
+    mean, sd = mean_sd([1.0, 2.0, 6.0])
+    assert mean == pytest.approx(3.0) and sd == pytest.approx(np.sqrt(7.0))
+    assert mean_sd([4.0])[1] == 0.0  # one seed: no spread, not NaN
 
 
 def constant_act(action, obs):

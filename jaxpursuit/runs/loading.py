@@ -1,0 +1,169 @@
+"""Loading a run or a policy directory, without side effects: its config (no device or cluster calls),
+its checkpoints restored into the run's shapes, and its actor without the replay buffer.
+
+    loaded = load_actor("runs/stageall-seed0")       # or a policy directory, or "shipped"
+    loaded.setup, loaded.env_params, loaded.actor, loaded.opponent, loaded.step
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from omegaconf import DictConfig, OmegaConf
+
+from jaxpursuit import config, curriculum, parallel
+from jaxpursuit.env.params import EnvParams
+from jaxpursuit.experiment import Setup
+from jaxpursuit.loop import RunnerState
+from jaxpursuit.runs import policy_dir
+from jaxpursuit.runs.checkpoint import Checkpointer, CheckpointError
+
+CONFIG_FILE = policy_dir.CONFIG_FILE
+# Keys a resumed run may change; any other difference from the saved config.yaml is refused.
+# run.dir and run.name say where it lives now (a run directory may be moved or copied and resumed).
+RESUMABLE_KEYS = ("resume", "run.dir", "run.name", "train.total_env_steps", "curriculum.stage_env_steps",
+                  "train.checkpoint_every", "train.keep_checkpoints", "train.devices", "train.debug_nans",
+                  "dist.coordinator", "dist.num_processes", "dist.process_id", "eval.episodes", "eval.seed",
+                  "eval.b_mix", "eval.scene")
+
+
+def resolve(run: str | Path) -> Path:
+    """A run or policy directory by its path; "shipped" is the policy shipped in the package."""
+    return policy_dir.SHIPPED if str(run) == "shipped" else Path(run)
+
+
+def load_config(run_dir: Path, overrides: Sequence[str] = (), key: str = "run") -> DictConfig:
+    """A run's (or policy directory's) saved config with `overrides`, validated; ConfigError naming `key`
+    where there is none or it does not validate."""
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.exists():
+        raise config.ConfigError(f"{key}: {run_dir} has no {CONFIG_FILE} (not a run or policy directory)")
+    try:
+        return config.load(overrides, base=OmegaConf.load(path))
+    except config.ConfigError as e:
+        raise config.ConfigError(f"{key}: the config in {run_dir} does not load: {e}") from None
+
+
+def resume_config(argv: Sequence[str]) -> DictConfig:
+    """The config of `python -m jaxpursuit.train ARGV`: the defaults with the overrides, or for
+    resume=true of an existing run its saved config, where the command line may change only
+    RESUMABLE_KEYS. A multi-process config joins its processes (config.load's `join`)."""
+    cfg = config.load(argv, join=True)
+    saved = Path(cfg.run.dir) / cfg.run.name / CONFIG_FILE
+    if not cfg.resume or not saved.exists():
+        return cfg
+    old = OmegaConf.load(saved)
+    resumed = config.load(argv, base=old.copy(), join=True)
+    for key in flat_keys(resumed):
+        if key not in RESUMABLE_KEYS and OmegaConf.select(resumed, key) != OmegaConf.select(old, key):
+            raise config.ConfigError(f"{key}: cannot change on resume (run has {OmegaConf.select(old, key)!r}, "
+                                     f"got {OmegaConf.select(resumed, key)!r}); start a new run.name instead")
+    return resumed
+
+
+def flat_keys(cfg: DictConfig, prefix: str = "") -> list[str]:
+    """The dotted keys of every leaf of `cfg`."""
+    keys = []
+    for k, v in cfg.items():
+        full = f"{prefix}{k}"
+        keys += flat_keys(v, full + ".") if isinstance(v, DictConfig) else [full]
+    return keys
+
+
+@dataclass(frozen=True)
+class Restored:
+    runner: RunnerState
+    opponent: Any  # the opponent actor of the stage the checkpoint was taken in, per seed
+    meta: dict  # the host loop's record (chunk, stage, timings, ...)
+
+
+def restore(setup: Setup, ckpt: Checkpointer, step: int | None, sharded: bool = False) -> Restored:
+    """The runner and opponent of checkpoint `step` (default: the latest); `sharded`: straight onto the
+    run's device mesh, as training over several processes must. A checkpoint without the buffer gets an
+    empty one."""
+    template = setup.runner_shapes()
+    opponent = jax.eval_shape(setup.opponent_template)
+    if sharded and setup.mesh is not None:
+        template = parallel.with_shardings(template, parallel.runner_shardings(template, setup.mesh))
+        opponent = parallel.with_shardings(opponent, parallel.replicated(opponent, setup.mesh))
+    tree, meta = ckpt.restore(setup.stored(template, opponent), step)
+    runner = tree["runner"]
+    if runner.buffer is None:  # saved without the buffer: refill from empty
+        runner = runner.replace(buffer=jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), template.buffer))
+    return Restored(runner=runner, opponent=tree["opponent"], meta=meta)
+
+
+def restore_actor(setup: Setup, ckpt: Checkpointer, step: int | None) -> tuple[Any, Any, dict]:
+    """(A's actor, the opponent actor, meta) of checkpoint `step`, reading those arrays alone (not the
+    replay buffer, the critics or the envs)."""
+    shapes = setup.runner_shapes()
+    template = {"runner": {"agent": {"actor_params": shapes.agent.actor_params}},
+                "opponent": jax.eval_shape(setup.opponent_template)}
+    tree, meta = ckpt.restore(template, step, partial=True)
+    actor, opponent = jax.tree.map(jnp.asarray, (tree["runner"]["agent"]["actor_params"], tree["opponent"]))
+    return actor, opponent, meta
+
+
+def continue_from(setup: Setup, cfg: DictConfig) -> Restored:
+    """The runner and opponent at the end of the stage before this run's first, from curriculum.init_from."""
+    previous = curriculum.previous_stage(cfg)
+    source = Path(cfg.curriculum.init_from)
+    step = curriculum.number(cfg, previous)
+    ckpt = Checkpointer(source / "stage_checkpoints", keep=None)
+    try:
+        if step not in ckpt.all_steps():
+            raise config.ConfigError(f"curriculum.init_from: {source} has no checkpoint of the end of stage "
+                                     f"{previous} (expected {source / 'stage_checkpoints' / str(step)})")
+        try:
+            restored = restore(setup, ckpt, step, sharded=True)
+        except CheckpointError as e:
+            raise config.ConfigError(f"curriculum.init_from: {source}'s stage {previous} checkpoint does not fit "
+                                     f"this run (seeds, num_envs, buffer, networks, env): {e}") from None
+    finally:
+        ckpt.close()
+    print(f"continuing from {source}, end of stage {restored.meta['stage']} "
+          f"({int(restored.runner.env_steps[0])} env steps)", file=sys.stderr)
+    return restored
+
+
+@dataclass(frozen=True)
+class LoadedActor:
+    """A run's trained actor, ready to play: `setup` rebuilt from the run's config, `env_params` the
+    evaluation params of the last stage it trains, A's and B's actors (one per seed), and the step
+    (checkpoint) they come from."""
+
+    setup: Setup
+    env_params: EnvParams
+    actor: Any
+    opponent: Any
+    step: int
+
+
+def load_actor(run_dir: Path | str, step: int | None = None, cfg: DictConfig | None = None) -> LoadedActor:
+    """The actors of a run's checkpoint `step` (default: the latest) or of a policy directory, with the
+    config saved beside them (or `cfg`, e.g. with eval.* overrides)."""
+    run_dir = resolve(run_dir)
+    cfg = load_config(run_dir) if cfg is None else cfg
+    setup = Setup.create(cfg)
+    if policy_dir.is_policy_dir(run_dir) and not (run_dir / "checkpoints").exists():
+        if step is not None:
+            raise config.ConfigError(f"checkpoint: {run_dir} is a policy directory; it holds one policy, no steps")
+        template = {"actor": setup.runner_shapes().agent.actor_params,
+                    "opponent": jax.eval_shape(setup.opponent_template)}
+        actor, opponent, step = policy_dir.read(run_dir, template)
+        actor, opponent = jax.tree.map(jnp.asarray, (actor, opponent))
+    else:
+        ckpt = Checkpointer(run_dir / "checkpoints", keep=None)
+        try:
+            actor, opponent, meta = restore_actor(setup, ckpt, step)
+        finally:
+            ckpt.close()
+        step = meta["chunk"]
+    return LoadedActor(setup=setup, env_params=setup.stages[-1].eval_params, actor=actor, opponent=opponent,
+                       step=step)

@@ -1,0 +1,68 @@
+"""The experiment layer: XLA's own compile events counted per program (a recompile shows), loading a
+config asks nothing of the machine, and `check_resources` refuses what the machine cannot give."""
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+from jaxpursuit import config, experiment, training
+from jaxpursuit.experiment import CompileCounter, Setup, named
+
+TINY_TWO = ["stage=I..II", "env.max_obstacles=17", "env.max_steps=20", "train.num_envs=4", "train.iters_per_chunk=8",
+            "curriculum.stage_env_steps=32", "train.learning_starts=16", "train.buffer_size=256",
+            "train.checkpoint_every=100", "sac.batch_size=16", "sac.hidden=[16,16]", "eval.episodes=4"]
+
+
+def test_the_counter_counts_each_programs_compilations_from_xla():
+    f = jax.jit(named(lambda x: x * 2, "probe_program"))
+    with CompileCounter(("probe_program",)) as counter:
+        f(jnp.ones(3))
+        f(jnp.ones(3))  # cached: no compilation
+        f(jnp.ones(4))  # a new shape: XLA compiles again
+        jax.jit(lambda x: x + 1)(jnp.ones(2))  # another program: not this name's
+    assert counter.counts == {"probe_program": 2}
+    assert counter.seconds["probe_program"] > 0
+    with CompileCounter(("probe_program",), others=True) as all_of_them:
+        jax.jit(named(lambda x: x - 1, "another_one"))(jnp.ones(5))
+    assert all_of_them.counts["another_one"] == 1
+
+
+def test_a_stage_that_recompiles_the_chunk_shows_in_the_summary(tmp_path, monkeypatch):
+    """The count is XLA's: a stage whose values change a shape or dtype (here stage II's discount as a
+    float16, which validation would never give) compiles the chunk again, and the summary says 2."""
+    create = Setup.create
+
+    def retyped(cfg):
+        setup = create(cfg)
+        setup.stages[1].hyper = setup.stages[1].hyper.replace(gamma=jnp.float16(0.99))
+        return setup
+
+    cfg = config.load([*TINY_TWO, f"run.dir={tmp_path}", "run.name=plain"])
+    plain = training.run(cfg, progress=False)
+    assert plain["compilations"]["train_chunk"] == 1 and plain["compilations"]["runner_init"] == 1
+    assert plain["compilations"]["evaluate_policy"] == 1  # both stages' evaluations share it
+    monkeypatch.setattr(Setup, "create", staticmethod(retyped))
+    summary = training.run(config.load([*TINY_TWO, f"run.dir={tmp_path}", "run.name=retyped"]), progress=False)
+    assert summary["compilations"]["train_chunk"] == 2 and summary["complete"]
+
+
+def test_loading_a_config_asks_nothing_of_the_machine(monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("a config load joined a cluster")
+
+    monkeypatch.setattr(jax.distributed, "initialize", refuse)
+    # a run trained on 4 devices over 2 processes loads (for evaluation or export) on this one device
+    cfg = config.load(["train.devices=4", "dist.num_processes=2", "dist.coordinator=10.0.0.1:1234",
+                       "dist.process_id=1", "train.num_envs=6"])
+    assert cfg.train.devices == 4
+    Setup.create(cfg).evaluator(2)  # and its setup builds without asking either
+    with pytest.raises(AssertionError, match="joined a cluster"):
+        experiment.check_resources(cfg)  # training it would
+
+
+def test_check_resources_refuses_what_the_machine_cannot_give():
+    with pytest.raises(config.ConfigError, match="train.devices"):
+        experiment.check_resources(config.load([f"train.devices={jax.device_count() + 1}"]))
+    with pytest.raises(config.ConfigError, match="train.buffer_size.*GiB of replay buffer"):
+        experiment.check_resources(config.load(["train.buffer_size=2000000000"]))
+    experiment.check_resources(config.load([]))  # the defaults fit

@@ -1,0 +1,150 @@
+"""The package's layering, read from the source (no project code runs): every import of a package module
+(function-local ones too) points to its own layer or one below, the env never imports the learner,
+no import circle, no private name used outside its module, and no module with a `main()` (a CLI) is
+imported by another module of the package or of bench/."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# Bottom to top (docs/architecture.md); a module belongs to the first layer with a prefix of its name.
+LAYERS = (
+    ("core", ("jaxpursuit.env", "jaxpursuit.agents", "jaxpursuit.baselines", "jaxpursuit.loop",
+              "jaxpursuit.numpy_policy")),
+    ("metrics", ("jaxpursuit.metrics",)),
+    ("config", ("jaxpursuit.config", "jaxpursuit.curriculum", "jaxpursuit.parallel", "jaxpursuit.cli")),
+    ("experiment", ("jaxpursuit.experiment", "jaxpursuit.players")),
+    ("runs", ("jaxpursuit.runs",)),
+    ("report", ("jaxpursuit.report", "jaxpursuit.viz")),
+    ("jobs", ("jaxpursuit.training", "jaxpursuit.evaluation", "jaxpursuit.crossplay", "jaxpursuit.wrappers")),
+    ("cli", ("jaxpursuit.train", "jaxpursuit.evaluate", "jaxpursuit.export", "jaxpursuit.policy",
+             "jaxpursuit.plotting")),
+)
+
+
+def modules(top: str = "jaxpursuit") -> dict[str, Path]:
+    out = {}
+    for path in sorted((ROOT / top).rglob("*.py")):
+        name = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+        out[name.removesuffix(".__init__")] = path
+    return out
+
+
+PACKAGE, BENCH = modules(), modules("bench")
+ALL = {**PACKAGE, **BENCH}
+
+
+def layer(module: str) -> int | None:
+    for i, (_, prefixes) in enumerate(LAYERS):
+        if any(module == p or module.startswith(p + ".") for p in prefixes):
+            return i
+    return None
+
+
+def known(name: str) -> str | None:
+    """The longest prefix of a dotted name that is a module of the package or of bench/."""
+    parts = name.split(".")
+    for i in range(len(parts), 0, -1):
+        if ".".join(parts[:i]) in ALL:
+            return ".".join(parts[:i])
+    return None
+
+
+def imports(module: str, source: str | None = None) -> tuple[set[str], list[str]]:
+    """(the package and bench modules `module` imports, its uses of other modules' private names), from
+    its file or from `source`."""
+    path = ALL.get(module, Path(module.replace(".", "/") + ".py"))
+    tree = ast.parse(path.read_text() if source is None else source, str(path))
+    here = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    targets, private, aliases = set(), [], {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if (t := known(a.name)) and t != module:
+                    targets.add(t)
+                    aliases[a.asname or a.name] = a.name if a.asname else a.name.split(".")[0]
+        elif isinstance(node, ast.ImportFrom):
+            base = here.split(".")[: len(here.split(".")) - node.level + 1] if node.level else []
+            src = ".".join([*base, node.module] if node.module else base)
+            for a in node.names:
+                full = f"{src}.{a.name}"
+                t = full if full in ALL else known(src)
+                if t and t != module:
+                    targets.add(t)
+                    if full in ALL:
+                        aliases[a.asname or a.name] = full
+                    elif a.name.startswith("_") and not a.name.startswith("__"):
+                        private.append(f"from {src} import {a.name}")
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases:
+            if node.attr.startswith("_") and not node.attr.startswith("__"):
+                private.append(f"{node.value.id}.{node.attr}")
+    return targets, private
+
+
+GRAPH = {m: imports(m) for m in ALL}
+
+
+def test_every_package_module_has_a_layer():
+    assert [m for m in PACKAGE if m != "jaxpursuit" and layer(m) is None] == []
+
+
+@pytest.mark.parametrize("module", sorted(PACKAGE))
+def test_imports_point_down(module):
+    if module == "jaxpursuit":
+        return
+    up = [t for t in GRAPH[module][0] if t in PACKAGE and t != "jaxpursuit" and layer(t) > layer(module)]
+    assert up == [], f"{module} ({LAYERS[layer(module)][0]}) imports a layer above it: {sorted(up)}"
+
+
+def test_the_env_never_imports_the_learner_or_the_host_side():
+    for module in PACKAGE:
+        if module.startswith("jaxpursuit.env"):
+            outside = [t for t in GRAPH[module][0] if not t.startswith("jaxpursuit.env")]
+            assert outside == [], (module, outside)
+
+
+def test_no_import_circle():
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    path: list[str] = []
+
+    def visit(m: str) -> None:
+        state[m] = 1
+        path.append(m)
+        for t in sorted(GRAPH[m][0]):
+            if state.get(t) == 1:
+                pytest.fail("import circle: " + " -> ".join([*path[path.index(t):], t]))
+            if t not in state:
+                visit(t)
+        path.pop()
+        state[m] = 2
+
+    for m in sorted(ALL):
+        if m not in state:
+            visit(m)
+
+
+def test_no_private_name_crosses_modules():
+    assert {m: GRAPH[m][1] for m in ALL if GRAPH[m][1]} == {}
+
+
+def test_no_cli_is_imported():
+    clis = {m for m, path in PACKAGE.items()
+            if any(isinstance(n, ast.FunctionDef) and n.name == "main" for n in ast.parse(path.read_text()).body)}
+    assert clis == set(LAYERS[-1][1])  # the CLIs are exactly the top layer
+    importers = {m: sorted(GRAPH[m][0] & clis) for m in ALL if GRAPH[m][0] & clis}
+    assert importers == {}
+
+
+def test_the_checker_sees_a_violation():
+    """The checker itself can fail: a made-up module of the core importing the training job and using a
+    private name of another module is caught on both counts."""
+    probe = "jaxpursuit.env.probe"
+    targets, private = imports(probe, "from jaxpursuit import training\nfrom jaxpursuit.env import hashrng\n"
+                                      "from jaxpursuit.metrics import _hidden\nhashrng._x\n")
+    assert "jaxpursuit.training" in targets and layer("jaxpursuit.training") > layer(probe)
+    assert sorted(private) == ["from jaxpursuit.metrics import _hidden", "hashrng._x"]
