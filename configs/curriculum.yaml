@@ -10,11 +10,9 @@
 #   env_steps: the stage's budget (curriculum.stage_env_steps overrides every stage's).
 #   target_entropy: the stage's H-bar (Algorithm 1 line 7); null = sac.target_entropy.
 #   collision_penalty: the stage's own (optional; absent = env.collision_penalty). Stage I keeps 10:
-#          with 50 from the start A learns caution before pursuit (stage I alone, seed 0: p1 85.7%
-#          with 50, 96.4% with 10).
+#          with 50 from the start A learns caution before pursuit, and chases less.
 #   reset_buffer: the stage's own (optional; absent = curriculum.reset_buffer). VI starts empty: V's
-#          transitions show B as A after IV, not the new B (VI from the same end of V, seed 0: P1 60%
-#          with the reset, 43% without).
+#          transitions show B as A after IV, not the new B.
 #   env: the stage's own values of any other traced env.* field (optional), e.g.
 #          curriculum.stages.V.env.v_min=2.0; shapes (max_obstacles, n_rays, ...) stay run-wide.
 progressive: true        # false: the non-progressive baseline - the selected stages' total budget spent

@@ -2,6 +2,7 @@
 equivalence (a run cut in two equals one run), refusals that name the key, and the evaluate CLI."""
 
 import json
+import re
 import shutil
 
 import jax
@@ -182,8 +183,16 @@ def test_resume_refuses_a_checkpoint_of_another_config_or_a_damaged_one_in_one_l
     one_line = r"^checkpoint error: checkpoint \S+damaged/checkpoints/4 is truncated or corrupted [^\n]+/2\)$"
     with pytest.raises(SystemExit, match=one_line):
         train.main([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"])
-    with pytest.raises(SystemExit, match=one_line):
-        evaluate.main([f"run={damaged}", "episodes=4"])
+    # The evaluation reads the actor alone: refused where the damage hit its arrays, and otherwise (the
+    # arrays it read pass their checksums) the very record of the undamaged run
+    try:
+        record = evaluate.main([f"run={damaged}", "episodes=4", f"out={tmp_path / 'damaged.json'}"])
+    except SystemExit as e:
+        assert re.match(one_line, str(e)), str(e)
+    else:
+        intact = evaluate.main([f"run={run_dir}", "episodes=4", f"out={tmp_path / 'intact.json'}"])
+        assert {k: v for k, v in record.items() if k != "compilations"} == {
+            k: v for k, v in intact.items() if k != "compilations"}
     shutil.rmtree(damaged / "checkpoints" / "4")  # as the message says: resumes from chunk 2
     resumed = training.run(loading.resume_config([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"]),
                            progress=False)
