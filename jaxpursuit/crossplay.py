@@ -23,6 +23,7 @@ import numpy as np
 
 from jaxpursuit import curriculum, players
 from jaxpursuit.baselines import controllers
+from jaxpursuit.config import ConfigError
 from jaxpursuit.experiment import Setup
 from jaxpursuit.players import ACTOR, CONTROLLER, CONTROLLER_LABELS, RANDOM, Player
 from jaxpursuit.report import matrix, tables
@@ -44,7 +45,7 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
 
     def add_actor(label: str, actor: Any, source: Path) -> None:
         if jax.tree.map(jnp.shape, actor) != jax.tree.map(jnp.shape, template_actor):
-            raise SystemExit(f"extra: {source}'s actor has other shapes (sac.hidden, env obs) than {run_dir}'s")
+            raise ConfigError(f"extra: {source}'s actor has other shapes (sac.hidden, env obs) than {run_dir}'s")
         labels.append(label)
         out.append(Player(kind=jnp.int32(ACTOR), actor=actor, controller=template_ctrl))
 
@@ -75,7 +76,7 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
     # loaded ones are not, and jit compiles once per such combination.
     out = [jax.tree.map(lambda x, t: jnp.asarray(np.asarray(x), t.dtype), p, out[0]) for p in out]
     if len(set(labels)) != len(labels):
-        raise SystemExit(f"extra: two players share a name ({labels}); give the runs distinct directory names")
+        raise ConfigError(f"extra: two players share a name ({labels}); give the runs distinct directory names")
     return labels, out, final
 
 

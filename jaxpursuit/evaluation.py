@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxpursuit import metrics
+from jaxpursuit.config import ConfigError
 from jaxpursuit.experiment import CompileCounter
 from jaxpursuit.runs import loading, policy_dir
 from jaxpursuit.runs.atomic import write_json_atomic
@@ -43,10 +44,11 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
         if k_b == 1 and k_a > 1:  # one opponent for every seed of A
             opponent = jax.tree.map(lambda x: jnp.broadcast_to(x, (k_a, *x.shape[1:])), opponent)
         elif k_b != k_a:
-            raise SystemExit(f"opponent_run: {opp_dir} has {k_b} seeds and {run_dir} {k_a}; pair equal counts or "
+            raise ConfigError(f"opponent_run: {opp_dir} has {k_b} seeds and {run_dir} {k_a}; pair equal counts or "
                              "use a one-seed opponent")
         if jax.tree.map(jnp.shape, opponent) != jax.tree.map(jnp.shape, actor):
-            raise SystemExit(f"opponent_run: {opp_dir}'s actor has other shapes (sac.hidden, env obs) than {run_dir}'s")
+            raise ConfigError(f"opponent_run: {opp_dir}'s actor has other shapes (sac.hidden, env obs) than "
+                              f"{run_dir}'s")
         env_params = env_params.replace(b_mix=jnp.array(POLICY_B, jnp.float32))
         record.update(run=str(run_dir), opponent_run=str(opp_dir), opponent_checkpoint=other.step)
     evaluator = jax.jit(loaded.setup.evaluator(cfg.eval.episodes))

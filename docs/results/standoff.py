@@ -11,7 +11,6 @@ import json
 from pathlib import Path
 
 import jax
-import numpy as np
 
 from jaxpursuit.runs import loading
 from jaxpursuit.viz import record
