@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxpursuit import curriculum, players
+from jaxpursuit import curriculum, evaluation, players
 from jaxpursuit.baselines import controllers
 from jaxpursuit.config import ConfigError
 from jaxpursuit.experiment import Setup
@@ -64,7 +64,7 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
     if not labels:
         add_actor(run_dir.name, first(final_actor), run_dir)
     final = labels[-1]
-    for d in extra:
+    for d in map(loading.resolve, extra):
         add_actor(d.name, first(loading.load_actor(d, cfg=loading.load_config(d, key="extra")).actor), d)
     for kind in controllers.KINDS:
         labels.append(CONTROLLER_LABELS[kind])
@@ -72,8 +72,8 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
                           controller=controllers.make(setup.env, env_params, kind)))
     labels.append("random")
     out.append(Player(kind=jnp.int32(RANDOM), actor=template_actor, controller=template_ctrl))
-    # Fresh host-made arrays for every player: arrays restored by orbax are committed to a device and
-    # loaded ones are not, and jit compiles once per such combination.
+    # Fresh host-made arrays of one dtype for every player: jit compiles once per combination of placements
+    # and dtypes, and the players come from checkpoints, policy files and the controllers' constructors.
     out = [jax.tree.map(lambda x, t: jnp.asarray(np.asarray(x), t.dtype), p, out[0]) for p in out]
     if len(set(labels)) != len(labels):
         raise ConfigError(f"extra: two players share a name ({labels}); give the runs distinct directory names")
@@ -91,8 +91,8 @@ def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: P
                               jax.random.key(cfg.eval.seed))
     record.update(run=str(run_dir), extra=[str(d) for d in extra], seed=cfg.eval.seed, final=final)
     record["final_vs_classical"] = players.verdict(record, final)
-    results_dir = Path("runs") / run_dir.name if policy_dir.is_policy_dir(run_dir) else run_dir
-    out = results_dir / "matrix" if out is None else Path(out)
+    out = evaluation.results_dir(run_dir) / "matrix" if out is None else Path(out)
+    record["out"] = str(out)
     write_json_atomic(out / "matrix.json", record)
     write_text_atomic(out / "matrix.md", tables.matrix_markdown(record))
     matrix.heatmap(record, out / "matrix.png")

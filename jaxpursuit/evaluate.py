@@ -10,7 +10,7 @@ The record goes to `out` when given, else to runs/<name>/eval.json. `run=` also 
 and `run=shipped` the policy shipped in the package (A after the default stage=all); their record and
 plots go to runs/<policy name>/. `plots=true` writes the trajectory and time-series figures of the first
 `plot_episodes` (3) evaluation episodes, an animation of the first and the learning curve into
-runs/<name>/plots/ (for a head to head, next to `out`: <out stem>_plots/).
+runs/<name>/plots/ (with `out`: next to it, in <out stem>_plots/).
 """
 
 from __future__ import annotations
@@ -65,7 +65,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
             record = crossplay.run_matrix(args.get("run", "shipped"), extra, overrides, out)
             print(tables.matrix_markdown(record))
             print(f"cross-play: {len(record['players'])} players, {len(record['players']) ** 2} pairings, "
-                  f"{record['compilations']} compilation(s) (XLA's count)")
+                  f"{record['compilations']} compilation(s) (XLA's count); written to "
+                  f"{record['out']}/matrix.{{json,md,png}}")
             return record
         record = evaluation.evaluate_run(
             args["run"], overrides, int(args["checkpoint"]) if "checkpoint" in args else None,

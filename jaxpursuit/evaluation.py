@@ -37,7 +37,7 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
     actor, opponent, env_params = loaded.actor, loaded.opponent, loaded.env_params
     record = {"checkpoint": loaded.step, "seed": cfg.eval.seed}
     if opponent_run is not None:
-        opp_dir = Path(opponent_run)
+        opp_dir = loading.resolve(opponent_run)
         other = loading.load_actor(opp_dir, cfg=loading.load_config(opp_dir, key="opponent_run"))
         opponent = other.actor
         k_a, k_b = (jax.tree.leaves(p)[0].shape[0] for p in (actor, opponent))

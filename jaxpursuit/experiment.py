@@ -4,8 +4,9 @@ No I/O. `Setup.create(cfg)` builds the env (static options), one `Stage` per cur
 `EnvParams` and `SACHyper` values, so that every stage shares the programs), and the agent; `programs()`
 gives the three programs of a run, each under its own name so that `CompileCounter` can count XLA's
 compilations of each from `jax.monitoring`'s events: `runner_init`, `train_chunk`, `evaluate_policy`.
-`check_resources(cfg)` is the one place that asks the machine (devices, processes, memory); training
-calls it before compiling, while loading a saved config for evaluation never does.
+`check_resources(cfg)` asks the machine for what the config needs (devices, processes, memory); training
+calls it first (before it opens the run directory), while loading a saved config for evaluation never
+does; `Setup.mesh` and `config.load(..., join=True)` are the only other calls that ask.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import collections
 import functools
 import os
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -45,11 +47,12 @@ class CompileCounter:
 
     def __init__(self, names: tuple[str, ...] = PROGRAMS, others: bool = False) -> None:
         self.names, self.others = names, others  # others: count every other program too, by its own name
+        self.thread: int | None = None  # the events of the thread that entered it (jax's listeners are global)
         self.counts: collections.Counter[str] = collections.Counter()
         self.seconds: collections.Counter[str] = collections.Counter()
 
     def _listen(self, event: str, duration: float, **kwargs: Any) -> None:
-        if event not in _COMPILE_EVENTS:
+        if event not in _COMPILE_EVENTS or threading.get_ident() != self.thread:
             return
         name = str(kwargs.get("fun_name", ""))
         name = name[4:-1] if name.startswith("jit(") and name.endswith(")") else name
@@ -62,6 +65,7 @@ class CompileCounter:
         return float(sum(self.seconds.values()))
 
     def __enter__(self) -> CompileCounter:
+        self.thread = threading.get_ident()
         jax.monitoring.register_event_duration_secs_listener(self._listen)
         return self
 
@@ -166,8 +170,9 @@ class Setup:
         template = self.stages[0].env_params.opponent_params
         return jax.tree.map(lambda x: jnp.broadcast_to(x, (self.seeds, *x.shape)), template)
 
+    @functools.cached_property
     def runner_shapes(self) -> RunnerState:
-        """The runner's shapes and dtypes (no computation)."""
+        """The runner's shapes and dtypes (traced once, no computation)."""
         return jax.eval_shape(self.programs(sharded=False).init, self.keys(), self.stages[0].env_params)
 
     def programs(self, sharded: bool = True) -> Programs:

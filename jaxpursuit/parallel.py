@@ -14,7 +14,7 @@ from typing import Any
 
 import jax
 import numpy as np
-from jax.sharding import Mesh, NamedSharding
+from jax.sharding import Mesh, NamedSharding, SingleDeviceSharding
 from jax.sharding import PartitionSpec as P
 
 AXIS = "envs"
@@ -73,6 +73,12 @@ def put(tree: Any, shardings: Any) -> Any:
 def with_shardings(abstract: Any, shardings: Any) -> Any:
     """Shape/dtype structs of `abstract` carrying `shardings` (an orbax restore target on the mesh)."""
     return jax.tree.map(lambda t, s: jax.ShapeDtypeStruct(t.shape, t.dtype, sharding=s), abstract, shardings)
+
+
+def on_one_device(abstract: Any) -> Any:
+    """Shape/dtype structs of `abstract` placed on this process's first device: a restore target that does
+    not fall back to the layout the checkpoint was saved with (another run's mesh)."""
+    return with_shardings(abstract, jax.tree.map(lambda _: SingleDeviceSharding(jax.local_devices()[0]), abstract))
 
 
 def replicated(tree: Any, mesh: Mesh) -> Any:

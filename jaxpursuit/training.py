@@ -95,8 +95,9 @@ class StopSignals:
 
 @dataclass
 class LoopState:
-    """Where the host loop stands, saved in every checkpoint's meta and restored on resume. Timings and
-    compilations are totals over every session of the run so far."""
+    """Where the host loop stands, saved in every checkpoint's meta and restored on resume. In a
+    checkpoint, timings and compilations are totals over every session so far; during a session
+    `Session.totals()` adds the running session's to them."""
 
     chunk: int = 0  # chunks trained, over all stages
     stage_index: int = 0
@@ -113,10 +114,7 @@ class LoopState:
     @classmethod
     def from_meta(cls, meta: dict) -> LoopState:
         known = {f.name for f in dataclasses.fields(cls)}
-        state = cls(**{k: v for k, v in meta.items() if k in known})
-        if not isinstance(state.compilations, dict):  # checkpoints before per-program counts
-            state.compilations = {}
-        return state
+        return cls(**{k: v for k, v in meta.items() if k in known})
 
 
 def nonfinite(rec: dict) -> list[str]:
@@ -155,7 +153,6 @@ class Session:
         self.cfg, self.run_dir, self.ckpt, self.stage_ckpt, self.counter = cfg, run_dir, ckpt, stage_ckpt, counter
         self.wall0 = time.perf_counter()
         self.primary = parallel.is_primary()  # of several processes, only process 0 writes the run's files
-        experiment.check_resources(cfg)  # devices, processes, memory: refused before anything compiles
         self.setup = Setup.create(cfg)
         self.mesh = self.setup.mesh
         programs = self.setup.programs()
@@ -169,7 +166,7 @@ class Session:
             self.init = jax.jit(programs.init)
             self.chunk_fn = jax.jit(programs.chunk, donate_argnums=0)
         else:
-            self.shardings = parallel.runner_shardings(self.setup.runner_shapes(), self.mesh)
+            self.shardings = parallel.runner_shardings(self.setup.runner_shapes, self.mesh)
             self.init = jax.jit(programs.init, out_shardings=self.shardings)
             self.chunk_fn = jax.jit(programs.chunk, donate_argnums=0,
                                     out_shardings=(self.shardings, parallel.replicated(0, self.mesh)))
@@ -376,6 +373,7 @@ class Session:
 def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = True) -> dict:
     """Train as `cfg` says; returns the summary (also written to summary.json). `stop_after_chunks`
     ends the session early after that many chunks in total, as a kill would (used by tests)."""
+    experiment.check_resources(cfg)  # devices, processes (joined first), memory: before anything is opened
     run_dir = Path(cfg.run.dir) / cfg.run.name
     ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
     stage_ckpt = None

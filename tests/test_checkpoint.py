@@ -211,3 +211,15 @@ def test_a_partial_restore_reads_the_part_asked_for(setup, tmp_path):
     with pytest.raises(CheckpointError, match="written by another config"):
         ckpt.restore(wrong, partial=True)
     ckpt.close()
+
+
+def test_a_step_that_is_not_there_is_named_not_called_damaged(setup, tmp_path):
+    _, _, init, params, runner = setup
+    ckpt = Checkpointer(tmp_path / "ck")
+    ckpt.save(1, runner, {"chunk": 1})
+    with pytest.raises(CheckpointError, match=r"ck/7 does not exist; the steps there are \[1\]$"):
+        ckpt.restore(jax.eval_shape(init, jax.random.key(0), params), 7)
+    ckpt.close()
+    reader = Checkpointer(tmp_path / "none", create=False)  # a reader creates nothing
+    assert reader.latest_step() is None and not (tmp_path / "none").exists()
+    reader.close()

@@ -97,7 +97,7 @@ def test_a_policy_directory_holds_the_runs_actors_and_plots_are_written(all_run,
     other = config.OmegaConf.load(pol / "config.yaml")
     other.sac.hidden = [8, 8]  # another network than the one stored
     config.OmegaConf.save(other, pol / "config.yaml")
-    with pytest.raises(ValueError, match="does not fit"):
+    with pytest.raises(SystemExit, match="^config error: run: .* does not fit its config.yaml"):
         evaluate.main([f"run={pol}", f"out={tmp_path / 'x.json'}"])
 
     evaluate.main([f"run={root / 'all'}", "episodes=4", "plots=true", "plot_episodes=2", f"out={tmp_path / 'e.json'}"])

@@ -27,6 +27,18 @@ def test_the_counter_counts_each_programs_compilations_from_xla():
     assert all_of_them.counts["another_one"] == 1
 
 
+def test_the_counter_counts_only_its_own_threads_compilations():
+    import threading
+
+    f = jax.jit(named(lambda x: x * 3, "probe_threaded"))
+    with CompileCounter(("probe_threaded",)) as counter:
+        worker = threading.Thread(target=lambda: f(jnp.ones(6)))  # another thread's compile (a notebook's, say)
+        worker.start()
+        worker.join()
+        f(jnp.ones(7))
+    assert counter.counts == {"probe_threaded": 1}
+
+
 def test_a_stage_that_recompiles_the_chunk_shows_in_the_summary(tmp_path, monkeypatch):
     """The count is XLA's: a stage whose values change a shape or dtype (here stage II's discount as a
     float16, which validation would never give) compiles the chunk again, and the summary says 2."""
@@ -58,6 +70,25 @@ def test_loading_a_config_asks_nothing_of_the_machine(monkeypatch):
     Setup.create(cfg).evaluator(2)  # and its setup builds without asking either
     with pytest.raises(AssertionError, match="joined a cluster"):
         experiment.check_resources(cfg)  # training it would
+
+
+def test_a_refused_run_opens_nothing(tmp_path):
+    cfg = config.load([f"run.dir={tmp_path}", "run.name=big", "train.buffer_size=2000000000"])
+    with pytest.raises(config.ConfigError, match="train.buffer_size"):
+        training.run(cfg, progress=False)
+    assert not (tmp_path / "big").exists()
+
+
+def test_loading_a_run_without_checkpoints_says_so_and_creates_nothing(tmp_path):
+    from jaxpursuit.runs import loading
+
+    run = tmp_path / "fresh"
+    run.mkdir()
+    (run / "config.yaml").write_text(config.to_yaml(config.load(["train.num_envs=4", "train.buffer_size=64",
+                                                                 "sac.batch_size=8"])))
+    with pytest.raises(config.ConfigError, match="has no checkpoint yet"):
+        loading.load_actor(run)
+    assert sorted(p.name for p in run.iterdir()) == ["config.yaml"]
 
 
 def test_check_resources_refuses_what_the_machine_cannot_give():

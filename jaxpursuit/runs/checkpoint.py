@@ -155,9 +155,10 @@ def _check_fits(where: Path, stored: dict[str, Any], wanted: dict[str, Any]) -> 
 class Checkpointer:
     """Numbered checkpoints under `directory`, keeping the `keep` most recent (None: all)."""
 
-    def __init__(self, directory: str | Path, keep: int | None = 2) -> None:
+    def __init__(self, directory: str | Path, keep: int | None = 2, create: bool = True) -> None:
+        """`create=False` for a reader: a directory that is not there stays so (and holds no steps)."""
         self.directory = Path(directory).resolve()
-        options = ocp.CheckpointManagerOptions(max_to_keep=keep, enable_async_checkpointing=False, create=True)
+        options = ocp.CheckpointManagerOptions(max_to_keep=keep, enable_async_checkpointing=False, create=create)
         handlers = {"state": ocp.StandardCheckpointHandler(), "meta": ocp.JsonCheckpointHandler()}  # for metadata
         self._manager = ocp.CheckpointManager(self.directory, options=options, item_handlers=handlers)
 
@@ -186,6 +187,9 @@ class Checkpointer:
         step = self.latest_step() if step is None else step
         if step is None:
             raise FileNotFoundError(f"no complete checkpoint under {self.directory}")
+        if step not in self.all_steps():  # not there at all: nothing to call damaged
+            raise CheckpointError(f"checkpoint {self.directory / str(step)} does not exist; the steps there are "
+                                  f"{self.all_steps()}")
         abstract = _abstract(template)
         with self._reading(step):
             stored = self._manager.item_metadata(step)["state"]
@@ -197,10 +201,14 @@ class Checkpointer:
         _check_fits(self.directory / str(step), stored, wanted)
         with self._reading(step):
             if partial:
-                state = ocp.PyTreeCheckpointer().restore(
-                    self.directory / str(step) / "state",
-                    args=ocp.args.PyTreeRestore(item=abstract, partial_restore=True,
-                                                restore_args=ocp.checkpoint_utils.construct_restore_args(abstract)))
+                reader = ocp.PyTreeCheckpointer()
+                try:
+                    state = reader.restore(
+                        self.directory / str(step) / "state",
+                        args=ocp.args.PyTreeRestore(item=abstract, partial_restore=True,
+                                                    restore_args=ocp.checkpoint_utils.construct_restore_args(abstract)))
+                finally:
+                    reader.close()
                 meta = self._manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
             else:
                 out = self._manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),

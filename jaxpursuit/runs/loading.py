@@ -87,11 +87,13 @@ def restore(setup: Setup, ckpt: Checkpointer, step: int | None, sharded: bool = 
     """The runner and opponent of checkpoint `step` (default: the latest); `sharded`: straight onto the
     run's device mesh, as training over several processes must. A checkpoint without the buffer gets an
     empty one."""
-    template = setup.runner_shapes()
+    template = setup.runner_shapes
     opponent = jax.eval_shape(setup.opponent_template)
     if sharded and setup.mesh is not None:
         template = parallel.with_shardings(template, parallel.runner_shardings(template, setup.mesh))
         opponent = parallel.with_shardings(opponent, parallel.replicated(opponent, setup.mesh))
+    else:
+        template, opponent = parallel.on_one_device((template, opponent))
     tree, meta = ckpt.restore(setup.stored(template, opponent), step)
     runner = tree["runner"]
     if runner.buffer is None:  # saved without the buffer: refill from empty
@@ -102,7 +104,7 @@ def restore(setup: Setup, ckpt: Checkpointer, step: int | None, sharded: bool = 
 def restore_actor(setup: Setup, ckpt: Checkpointer, step: int | None) -> tuple[Any, Any, dict]:
     """(A's actor, the opponent actor, meta) of checkpoint `step`, reading those arrays alone (not the
     replay buffer, the critics or the envs)."""
-    shapes = setup.runner_shapes()
+    shapes = setup.runner_shapes
     template = {"runner": {"agent": {"actor_params": shapes.agent.actor_params}},
                 "opponent": jax.eval_shape(setup.opponent_template)}
     tree, meta = ckpt.restore(template, step, partial=True)
@@ -115,7 +117,7 @@ def continue_from(setup: Setup, cfg: DictConfig) -> Restored:
     previous = curriculum.previous_stage(cfg)
     source = Path(cfg.curriculum.init_from)
     step = curriculum.number(cfg, previous)
-    ckpt = Checkpointer(source / "stage_checkpoints", keep=None)
+    ckpt = Checkpointer(source / "stage_checkpoints", keep=None, create=False)
     try:
         if step not in ckpt.all_steps():
             raise config.ConfigError(f"curriculum.init_from: {source} has no checkpoint of the end of stage "
@@ -154,12 +156,15 @@ def load_actor(run_dir: Path | str, step: int | None = None, cfg: DictConfig | N
     if policy_dir.is_policy_dir(run_dir) and not (run_dir / "checkpoints").exists():
         if step is not None:
             raise config.ConfigError(f"checkpoint: {run_dir} is a policy directory; it holds one policy, no steps")
-        template = {"actor": setup.runner_shapes().agent.actor_params,
+        template = {"actor": setup.runner_shapes.agent.actor_params,
                     "opponent": jax.eval_shape(setup.opponent_template)}
         actor, opponent, step = policy_dir.read(run_dir, template)
         actor, opponent = jax.tree.map(jnp.asarray, (actor, opponent))
     else:
-        ckpt = Checkpointer(run_dir / "checkpoints", keep=None)
+        ckpt = Checkpointer(run_dir / "checkpoints", keep=None, create=False)
+        if ckpt.latest_step() is None:
+            ckpt.close()
+            raise config.ConfigError(f"run: {run_dir} has no checkpoint yet (and is no policy directory)")
         try:
             actor, opponent, meta = restore_actor(setup, ckpt, step)
         finally:

@@ -16,6 +16,7 @@ from typing import Any
 import jax
 from flax import serialization
 
+from jaxpursuit.config import ConfigError
 from jaxpursuit.runs.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
 
 POLICY_FILE, INFO_FILE, CONFIG_FILE = "policy.msgpack", "policy.json", "config.yaml"
@@ -43,7 +44,8 @@ def read(policy_dir: Path, template: dict[str, Any]) -> tuple[Any, Any, int]:
     raw = serialization.msgpack_restore((policy_dir / POLICY_FILE).read_bytes())
     want, got = (jax.tree.map(lambda x: tuple(x.shape), t) for t in (template, raw))
     if jax.tree.structure(want) != jax.tree.structure(got) or want != got:
-        raise ValueError(f"run: {policy_dir / POLICY_FILE} does not fit its config.yaml (networks, obs, seeds)")
+        raise ConfigError(f"run: {policy_dir / POLICY_FILE} does not fit its config.yaml (networks, obs, seeds; "
+                          "or written before the actor's layers had names: export it again)")
     tree = serialization.from_state_dict(template, raw)
     info = json.loads((policy_dir / INFO_FILE).read_text()) if (policy_dir / INFO_FILE).exists() else {}
     return tree["actor"], tree["opponent"], int(info.get("checkpoint") or 0)
