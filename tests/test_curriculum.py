@@ -165,3 +165,21 @@ def test_cross_play_matrix_plays_every_pairing_in_one_program(all_run, tmp_path)
                        (["matrix=yes"], "matrix: true or false")):
         with pytest.raises(SystemExit, match=match):
             evaluate.main(bad)
+
+
+def test_load_actor_reads_the_actors_alone_not_the_buffer(all_run, monkeypatch):
+    _, _, root = all_run
+    asked = []
+    restore = Checkpointer.restore
+
+    def spy(self, template, step=None, partial=False):
+        asked.append(([jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_flatten_with_path(template)[0]],
+                      partial))
+        return restore(self, template, step, partial)
+
+    monkeypatch.setattr(Checkpointer, "restore", spy)
+    loaded = loading.load_actor(root / "all")
+    [(names, partial)] = asked
+    assert partial and names and all(n.startswith(("['runner']['agent']['actor_params']", "['opponent']"))
+                                     for n in names), names
+    assert loaded.step == 6 and jax.tree.leaves(loaded.actor)[0].shape[0] == 1

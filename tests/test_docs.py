@@ -263,7 +263,7 @@ def test_every_results_table_shows_the_numbers_of_committed_files():
     assert not errors, "\n".join(errors)
 
 
-README_TABLE = "docs/results/stageall-seed0.json docs/results/targets.json"
+README_TABLE = "docs/results/stageall-seed0-2026-12-15/results.json docs/results/targets.json"
 
 
 def _readme_results_table() -> str:
@@ -273,8 +273,8 @@ def _readme_results_table() -> str:
     return "`python -m jaxpursuit.train stage=all`\n\n" + text[start:text.index("\n\n", start)]
 
 
-@pytest.mark.parametrize(("old", "new"), [("96.4%", "96.5%"),  # another number
-                                          ("| 4% | 3% |", "| 5% | 3% |"),  # another stage's number
+@pytest.mark.parametrize(("old", "new"), [("96.2%", "96.3%"),  # another number
+                                          ("| 7% | 3% |", "| 5% | 3% |"),  # another stage's number
                                           ("| met |", "| **not met** |")])  # a wrong verdict
 def test_the_check_fails_when_a_number_of_the_readme_table_changes(old, new):
     block = _readme_results_table()
@@ -286,7 +286,7 @@ def test_the_check_fails_when_a_number_of_the_readme_table_changes(old, new):
     assert tables(bare)[0].files == [] and check(tables(bare)[0])  # without its line: no file, an error
 
 
-def test_the_table_script_prints_a_table_the_check_accepts():
+def _table_script():
     sys.path.insert(0, str(ROOT / "docs" / "results"))
     sys.dont_write_bytecode, write = True, sys.dont_write_bytecode  # no __pycache__ inside the site's sources
     try:
@@ -294,7 +294,38 @@ def test_the_table_script_prints_a_table_the_check_accepts():
     finally:
         sys.path.pop(0)
         sys.dont_write_bytecode = write
-    printed = table.table(ROOT / "docs" / "results" / "stageall-seed0.json")
+    return table
+
+
+def _generated_blocks(text: str) -> list[tuple[str, str]]:
+    """(the block as the page shows it, as docs/results/table.py prints it) for every table of the kinds
+    the script makes: the stage table against the paper and a run's summary row."""
+    table = _table_script()
+    stage_header = "| after | B | A p1 | A P1 | A collisions | B collisions | paper (car A) | target | |"
+    out = []
+    for m in re.finditer(r"<!-- results: (\S+)[^>]*-->\n(\| [^\n]*)\n(?:\|[^\n]*\n?)*", text):
+        if m.group(2) in (stage_header, table.SUMMARY_HEADER):
+            out.append((m.group(0).rstrip("\n"), table.generate(ROOT / m.group(1))))
+    return out
+
+
+def test_every_stage_and_summary_table_is_exactly_what_its_file_gives():
+    """Cell by cell, so that a number in the wrong column (A's and B's collisions swapped, p1 for P1, one
+    program's count for another's) fails too, not only a number absent from the file."""
+    blocks = [(page, b) for page in PAGES for b in _generated_blocks(page.read_text())]
+    assert len(blocks) >= 4
+    wrong = [f"{page.relative_to(ROOT)}: {shown.splitlines()[0]}\nshown:\n{shown}\nthe file gives:\n{made}"
+             for page, (shown, made) in blocks if shown != made]
+    assert not wrong, "\n\n".join(wrong)
+    shown, made = blocks[0][1]
+    swapped = shown.replace("| 7% | 3% |", "| 3% | 7% |", 1)  # stage I's A and B collisions swapped
+    assert swapped != shown and swapped != made
+    assert not [e for t in tables("`python -m jaxpursuit.train stage=all`\n\n" + swapped) for e in check(t)]
+
+
+def test_the_table_script_prints_a_table_the_check_accepts():
+    table = _table_script()
+    printed = table.table(ROOT / "docs" / "results" / "stageall-seed0-2026-12-15" / "results.json")
     assert not [e for t in tables("`python -m jaxpursuit.train stage=all`\n\n" + printed) for e in check(t)]
     assert printed in (ROOT / "README.md").read_text()
 

@@ -33,3 +33,15 @@ def test_shipped_policy_beats_an_untrained_actor():
     assert trained["A"]["episode_ratio"] > np.mean([f["episode_ratio"] for f in fresh]) + 0.3
     assert trained["A"]["time_ratio"] > np.mean([f["time_ratio"] for f in fresh]) + 0.3
     assert trained["A"]["collision_rate"] <= 0.15
+
+
+def test_the_shipped_policy_still_plays_its_recorded_evaluation():
+    """The actor as loaded now (its layers renamed since it was trained) gives the very stage VI record
+    stored beside it: the same 100 episodes, the same counts."""
+    loaded = loading.load_actor("shipped")
+    info = json.loads((policy_dir.SHIPPED / "policy.json").read_text())
+    recorded = info["stages"][-1]["eval"]
+    cfg = loaded.setup.cfg
+    run = jax.jit(loaded.setup.evaluator(recorded["episodes"]))
+    got = metrics.summarise_seeds(run(loaded.actor, loaded.opponent, loaded.env_params, jax.random.key(cfg.eval.seed)))
+    assert jax.tree.map(lambda a, b: abs(a - b) < 1e-6, got, recorded) == jax.tree.map(lambda _: True, recorded)

@@ -2,6 +2,7 @@
 
     python docs/results/table.py docs/results/stageall-seed0.json
     python docs/results/table.py docs/results/<run>/results.json   # a several-seed run: "mean ± sd"
+    python docs/results/table.py docs/results/<run>/summary.json   # wall time, steps, XLA's compilations
 
 The input is a run's `results.json` (a list of stage records) or a policy directory's `policy.json`
 (`{"stages": [...]}`); the paper's figures and the targets come from docs/results/targets.json. The
@@ -88,5 +89,25 @@ def table(results: Path) -> str:
     return "\n".join(rows)
 
 
+SUMMARY_HEADER = ("| wall time (s) | env steps | updates | runner_init | train_chunk | evaluate_policy | "
+                  "other (small host-side ops) |")
+
+
+def summary_table(summary: Path) -> str:
+    """A run's `summary.json` as one row: wall time, env steps and updates per seed, and how many times
+    XLA compiled each program (its compile events, over every session of the run)."""
+    s = json.loads(summary.read_text())
+    c = s["compilations"]
+    return "\n".join([f"<!-- results: {summary.resolve().relative_to(ROOT)} -->", SUMMARY_HEADER,
+                      "|---:|---:|---:|---:|---:|---:|---:|",
+                      f"| {s['wall_time_s']:.0f} | {s['env_steps']} | {s['updates']} | {c['runner_init']} | "
+                      f"{c['train_chunk']} | {c['evaluate_policy']} | {c.get('other', 0)} |"])
+
+
+def generate(path: Path) -> str:
+    """The table of `path`: a summary.json's row, else the stage table."""
+    return summary_table(path) if path.name == "summary.json" else table(path)
+
+
 if __name__ == "__main__":
-    print(table(Path(sys.argv[1])))
+    print(generate(Path(sys.argv[1])))
