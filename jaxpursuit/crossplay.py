@@ -44,8 +44,7 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
         return jax.tree.map(lambda x: x[0], tree)
 
     def add_actor(label: str, actor: Any, source: Path) -> None:
-        if jax.tree.map(jnp.shape, actor) != jax.tree.map(jnp.shape, template_actor):
-            raise ConfigError(f"extra: {source}'s actor has other shapes (sac.hidden, env obs) than {run_dir}'s")
+        loading.check_same_shapes(actor, template_actor, "extra", source, run_dir)
         labels.append(label)
         out.append(Player(kind=jnp.int32(ACTOR), actor=actor, controller=template_ctrl))
 
@@ -65,7 +64,7 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
         add_actor(run_dir.name, first(final_actor), run_dir)
     final = labels[-1]
     for d in map(loading.resolve, extra):
-        add_actor(d.name, first(loading.load_actor(d, cfg=loading.load_config(d, key="extra")).actor), d)
+        add_actor(d.name, first(loading.load_actor(d, key="extra").actor), d)
     for kind in controllers.KINDS:
         labels.append(CONTROLLER_LABELS[kind])
         out.append(Player(kind=jnp.int32(CONTROLLER), actor=template_actor,
@@ -84,8 +83,8 @@ def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: P
     """Build the set, play every pairing, write matrix.json/md/png (into `out`, default the run's
     directory's matrix/, for a policy directory runs/<its name>/matrix/) and return the record."""
     run_dir = loading.resolve(run)
-    cfg = loading.load_config(run_dir, overrides)
-    loaded = loading.load_actor(run_dir, cfg=cfg)
+    loaded = loading.load_actor(run_dir, overrides=overrides)
+    cfg = loaded.setup.cfg
     labels, players_, final = roster(run_dir, extra, loaded.setup, loaded.env_params, loaded.actor)
     record = players.play_all(loaded.setup, loaded.env_params, labels, players_, cfg.eval.episodes,
                               jax.random.key(cfg.eval.seed))

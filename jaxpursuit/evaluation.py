@@ -32,13 +32,13 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
     last-stage obstacles). Writes the record to `out` (default: results_dir/eval.json) and, with
     `plot_episodes` > 0, that many episodes' figures beside it."""
     run_dir = loading.resolve(run)
-    cfg = loading.load_config(run_dir, overrides)
-    loaded = loading.load_actor(run_dir, step, cfg=cfg)
+    loaded = loading.load_actor(run_dir, step, overrides)
+    cfg = loaded.setup.cfg
     actor, opponent, env_params = loaded.actor, loaded.opponent, loaded.env_params
     record = {"checkpoint": loaded.step, "seed": cfg.eval.seed}
     if opponent_run is not None:
         opp_dir = loading.resolve(opponent_run)
-        other = loading.load_actor(opp_dir, cfg=loading.load_config(opp_dir, key="opponent_run"))
+        other = loading.load_actor(opp_dir, key="opponent_run")
         opponent = other.actor
         k_a, k_b = (jax.tree.leaves(p)[0].shape[0] for p in (actor, opponent))
         if k_b == 1 and k_a > 1:  # one opponent for every seed of A
@@ -46,9 +46,7 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
         elif k_b != k_a:
             raise ConfigError(f"opponent_run: {opp_dir} has {k_b} seeds and {run_dir} {k_a}; pair equal counts or "
                              "use a one-seed opponent")
-        if jax.tree.map(jnp.shape, opponent) != jax.tree.map(jnp.shape, actor):
-            raise ConfigError(f"opponent_run: {opp_dir}'s actor has other shapes (sac.hidden, env obs) than "
-                              f"{run_dir}'s")
+        loading.check_same_shapes(opponent, actor, "opponent_run", opp_dir, run_dir)
         env_params = env_params.replace(b_mix=jnp.array(POLICY_B, jnp.float32))
         record.update(run=str(run_dir), opponent_run=str(opp_dir), opponent_checkpoint=other.step)
     evaluator = jax.jit(loaded.setup.evaluator(cfg.eval.episodes))

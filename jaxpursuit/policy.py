@@ -24,8 +24,8 @@ def save(run_dir: Path, out: Path, step: int | None = None, command: str | None 
     """Write the actors of `run_dir`'s checkpoint `step` (default: the latest) to the directory `out`,
     with the run's config and where they came from (run, checkpoint, command, the stage records)."""
     run_dir = Path(run_dir)
-    cfg = loading.load_config(run_dir)
-    loaded = loading.load_actor(run_dir, step, cfg=cfg)
+    loaded = loading.load_actor(run_dir, step)
+    cfg = loaded.setup.cfg
     summary = run_dir / "summary.json"
     stages = json.loads(summary.read_text())["stages"] if summary.exists() else None
     info = {"run": str(run_dir), "checkpoint": loaded.step, "command": command,

@@ -134,6 +134,12 @@ def continue_from(setup: Setup, cfg: DictConfig) -> Restored:
     return restored
 
 
+def check_same_shapes(actor: Any, template: Any, key: str, source: Path, run_dir: Path) -> None:
+    """Refuse (ConfigError naming `key`) an actor from `source` whose networks differ from `run_dir`'s."""
+    if jax.tree.map(jnp.shape, actor) != jax.tree.map(jnp.shape, template):
+        raise config.ConfigError(f"{key}: {source}'s actor has other shapes (sac.hidden, env obs) than {run_dir}'s")
+
+
 @dataclass(frozen=True)
 class LoadedActor:
     """A run's trained actor, ready to play: `setup` rebuilt from the run's config, `env_params` the
@@ -147,12 +153,13 @@ class LoadedActor:
     step: int
 
 
-def load_actor(run_dir: Path | str, step: int | None = None, cfg: DictConfig | None = None) -> LoadedActor:
+def load_actor(run_dir: Path | str, step: int | None = None, overrides: Sequence[str] = (),
+               key: str = "run") -> LoadedActor:
     """The actors of a run's checkpoint `step` (default: the latest) or of a policy directory, with the
-    config saved beside them (or `cfg`, e.g. with eval.* overrides)."""
+    config saved beside them and `overrides` (e.g. eval.*; `key` names the argument in errors); the
+    config is `setup.cfg`."""
     run_dir = resolve(run_dir)
-    cfg = load_config(run_dir) if cfg is None else cfg
-    setup = Setup.create(cfg)
+    setup = Setup.create(load_config(run_dir, overrides, key))
     if policy_dir.is_policy_dir(run_dir) and not (run_dir / "checkpoints").exists():
         if step is not None:
             raise config.ConfigError(f"checkpoint: {run_dir} is a policy directory; it holds one policy, no steps")
