@@ -74,7 +74,7 @@ def fused_case(cfg):
     params = setup.stages[0].env_params
     hyper = config.make_hyper(cfg, setup.env)
     upi = jnp.int32(cfg.train.updates_per_iter)
-    opponent = setup.opponent_template()
+    opponent = setup.stages[0].league  # B as the stage's b_mix says
     runner = [jax.jit(init)(setup.keys(), params)]  # a leading seed axis of one
     t0 = time.perf_counter()
     chunk = jax.jit(train_chunk).lower(runner[0], params, opponent, hyper, upi).compile()

@@ -15,6 +15,14 @@
 #          transitions show B as A after IV, not the new B.
 #   env: the stage's own values of any other traced env.* field (optional), e.g.
 #          curriculum.stages.V.env.v_min=2.0; shapes (max_obstacles, n_rays, ...) stay run-wide.
+#   league: true makes it a league stage (optional; absent = false): B is drawn per episode from the
+#          opponent league (the anchors, A's frozen copy from the stage's start and A's later snapshots,
+#          by prioritized fictitious self-play; see league.* in train.yaml), and b_mix only says whom the
+#          stage's evaluation plays (policy: A's copy from the stage's start). The paper's protocol, B one
+#          frozen copy: curriculum.stages.VI.league=false.
+#   VI's env: k_rel 1 (A's reward also pays for B's attack index on A: zero-sum in I1) and a stall cost of
+#          0.3 per step at standstill; with the paper's reward (25) the self-play stages end in standoffs
+#          (docs/results.md). The paper's reward: curriculum.stages.VI.env.k_rel=0 ...stall_cost=0.
 progressive: true        # false: the non-progressive baseline - the selected stages' total budget spent
                          # directly in the last one's scene against random B (the paper's Figure 6)
 init_from: null          # a run directory: a run starting at a later stage (stage=III) continues from that
@@ -27,4 +35,4 @@ stages:
   III: {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [3, 10],  obstacle_size: [3.0, 6.0],  start_size: 50.0, env_steps: 600000, target_entropy: null}
   IV:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [8, 15],  obstacle_size: [4.0, 8.0],  start_size: 60.0, env_steps: 800000, target_entropy: null}
   V:   {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [10, 17], obstacle_size: [4.0, 9.0],  start_size: 70.0, env_steps: 800000, target_entropy: null}
-  VI:  {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [12, 15], obstacle_size: [6.0, 20.0], start_size: 80.0, env_steps: 1000000, target_entropy: null, reset_buffer: true}
+  VI:  {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [12, 15], obstacle_size: [6.0, 20.0], start_size: 80.0, env_steps: 1000000, target_entropy: null, reset_buffer: true, league: true, env: {k_rel: 1.0, stall_cost: 0.3}}

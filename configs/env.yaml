@@ -21,6 +21,11 @@ params:
   collision_penalty: 50.0 # subtracted when A collides (about a trailing A's discounted future); 0 = the paper
   attack_angle: 0.5235987755982988  # alpha = 30 deg: half-angle of the attack sector (info and plots only)
   attack_dist: 5.0        # best attack point p0 lies this far behind the target along its psi
+  # Levers against standoffs (0 = the paper's reward (25)); curriculum stages may set their own.
+  k_rel: 0.0              # weight of B's attack index on A in A's reward: r -= k_rel k1 I1_B (1 = zero-sum in I1)
+  stall_cost: 0.0         # per step at standstill, falling linearly to 0 at stall_speed
+  stall_speed: 2.0
+  capture_time: 2.0       # s that A must hold B in its attack sector within attack_dist: a capture (a measure)
   # Kinematic bicycle, eqs (1)-(5), both cars: a car 2.5 m between axles, 3 m across its disc.
   l_r: 1.25
   l_f: 1.25

@@ -30,8 +30,27 @@ dist:                  # several processes (hosts) in one run: each runs this co
   num_processes: 1     # 1 = one process; N joins N processes with jax.distributed.initialize; "auto" = detect
   process_id: null     # this process's rank, 0 .. num_processes-1
 
+league:               # the opponent league of a league stage (curriculum.stages.<name>.league=true; jaxpursuit/league.py)
+  max_snapshots: 8     # static: slots for frozen snapshots of A's actor in the pool (the shape; values change freely)
+  snapshots: null      # slots in use, 1 .. max_snapshots; null = all
+  snapshot_every: 200000  # env steps between snapshots of A in a league stage (at least one chunk)
+  rule: hard           # PFSP priority from A's recent win rate w: hard (1 - w)^power, variance w (1 - w), uniform
+  power: 2.0
+  newest_share: 0.2    # of the draws, to the newest snapshot
+  anchor_share: 0.3    # of the draws, to the anchors below (by their priorities), so that A never forgets them
+  window: 200.0        # episodes against a member over which its outcome counts fade (by 1 - 1/window each)
+  anchors:             # the fixed members and their base weights (0 = not in the pool)
+    straight: 0.0
+    circle: 0.0
+    random: 1.0
+    pure_pursuit: 1.0
+    proportional_navigation: 1.0
+    evasive: 1.0
+
 eval:
   episodes: 100        # end-of-stage evaluation: episodes with the deterministic policy (tanh of the mean)
   seed: 12345          # fixed evaluation seed, the same for every run, so runs compare on the same episodes
   b_mix: null          # B's kinds (straight, circle, random, policy) in the evaluation; null = the stage's own
   scene: null          # a stage name whose obstacles and start area the evaluation uses; null = the stage's own
+  table4: V            # the paper's Table 4: at the end of a run, the final actor as A against this stage's final
+                       # actor as B (the last stage's scene, eval.episodes episodes); written to summary.json

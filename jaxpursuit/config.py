@@ -21,7 +21,7 @@ from typing import Any
 from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from jaxpursuit import curriculum, parallel
+from jaxpursuit import curriculum, league, parallel
 from jaxpursuit.agents.sac import SAC, SACHyper, check_hyper
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env import params as params_lib
@@ -87,6 +87,7 @@ class StageConfig:
     collision_penalty: float | None = None  # the stage's own; None = env.collision_penalty
     reset_buffer: bool | None = None  # the stage's own; None = curriculum.reset_buffer
     env: dict[str, Any] = field(default_factory=dict)  # the stage's own env.* values (traced fields only)
+    league: bool = False  # B drawn from the opponent league (PFSP) instead of b_mix (a default: older configs load)
 
 
 @dataclass
@@ -104,6 +105,25 @@ class EvalConfig:
     seed: int = MISSING
     b_mix: list[float] | None = MISSING
     scene: str | None = MISSING
+    table4: str | None = None  # the stage whose final actor plays B in the end-of-run Table 4 comparison
+
+
+def _anchor_defaults() -> dict[str, float]:
+    return {"straight": 0.0, "circle": 0.0, "random": 1.0, "pure_pursuit": 1.0, "proportional_navigation": 1.0,
+            "evasive": 1.0}
+
+
+@dataclass
+class LeagueConfig:  # every key has a default, so that older run configs load
+    max_snapshots: int = 8  # static: snapshot slots of A's actor in the pool
+    snapshots: int | None = None  # slots in use (<= max_snapshots); null = all
+    snapshot_every: int = 200000  # env steps between snapshots in a league stage (at least one chunk)
+    rule: str = "hard"  # PFSP priority: "hard" (1 - w)^power, "variance" w (1 - w), "uniform"
+    power: float = 2.0
+    newest_share: float = 0.2  # of the draws, to the newest snapshot
+    anchor_share: float = 0.3  # of the draws, to the anchors (scripted kinds and controllers) by priority
+    window: float = 200.0  # episodes against a member over which its outcome counts decay (by 1 - 1/window each)
+    anchors: dict[str, float] = field(default_factory=_anchor_defaults)  # base weight per anchor; 0 = left out
 
 
 _STATIC_TYPES = {"max_obstacles": int, "n_rays": int, "max_steps": int, "obs_mode": str}
@@ -115,11 +135,16 @@ def _param_type(name: str) -> Any:
     return int if name in params_lib.INT_FIELDS else float
 
 
+# The fields added after runs were saved: a saved config without them loads with the default (the
+# paper's reward, which those runs trained with).
+_LATER_PARAMS = ("k_rel", "stall_cost", "stall_speed", "capture_time")
+
 # One schema field per static option and per EnvParams field; values come from configs/env.yaml.
 EnvConfig = dataclasses.make_dataclass(
     "EnvConfig",
     [(n, t, field(default=MISSING)) for n, t in _STATIC_TYPES.items()]
-    + [(n, _param_type(n), field(default=MISSING)) for n in params_lib.DEFAULTS],
+    + [(n, _param_type(n), field(default=params_lib.DEFAULTS[n] if n in _LATER_PARAMS else MISSING))
+       for n in params_lib.DEFAULTS],
 )
 
 
@@ -132,6 +157,7 @@ class Config:
     run: RunConfig = field(default_factory=RunConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    league: LeagueConfig = field(default_factory=LeagueConfig)
     sac: SACConfig = field(default_factory=SACConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     env: Any = field(default_factory=EnvConfig)
@@ -268,6 +294,9 @@ def validate(cfg: DictConfig) -> None:
          "sac.lr_per_seed", f"must be null or a list of seeds={cfg.seeds} positive step sizes, one per seed",
          None if s.lr_per_seed is None else list(s.lr_per_seed))
     need(cfg.eval.episodes >= 1, "eval.episodes", "must be >= 1", cfg.eval.episodes)
+    need(cfg.eval.table4 is None or cfg.eval.table4 in curriculum.names(cfg), "eval.table4",
+         f"must be null or a stage of the curriculum {curriculum.names(cfg)}", cfg.eval.table4)
+    _validate_league(cfg, stages)
     for name in curriculum.STAGE_FIELDS:
         given, default = OmegaConf.to_container(cfg.env)[name], params_lib.DEFAULTS[name]
         need(list(given) == list(default) if isinstance(given, list) else given == default, f"env.{name}",
@@ -283,6 +312,41 @@ def validate(cfg: DictConfig) -> None:
             make_env_params(cfg, env, **stage.eval_overrides)
         except ConfigError as e:
             raise ConfigError(f"eval.b_mix / eval.scene: {e}") from None
+
+
+def _validate_league(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None:
+    lg, t = cfg.league, cfg.train
+    need(lg.max_snapshots >= 1, "league.max_snapshots", "must be >= 1 (snapshot slots of the pool)",
+         lg.max_snapshots)
+    need(lg.max_snapshots <= 64, "league.max_snapshots", "must be <= 64 (each slot is an actor kept on device)",
+         lg.max_snapshots)
+    need(lg.snapshots is None or 1 <= lg.snapshots <= lg.max_snapshots, "league.snapshots",
+         f"must be null or from 1 to league.max_snapshots={lg.max_snapshots}", lg.snapshots)
+    need(lg.rule in league.RULES, "league.rule", f"must be one of {list(league.RULES)}", lg.rule)
+    need(lg.power >= 0, "league.power", "must be >= 0", lg.power)
+    for key in ("newest_share", "anchor_share"):
+        need(0 <= lg[key] <= 1, f"league.{key}", "must lie in [0, 1]", lg[key])
+    need(lg.newest_share + lg.anchor_share <= 1, "league.anchor_share",
+         f"plus league.newest_share={lg.newest_share} must not exceed 1", lg.anchor_share)
+    need(lg.window >= 1, "league.window", "must be >= 1 (episodes)", lg.window)
+    for name, w in lg.anchors.items():
+        need(name in league.ANCHORS, f"league.anchors.{name}", f"is no member of the pool; the anchors are "
+             f"{list(league.ANCHORS)}", w)
+        need(isinstance(w, (int, float)) and not isinstance(w, bool) and w >= 0 and w < float("inf"),
+             f"league.anchors.{name}", "must be a finite weight >= 0", w)
+    leagues = [s.name for s in stages if s.league]
+    if not leagues:
+        return
+    need(lg.anchor_share == 0 or sum(lg.anchors.values()) > 0, "league.anchors",
+         f"are all 0 but league.anchor_share={lg.anchor_share} gives them a share of the draws",
+         dict(lg.anchors))
+    chunk = t.num_envs * t.iters_per_chunk
+    need(lg.snapshot_every >= chunk, "league.snapshot_every", f"must be at least one chunk (train.num_envs x "
+         f"train.iters_per_chunk = {chunk} env steps): a snapshot is taken at a chunk's end", lg.snapshot_every)
+    controllers_on = any(lg.anchors.get(k, 0) > 0 for k in league.ANCHORS[len(league.SCRIPTED):])
+    need(cfg.env.obs_mode == "egocentric" or not controllers_on, "league.anchors",
+         f"give the classical controllers weight, which read egocentric observations; env.obs_mode is "
+         f"{cfg.env.obs_mode!r} (set their anchors to 0)", dict(lg.anchors))
 
 
 def stage_chunks(env_steps: int, train: DictConfig) -> int:
@@ -314,11 +378,13 @@ def _renamed(e: ValueError) -> ConfigError:
     return ConfigError(re.sub(r"\b(PursuitEnv|EnvParams)\.", "env.", str(e)))
 
 
-def make_env(cfg: DictConfig, opponent: tuple[Any, Any] | None = None) -> PursuitEnv:
-    """The env of `cfg`; `opponent` = (apply, params template) of the self-play actor, if any."""
+def make_env(cfg: DictConfig, opponent: tuple[Any, Any] | None = None, pool_size: int = 1) -> PursuitEnv:
+    """The env of `cfg`; `opponent` = (apply, params template) of the policy opponent, if any (a pool of
+    `pool_size` members: the league's)."""
     apply, template = opponent if opponent is not None else (None, None)
     try:
-        return PursuitEnv(**static_env_options(cfg), opponent_apply=apply, opponent_params=template)
+        return PursuitEnv(**static_env_options(cfg), opponent_apply=apply, opponent_params=template,
+                          pool_size=pool_size)
     except ValueError as e:
         raise _renamed(e) from None
 

@@ -4,11 +4,14 @@
                                   [episodes=100] [seed=<n>] [out=<dir>]
 
 The set: the run's actor at the end of each stage (its stage checkpoints; a policy directory gives its
-one final actor), each `extra` run's final actor, the classical controllers (`jaxpursuit.baselines`:
-pure pursuit, proportional navigation, evasive) and a random player. Every pairing plays the same
-`episodes` fixed-seed episodes among the run's last-stage obstacles in one compiled program
-(`players.play_all`). Writes matrix.json (P1 and p1 of A, both collision rates, per pairing), matrix.md
-and matrix.png (heatmaps).
+one final actor), the snapshots of A in its league's pool at its last checkpoint (labelled by the env
+step they were taken at), each `extra` run's final actor, the classical controllers
+(`jaxpursuit.baselines`: pure pursuit, proportional navigation, evasive) and a random player. Every
+pairing plays the same `episodes` fixed-seed episodes among the run's last-stage obstacles in one
+compiled program (`players.play_all`). Writes matrix.json (per pairing: P1 and p1 of A, win, draw and
+loss rates, captures, standoffs, both collision rates), matrix.md and matrix.png (heatmaps).
+
+`league_verdict` is the short form: the final actor against each classical controller, as A and as B.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
            final_actor: Any) -> tuple[list[str], list[Player], str]:
     """The labelled set (the run's stage actors or its final one, the extras', the controllers, random)
     and the label of the run's final actor."""
-    template_actor = setup.stages[0].env_params.opponent_params
+    template_actor = setup.stages[0].eval_params.opponent_params
     template_ctrl = controllers.make(setup.env, env_params)
     labels, out = [], []
 
@@ -63,6 +66,15 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
     if not labels:
         add_actor(run_dir.name, first(final_actor), run_dir)
     final = labels[-1]
+    if (run_dir / "checkpoints").exists() and not policy_dir.is_policy_dir(run_dir):
+        ckpt = Checkpointer(run_dir / "checkpoints", keep=None, create=False)
+        try:
+            snapshots, valid, born = loading.restore_pool(setup, ckpt, None)
+        finally:
+            ckpt.close()
+        for k in np.argsort(born[0]):  # oldest first
+            if valid[0, k]:
+                add_actor(f"pool@{int(born[0, k])}", jax.tree.map(lambda x, k=k: x[0, k], snapshots), run_dir)
     for d in map(loading.resolve, extra):
         add_actor(d.name, first(loading.load_actor(d, key="extra").actor), d)
     for kind in controllers.KINDS:
@@ -77,6 +89,31 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
     if len(set(labels)) != len(labels):
         raise ConfigError(f"extra: two players share a name ({labels}); give the runs distinct directory names")
     return labels, out, final
+
+
+def league_verdict(run: str, overrides: Sequence[str], out: Path | None) -> dict:
+    """The run's final actor (seed 0) against each classical controller, as A and as B, over the same
+    fixed-seed episodes (one compiled program); writes league.json/md (default: results_dir/league/)."""
+    run_dir = loading.resolve(run)
+    loaded = loading.load_actor(run_dir, overrides=overrides)
+    setup, cfg = loaded.setup, loaded.setup.cfg
+    template_actor = setup.stages[0].eval_params.opponent_params
+    final = "final actor"
+    labels = [final, *(CONTROLLER_LABELS[k] for k in controllers.KINDS)]
+    roster_ = [Player(kind=jnp.int32(ACTOR), actor=jax.tree.map(lambda x: x[0], loaded.actor),
+                      controller=controllers.make(setup.env, loaded.env_params))]
+    roster_ += [Player(kind=jnp.int32(CONTROLLER), actor=template_actor,
+                       controller=controllers.make(setup.env, loaded.env_params, kind)) for kind in controllers.KINDS]
+    roster_ = [jax.tree.map(lambda x, t: jnp.asarray(np.asarray(x), t.dtype), p, roster_[0]) for p in roster_]
+    record = players.play_all(setup, loaded.env_params, labels, roster_, cfg.eval.episodes,
+                              jax.random.key(cfg.eval.seed))
+    record.update(run=str(run_dir), checkpoint=loaded.step, seed=cfg.eval.seed, final=final,
+                  verdict=players.verdict(record, final))
+    out = evaluation.results_dir(run_dir) / "league" if out is None else Path(out)
+    record["out"] = str(out)
+    write_json_atomic(out / "league.json", record)
+    write_text_atomic(out / "league.md", tables.verdict_markdown(record))
+    return record
 
 
 def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: Path | None) -> dict:

@@ -38,6 +38,7 @@ class StageSpec:
     eval_overrides: dict[str, Any]  # EnvParams field -> value of the end-of-stage evaluation
     reset_buffer: bool = False  # the replay buffer is emptied when this stage begins
     number: int | None = None  # its 1-based place in the curriculum (its stage checkpoint); None: the baseline
+    league: bool = False  # B drawn from the opponent league (PFSP) rather than as b_mix says
 
 
 def names(cfg: DictConfig) -> list[str]:
@@ -131,9 +132,10 @@ def specs(cfg: DictConfig) -> list[StageSpec]:
         own = env_overrides(cfg, name)
         reset = s.get("reset_buffer")
         reset = cfg.curriculum.reset_buffer if reset is None else reset
+        league = bool(s.get("league", False))
         out.append(StageSpec(name=name, env_overrides=own, env_steps=int(budget), target_entropy=s.target_entropy,
-                             self_play=bool(s.b_mix[B_POLICY] > 0), eval_overrides=eval_overrides(cfg, own),
-                             reset_buffer=reset, number=number(cfg, name)))
+                             self_play=bool(s.b_mix[B_POLICY] > 0) or league, eval_overrides=eval_overrides(cfg, own),
+                             reset_buffer=reset, number=number(cfg, name), league=league))
     if cfg.curriculum.progressive:
         return out
     # The non-progressive baseline (the paper's Figure 6): the same total budget spent directly in the

@@ -5,12 +5,15 @@
     python -m jaxpursuit.evaluate run=RUN_A opponent_run=RUN_B episodes=100 out=FILE   # head to head
     python -m jaxpursuit.evaluate run=runs/<name> plots=true   # + figures of the first episodes
     python -m jaxpursuit.evaluate matrix=true run=runs/<name> extra=runs/<baseline>   # cross-play
+    python -m jaxpursuit.evaluate run=runs/<name> league=true   # the final actor against every controller
 
 The record goes to `out` when given, else to runs/<name>/eval.json. `run=` also takes a policy directory,
 and `run=shipped` the policy shipped in the package (A after the default stage=all); their record and
 plots go to runs/<policy name>/. `plots=true` writes the trajectory and time-series figures of the first
 `plot_episodes` (3) evaluation episodes, an animation of the first and the learning curve into
-runs/<name>/plots/ (with `out`: next to it, in <out stem>_plots/).
+runs/<name>/plots/ (with `out`: next to it, in <out stem>_plots/). `league=true` plays the final actor
+against each classical controller as A and as B and prints one table of P1, win, draw and loss rates,
+collisions and standoffs (runs/<name>/league/league.{json,md}, or into the directory `out`).
 """
 
 from __future__ import annotations
@@ -25,14 +28,24 @@ from jaxpursuit.runs.checkpoint import CheckpointError
 
 USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [checkpoint=<step>] [seed=<n>] "
          "[b_mix=<straight>,<circle>,<random>,<policy>] [scene=<stage>] [opponent_run=runs/<other> out=<file.json>] "
-         "[plots=true [plot_episodes=3]] | matrix=true [run=...] [extra=<run>,...] [episodes=100] [out=<dir>]")
+         "[plots=true [plot_episodes=3]] | matrix=true [run=...] [extra=<run>,...] [episodes=100] [out=<dir>] | "
+         "league=true run=... [episodes=100] [out=<dir>]")
 
 
 def parse(argv: Sequence[str] | None) -> dict[str, str]:
     out = cli.parse(argv, ("run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out", "plots",
-                           "plot_episodes", "matrix", "extra"), USAGE, ints=("episodes", "checkpoint", "seed"))
-    if out.get("matrix", "false") not in ("true", "false"):
-        raise SystemExit(f"matrix: true or false, got {out['matrix']!r}")
+                           "plot_episodes", "matrix", "extra", "league"), USAGE,
+                    ints=("episodes", "checkpoint", "seed"))
+    for flag in ("matrix", "league"):
+        if out.get(flag, "false") not in ("true", "false"):
+            raise SystemExit(f"{flag}: true or false, got {out[flag]!r}")
+    if out.get("league") == "true":
+        clash = sorted(set(out) - {"league", "run", "episodes", "seed", "out"})
+        if clash:
+            raise SystemExit(f"{clash[0]}: not with league=true (it takes run, episodes, seed, out)")
+        if "run" not in out:
+            raise SystemExit("run: required with league=true (a run directory, a policy directory or shipped)")
+        return out
     if out.get("matrix") == "true":
         clash = sorted(set(out) - {"matrix", "run", "extra", "episodes", "seed", "out"})
         if clash:
@@ -60,6 +73,12 @@ def main(argv: Sequence[str] | None = None) -> dict:
         overrides.append(f"eval.b_mix=[{args['b_mix']}]")
     out = Path(args["out"]) if "out" in args else None
     try:
+        if args.get("league") == "true":
+            record = crossplay.league_verdict(args["run"], overrides, out)
+            print(tables.verdict_markdown(record))
+            print(f"written to {record['out']}/league.{{json,md}} ({record['compilations']} compilation(s), "
+                  "XLA's count)")
+            return record
         if args.get("matrix") == "true":
             extra = [Path(p) for p in args["extra"].split(",") if p] if args.get("extra") else []
             record = crossplay.run_matrix(args.get("run", "shipped"), extra, overrides, out)

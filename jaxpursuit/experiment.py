@@ -24,10 +24,11 @@ import jax.numpy as jnp
 import numpy as np
 from omegaconf import DictConfig
 
-from jaxpursuit import config, curriculum, metrics, parallel
+from jaxpursuit import config, curriculum, league, metrics, parallel
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
+from jaxpursuit.league import LeagueParams
 from jaxpursuit.loop import RunnerState, make_train, over_seeds
 
 PROGRAMS = ("runner_init", "train_chunk", "evaluate_policy")  # the names XLA's compile events carry
@@ -90,9 +91,10 @@ class Stage:
     trains and is evaluated with."""
 
     spec: curriculum.StageSpec
-    env_params: EnvParams  # with the template opponent; a self-play stage swaps in A's actor at its start
+    env_params: EnvParams  # of the training env (its pool opponent a template: the chunk fills it in)
     eval_params: EnvParams  # of the end-of-stage evaluation (the stage's own unless eval.b_mix / eval.scene)
     hyper: SACHyper
+    league: LeagueParams  # how B is drawn: the stage's b_mix and its frozen copy of A, or the league
 
     @property
     def name(self) -> str:
@@ -117,8 +119,9 @@ class Programs:
     `seeds` entries, also for one seed):
 
     - init(keys, env_params) -> RunnerState
-    - chunk(runner, env_params, opponent, hyper, updates_per_iter) -> (runner, metrics)
-    - evaluate(actor_params, opponent, env_params, key) -> per-episode counts
+    - chunk(runner, env_params, league_params, hyper, updates_per_iter) -> (runner, metrics)
+    - evaluate(actor_params, opponent, env_params, key) -> per-episode counts (B: the `opponent` actor
+      where env_params give the policy weight)
     """
 
     init: Callable
@@ -128,10 +131,12 @@ class Programs:
 
 @dataclass
 class Setup:
-    """Everything a run builds from its config before compiling."""
+    """Everything a run builds from its config before compiling: `env`, whose policy B is one actor (the
+    evaluation's), and `train_env`, whose policy B is the league's pool (the training chunk's)."""
 
     cfg: DictConfig
     env: PursuitEnv
+    train_env: PursuitEnv
     agent: SAC
     stages: list[Stage]
 
@@ -145,10 +150,12 @@ class Setup:
         shapes = jax.eval_shape(agent.init, jax.random.key(0)).actor_params
         template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
         env = config.make_env(cfg, opponent=(agent.deterministic_action, template))
-        stages = [Stage(spec=s, env_params=config.make_env_params(cfg, env, **s.env_overrides),
+        train_env = league.pool_env(env, agent.deterministic_action, template, cfg.league.max_snapshots)
+        stages = [Stage(spec=s, env_params=config.make_env_params(cfg, train_env, **s.env_overrides),
                         eval_params=config.make_env_params(cfg, env, **s.eval_overrides),
-                        hyper=config.make_hyper(cfg, env, s.target_entropy)) for s in curriculum.specs(cfg)]
-        return cls(cfg=cfg, env=env, agent=agent, stages=stages)
+                        hyper=config.make_hyper(cfg, env, s.target_entropy), league=league_params(cfg, s))
+                  for s in curriculum.specs(cfg)]
+        return cls(cfg=cfg, env=env, train_env=train_env, agent=agent, stages=stages)
 
     @property
     def seeds(self) -> int:
@@ -167,7 +174,7 @@ class Setup:
 
     def opponent_template(self) -> Any:
         """The opponent slot of a stage without self-play, one copy per seed."""
-        template = self.stages[0].env_params.opponent_params
+        template = self.stages[0].eval_params.opponent_params
         return jax.tree.map(lambda x: jnp.broadcast_to(x, (self.seeds, *x.shape)), template)
 
     @functools.cached_property
@@ -179,14 +186,10 @@ class Setup:
         """The run's pure programs; `sharded`: each SAC batch split over `mesh` where there is one."""
         t, s = self.cfg.train, self.cfg.sac
         mesh = self.mesh if sharded else None
-        init, train_chunk = make_train(self.env, self.agent, num_envs=t.num_envs, buffer_size=t.buffer_size,
-                                       batch_size=s.batch_size, learning_starts=t.learning_starts,
-                                       iters_per_chunk=t.iters_per_chunk,
-                                       shard_batch=None if mesh is None else parallel.batch_constraint(mesh))
-
-        def chunk(runner, env_params, opponent, hyper, updates_per_iter):
-            return train_chunk(runner, env_params.replace(opponent_params=opponent), hyper, updates_per_iter)
-
+        init, chunk = make_train(self.train_env, self.agent, num_envs=t.num_envs, buffer_size=t.buffer_size,
+                                 batch_size=s.batch_size, learning_starts=t.learning_starts,
+                                 iters_per_chunk=t.iters_per_chunk, max_snapshots=self.cfg.league.max_snapshots,
+                                 shard_batch=None if mesh is None else parallel.batch_constraint(mesh))
         init_seeds = over_seeds(init, self.seeds, (0, None))
         if s.lr_per_seed is not None:  # each seed its own step size: a learning-rate sweep in one program
             lrs = jnp.asarray(list(s.lr_per_seed), jnp.float32)
@@ -197,7 +200,7 @@ class Setup:
                 return runner.replace(agent=SAC.with_lr(runner.agent, lrs))
 
         return Programs(init=named(init_seeds, PROGRAMS[0]),
-                        chunk=named(over_seeds(chunk, self.seeds, (0, None, 0, None, None)), PROGRAMS[1]),
+                        chunk=named(over_seeds(chunk, self.seeds, (0, None, None, None, None)), PROGRAMS[1]),
                         evaluate=self.evaluator(self.cfg.eval.episodes))
 
     def evaluator(self, episodes: int) -> Callable:
@@ -209,12 +212,28 @@ class Setup:
 
         return named(over_seeds(one, self.seeds, (0, 0, None, None)), PROGRAMS[2])
 
+    @functools.cached_property
+    def newest_snapshot(self) -> Callable:
+        """runner -> the league's newest snapshot of A per seed (a stage's frozen copy: its evaluation's B)."""
+        return jax.jit(jax.vmap(lambda runner: league.newest_actor(runner.league)))
+
     def stored(self, runner: RunnerState, opponent: Any) -> dict:
         """What a checkpoint holds: the runner (without the buffer unless train.checkpoint_buffer) and
         the current stage's opponent actor."""
         if not self.cfg.train.checkpoint_buffer:
             runner = runner.replace(buffer=None)
         return {"runner": runner, "opponent": opponent}
+
+
+def league_params(cfg: DictConfig, spec: curriculum.StageSpec) -> LeagueParams:
+    """The league values of stage `spec` from cfg.league (`snapshot_now` is set per chunk by the host)."""
+    lg = cfg.league
+    return LeagueParams.create(
+        mode=league.LEAGUE if spec.league else league.FIXED, rule=lg.rule, power=lg.power,
+        newest_share=lg.newest_share, anchor_share=lg.anchor_share, window=lg.window,
+        snapshot_every=lg.snapshot_every if spec.league else 0,
+        snapshots=lg.max_snapshots if lg.snapshots is None else lg.snapshots,
+        base=[float(lg.anchors.get(name, 0.0)) for name in league.ANCHORS])
 
 
 def device_count(cfg: DictConfig) -> int:

@@ -12,6 +12,16 @@ alone and `jaxpursuit.viz.record` its per-step trace. `summarise` turns the coun
 - collision_rate: the share of episodes that ended with that car hitting an obstacle or a wall.
 - A.mean_return: the mean undiscounted return of A, eq (25).
 
+P1 counts an episode as A's by the accumulated index alone, so an A that crashes early with a positive
+sum "wins" it. Beside P1 each record also gives the outcome of each episode (`outcomes`):
+
+- A.win_rate: sum Delta I1 > 0 and A did not collide; B.win_rate: sum Delta I1 < 0 and B did not
+  collide (A's loss rate); ties.draw_rate: the rest (a tie in the sum, or the leader crashed).
+- A.capture_rate (B.capture_rate): the share of episodes in which that car held the other in its
+  attack sector within attack_dist for capture_time seconds in a row.
+- standoff_rate: the share of episodes whose last STANDOFF_TIME seconds both cars spent under
+  STANDOFF_SPEED (an episode shorter than that is no standoff).
+
 Over several seeds, `summarise_seeds` gives each figure's mean and its sample standard deviation
 (ddof=1, `mean_sd`): with 3 seeds the population formula would understate the spread by 1.22x.
 """
@@ -33,29 +43,69 @@ Act = Callable[[Any, jax.Array], jax.Array]
 # record(state, env_params, info, reward, alive) -> what a trace keeps of one step (after it), per env.
 Record = Callable[[EnvState, EnvParams, dict, jax.Array, jax.Array], Any]
 
+STANDOFF_SPEED = 0.5  # m/s: both cars slower than this ...
+STANDOFF_TIME = 10.0  # s: ... over the episode's last this many seconds is a standoff
+
 
 def empty_counts(episodes: int) -> dict:
     """The per-episode counts before the first step."""
     zeros_i = jnp.zeros(episodes, jnp.int32)
     zeros_b = jnp.zeros(episodes, bool)
     return {"steps": zeros_i, "m1": zeros_i, "m2": zeros_i, "m3": zeros_i, "advantage": jnp.zeros(episodes),
-            "return": jnp.zeros(episodes), "collision_A": zeros_b, "collision_B": zeros_b}
+            "return": jnp.zeros(episodes), "collision_A": zeros_b, "collision_B": zeros_b,
+            "hold_A": zeros_i, "hold_B": zeros_i, "capture_A": zeros_b, "capture_B": zeros_b, "slow": zeros_i}
 
 
-def count_step(acc: dict, alive: jax.Array, delta: jax.Array, reward: jax.Array, collision_a: jax.Array,
-               collision_b: jax.Array) -> dict:
+def holds(info: dict, params: EnvParams) -> tuple[jax.Array, jax.Array]:
+    """Whether A (B) holds the other in its attack sector within attack_dist at this step."""
+    near = info["distance"] <= params.attack_dist
+    return info["in_sector_A"] & near, info["in_sector_B"] & near
+
+
+def steps_of(seconds: jax.Array, params: EnvParams) -> jax.Array:
+    """The whole number of steps that last at least `seconds`."""
+    return jnp.ceil(seconds / params.dt - 1e-4).astype(jnp.int32)
+
+
+def count_step(acc: dict, alive: jax.Array, info: dict, reward: jax.Array, params: EnvParams) -> dict:
     """Add one step to the counts of the episodes still `alive`: delta = Delta I1 (30) goes to m1/m2/m3
-    by its sign (31) and to the cumulative advantage (32)."""
+    by its sign (31) and to the cumulative advantage (32); the runs of steps in which a car holds the
+    other (a capture once one lasts capture_time) and of steps with both cars slow (a standoff if the
+    episode ends in one of STANDOFF_TIME)."""
     live = alive.astype(jnp.int32)
+    delta = info["I1_A"] - info["I1_B"]
+    hold_a, hold_b = holds(info, params)
+    slow = (jnp.abs(info["speed_A"]) < STANDOFF_SPEED) & (jnp.abs(info["speed_B"]) < STANDOFF_SPEED)
+
+    def run(count, on):
+        return jnp.where(alive, jnp.where(on, count + 1, 0), count)
+
+    need = steps_of(params.capture_time, params)
+    run_a, run_b = run(acc["hold_A"], hold_a), run(acc["hold_B"], hold_b)
     return {
         "steps": acc["steps"] + live,
         "m1": acc["m1"] + live * (delta > 0), "m2": acc["m2"] + live * (delta == 0),
         "m3": acc["m3"] + live * (delta < 0),
         "advantage": acc["advantage"] + jnp.where(alive, delta, 0.0),
         "return": acc["return"] + jnp.where(alive, reward, 0.0),
-        "collision_A": acc["collision_A"] | (alive & collision_a),
-        "collision_B": acc["collision_B"] | (alive & collision_b),
+        "collision_A": acc["collision_A"] | (alive & info["collision_A"]),
+        "collision_B": acc["collision_B"] | (alive & info["collision_B"]),
+        "hold_A": run_a, "hold_B": run_b,
+        "capture_A": acc["capture_A"] | (run_a >= need), "capture_B": acc["capture_B"] | (run_b >= need),
+        "slow": run(acc["slow"], slow),
     }
+
+
+def finish_counts(acc: dict, params: EnvParams) -> dict:
+    """The per-episode counts an evaluation keeps: the running counters become the standoff flag."""
+    out = {k: v for k, v in acc.items() if k not in ("hold_A", "hold_B", "slow")}
+    out["standoff"] = acc["slow"] >= steps_of(jnp.float32(STANDOFF_TIME), params)
+    return out
+
+
+def outcomes(advantage: jax.Array | np.ndarray, collision_a, collision_b) -> tuple:
+    """(A won, B won) per episode: the sign of the summed advantage (32), and the winner did not crash."""
+    return (advantage > 0) & ~collision_a, (advantage < 0) & ~collision_b
 
 
 def make_rollout(env: PursuitEnv, act: Act, record: Record | None = None) -> Callable:
@@ -72,14 +122,13 @@ def make_rollout(env: PursuitEnv, act: Act, record: Record | None = None) -> Cal
         def step(carry, _):
             obs, state, alive, acc = carry
             obs, state, reward, done, info = vstep(keys, state, act(actor_params, obs), env_params)
-            acc = count_step(acc, alive, info["I1_A"] - info["I1_B"], reward, info["collision_A"],
-                             info["collision_B"])
+            acc = count_step(acc, alive, info, reward, env_params)
             out = None if record is None else record(state, env_params, info, reward, alive)
             return (obs, state, alive & ~done, acc), out
 
         init = (obs, first, jnp.ones(episodes, bool), empty_counts(episodes))
         (_, _, _, acc), trace = jax.lax.scan(step, init, None, length=env.max_steps)
-        return acc, trace, first
+        return finish_counts(acc, env_params), trace, first
 
     return rollout
 
@@ -108,12 +157,15 @@ def summarise(per_episode: dict) -> dict:
     def f(x):
         return float(np.mean(x))
 
+    win_a, win_b = outcomes(adv, e["collision_A"], e["collision_B"])
     return {
         "episodes": int(len(steps)),
         "A": {"time_ratio": f(e["m1"] / steps), "episode_ratio": f(adv > 0), "collision_rate": f(e["collision_A"]),
-              "mean_return": f(e["return"])},
-        "B": {"time_ratio": f(e["m3"] / steps), "episode_ratio": f(adv < 0), "collision_rate": f(e["collision_B"])},
-        "ties": {"time_ratio": f(e["m2"] / steps), "episode_ratio": f(adv == 0)},
+              "mean_return": f(e["return"]), "win_rate": f(win_a), "capture_rate": f(e["capture_A"])},
+        "B": {"time_ratio": f(e["m3"] / steps), "episode_ratio": f(adv < 0), "collision_rate": f(e["collision_B"]),
+              "win_rate": f(win_b), "capture_rate": f(e["capture_B"])},
+        "ties": {"time_ratio": f(e["m2"] / steps), "episode_ratio": f(adv == 0), "draw_rate": f(~win_a & ~win_b)},
+        "standoff_rate": f(e["standoff"]),
         "mean_length": f(e["steps"]),
     }
 

@@ -23,6 +23,12 @@ ACTOR, CONTROLLER, RANDOM = 0, 1, 2
 CONTROLLER_LABELS = {"pure_pursuit": "pure pursuit", "proportional_navigation": "prop. navigation",
                      "evasive": "evasive"}
 PROGRAM = "play_pairing"  # the name of the one compiled program of `play_all`
+# What a matrix keeps of each pairing's eval record: name -> (car, key) (car None: a figure of the episode).
+FIELDS = {"P1_A": ("A", "episode_ratio"), "P1_B": ("B", "episode_ratio"), "p1_A": ("A", "time_ratio"),
+          "collision_A": ("A", "collision_rate"), "collision_B": ("B", "collision_rate"),
+          "return_A": ("A", "mean_return"), "win_A": ("A", "win_rate"), "win_B": ("B", "win_rate"),
+          "draw": ("ties", "draw_rate"), "capture_A": ("A", "capture_rate"), "capture_B": ("B", "capture_rate"),
+          "standoff": (None, "standoff_rate")}
 
 
 @struct.dataclass
@@ -64,27 +70,35 @@ def play_all(setup: Setup, env_params: Any, labels: list[str], roster: list[Play
     params = params.replace(b_mix=jnp.zeros(4, jnp.float32).at[B_POLICY].set(1.0))
     evaluator = jax.jit(named(metrics.make_evaluator(env, act, episodes), PROGRAM))
     n = len(roster)
-    fields = {k: np.zeros((n, n)) for k in ("P1_A", "P1_B", "p1_A", "collision_A", "collision_B", "return_A")}
+    fields = {k: np.zeros((n, n)) for k in FIELDS}
     with CompileCounter((PROGRAM,)) as compiled:
         for i, a in enumerate(roster):
             for j, b in enumerate(roster):
                 rec = metrics.summarise(evaluator(a, params.replace(opponent_params=b), key))
-                fields["P1_A"][i, j], fields["P1_B"][i, j] = rec["A"]["episode_ratio"], rec["B"]["episode_ratio"]
-                fields["p1_A"][i, j], fields["return_A"][i, j] = rec["A"]["time_ratio"], rec["A"]["mean_return"]
-                fields["collision_A"][i, j] = rec["A"]["collision_rate"]
-                fields["collision_B"][i, j] = rec["B"]["collision_rate"]
+                for name, (car, key_) in FIELDS.items():
+                    fields[name][i, j] = rec[key_] if car is None else rec[car][key_]
     return {"players": labels, "episodes": episodes, "rows": "A", "columns": "B",
             **{k: v.tolist() for k, v in fields.items()}, "compilations": compiled.counts[PROGRAM]}
 
 
 def verdict(record: dict, player: str) -> dict:
-    """`player` against each classical controller: its P1 as A (row) and as B (column), and whether it
-    wins (> 50%) both ways."""
+    """`player` against each classical controller, as A (its row) and as B (its column): P1 (P3 as B),
+    win, draw and loss rates, its collisions and the standoffs; `beats`: P1 above 50% both ways."""
     names = record["players"]
     i = names.index(player)
     out = {}
     for label in CONTROLLER_LABELS.values():
         j = names.index(label)
-        as_a, as_b = record["P1_A"][i][j], record["P1_B"][j][i]
+
+        def at(key: str, row: int, col: int) -> float:
+            return record[key][row][col]
+
+        as_a, as_b = at("P1_A", i, j), at("P1_B", j, i)
         out[label] = {"P1_as_A": as_a, "P1_as_B": as_b, "beats": bool(as_a > 0.5 and as_b > 0.5)}
+        if "win_A" in record:
+            out[label].update(
+                win_as_A=at("win_A", i, j), draw_as_A=at("draw", i, j), loss_as_A=at("win_B", i, j),
+                collision_as_A=at("collision_A", i, j), standoff_as_A=at("standoff", i, j),
+                win_as_B=at("win_B", j, i), draw_as_B=at("draw", j, i), loss_as_B=at("win_A", j, i),
+                collision_as_B=at("collision_B", j, i), standoff_as_B=at("standoff", j, i))
     return out

@@ -3,12 +3,14 @@
     run(cfg) -> summary
       Session.start        a fresh runner (or curriculum.init_from's), or the latest checkpoint's on resume
       for each stage:
-        begin_stage        self-play: B becomes a frozen copy of A; the replay buffer is emptied if asked
+        begin_stage        the replay buffer is emptied if the stage asks (a self-play stage's first chunk
+                           adds a frozen copy of A to the league: the stage's B)
         for each chunk:
           run_chunk        one call of the jitted `train_chunk` (env steps and SAC updates); its metrics line
           watchdog         stop (Diverged) before a non-finite value reaches a checkpoint
           checkpoint       every train.checkpoint_every chunks
-        end_stage          evaluate (eqs (30)-(33)), stage checkpoint, results.json/md, learning curve
+        end_stage          evaluate (eqs (30)-(33)), stage checkpoint, results.json/md, learning and league curves
+      table4               the final actor against eval.table4's stage's as B (the paper's Table 4)
       summary              summary.json: counters, timings, XLA's compilations of each program, stage records
 
 Per chunk the host syncs once: it updates the progress bar and appends a line to
@@ -36,7 +38,7 @@ import numpy as np
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from jaxpursuit import config, experiment, parallel
+from jaxpursuit import config, curriculum, experiment, league, parallel
 from jaxpursuit.agents.sac import SAC
 from jaxpursuit.experiment import PROGRAMS, CompileCounter, Setup, Stage
 from jaxpursuit.loop import RunnerState
@@ -49,6 +51,7 @@ from jaxpursuit.runs.metrics_log import MetricsLog
 
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
 COUNT_KEYS = ("env_steps", "updates", "episodes", "collisions_A", "collisions_B", "nonfinite_params", "nonfinite_obs")
+POLICY_ONLY = (0.0, 0.0, 0.0, 1.0)  # b_mix: B is always the opponent actor
 OTHER = "other"  # compilations of anything but the named programs (small eager ops on the host side)
 
 
@@ -132,15 +135,23 @@ def nonfinite(rec: dict) -> list[str]:
 
 def chunk_record(m: dict, chunk: int, stage: str) -> dict:
     """A metrics.jsonl line from the chunk's per-seed metrics: the values of one seed, or for several
-    their mean and, under "per_seed", each seed's."""
+    their mean and, under "per_seed", each seed's. The league's figures are lists, one entry per member."""
     rec = {"chunk": chunk, "stage": stage}
     seeds = len(m["env_steps"])
+
+    def value(x: np.ndarray, count: bool) -> Any:
+        if x.ndim:
+            return x.astype(int if count else float).tolist()
+        return int(x) if count else float(x)
+
     for k, v in m.items():
-        one_count = k == "env_steps" or (k in COUNT_KEYS and seeds == 1)  # env_steps is the same for all seeds
-        rec[k] = int(v[0]) if one_count else float(v.mean())
+        v = np.asarray(v)
+        count = k in COUNT_KEYS or v.dtype.kind in "biu"
+        one = k == "env_steps" or seeds == 1  # env_steps is the same for all seeds
+        rec[k] = value(v[0], count) if one else value(v.mean(axis=0), False)
     if seeds > 1:
-        rec["per_seed"] = {k: [int(x) if k in COUNT_KEYS else float(x) for x in v] for k, v in m.items()
-                           if k != "env_steps"}
+        rec["per_seed"] = {k: [value(np.asarray(x), k in COUNT_KEYS or np.asarray(x).dtype.kind in "biu")
+                               for x in v] for k, v in m.items() if k != "env_steps"}
     return rec
 
 
@@ -224,12 +235,10 @@ class Session:
                         dynamic_ncols=True, disable=not (self.progress and self.primary), desc=self.cfg.run.name)
 
     def begin_stage(self, stage: Stage) -> None:
-        """At a stage's first chunk (a resume mid-stage keeps the saved opponent and buffer): a self-play
-        stage's B becomes a frozen copy of A as it is now; the buffer is emptied where the stage asks."""
+        """At a stage's first chunk (a resume mid-stage keeps the saved buffer): the buffer is emptied
+        where the stage asks. (A self-play stage's frozen copy of A joins the league in its first chunk.)"""
         if self.state.stage_chunks:
             return
-        if stage.self_play:
-            self.opponent = jax.tree.map(jnp.copy, self.runner.agent.actor_params)
         if stage.reset_buffer and (self.state.stage_index > 0 or self.cfg.curriculum.init_from is not None):
             buffer = self.runner.buffer  # fresh arrays each: the chunk donates its inputs, one buffer twice fails
             self.runner = self.runner.replace(buffer=buffer.replace(pos=jnp.zeros_like(buffer.pos),
@@ -240,8 +249,12 @@ class Session:
         XLA spent compiling during the call counts as compile time, not as training."""
         compiling = self.counter.total_seconds()
         t0 = time.perf_counter()
-        args = self.placed(self.runner, stage.env_params, self.opponent, stage.hyper, self.updates_per_iter)
+        first = stage.self_play and self.state.stage_chunks == 0  # the stage's B: A as it is now
+        league_params = stage.league.replace(snapshot_now=jnp.bool_(first))
+        args = self.placed(self.runner, stage.env_params, league_params, stage.hyper, self.updates_per_iter)
         self.runner, metrics = self.chunk_fn(*args)
+        if first:
+            self.opponent = self.setup.newest_snapshot(self.runner)
         metrics = jax.device_get(metrics)
         seconds = max(time.perf_counter() - t0 - (self.counter.total_seconds() - compiling), 1e-9)
         self.state.train_s += seconds
@@ -287,19 +300,42 @@ class Session:
         if self.primary:
             write_json_atomic(self.run_dir / "results.json", self.state.stages)
             write_text_atomic(self.run_dir / "results.md", tables.results_markdown(self.state.stages))
-            self.plot_learning_curve()
+            self.plot_curves()
         self.state.stage_index += 1
         self.state.stage_chunks = 0
         self.save()
 
-    def plot_learning_curve(self) -> None:
+    def plot_curves(self) -> None:
         from jaxpursuit.report import curves  # matplotlib is imported only when a stage ends
 
-        out = self.run_dir / "plots" / "learning_curve.png"
-        try:
-            curves.learning_curves([self.run_dir], out, labels=[self.run_dir.name])
-        except Exception as e:  # a figure must never cost the run: say so and go on
-            self.bar.write(f"warning: could not draw {out}: {e}")
+        plots = self.run_dir / "plots"
+        names = league.member_names(self.cfg.league.max_snapshots)
+        for out, draw in ((plots / "learning_curve.png",
+                           lambda o: curves.learning_curves([self.run_dir], o, labels=[self.run_dir.name])),
+                          (plots / "league.png", lambda o: curves.league_curves(self.run_dir, o, names))):
+            try:
+                draw(out)
+            except Exception as e:  # a figure must never cost the run: say so and go on
+                self.bar.write(f"warning: could not draw {out}: {e}")
+
+    def table4(self) -> dict | None:
+        """The paper's Table 4 comparison at the end of a complete run: the final actor as A against the
+        actor at the end of stage eval.table4 as B, on the final stage's evaluation episodes and scene;
+        None where this run did not train that stage or ends with it."""
+        name = self.cfg.eval.table4
+        trained = [s.name for s in self.setup.stages]
+        if name is None or name not in trained or trained[-1] == name:
+            return None
+        number = curriculum.number(self.cfg, name)
+        versus, _, _ = loading.restore_actor(self.setup, self.stage_ckpt, number)
+        last = self.setup.stages[-1]
+        params = last.eval_params.replace(b_mix=jnp.asarray(POLICY_ONLY, jnp.float32))
+        per_episode = self.evaluate(*self.replicate((self.runner.agent.actor_params, versus, params,
+                                                     jax.random.key(self.cfg.eval.seed))))
+        record = summarise_seeds(per_episode)
+        self.bar.write(f"Table 4: the final actor against A after {name} as B: {tables.format_record(record)}")
+        return {"name": "table4", "versus": f"A after {name}", "scene": last.name,
+                "env_steps": int(self.runner.env_steps[0]), "eval": record}
 
     def totals(self) -> LoopState:
         """The loop state with this session's compilations and wall time added to the earlier ones'."""
@@ -363,6 +399,10 @@ class Session:
             "interrupted": None if stopped == "stop_after_chunks" else stopped,  # the signal that stopped it
             "stages": state.stages,
         }
+        if stopped is None:
+            table4 = self.table4()
+            if table4 is not None:
+                summary["table4"] = table4
         if self.primary and state.stages and not stopped:
             write_json_atomic(self.run_dir / "eval.json", state.stages[-1]["eval"])
         if self.primary:

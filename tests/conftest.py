@@ -45,6 +45,14 @@ K_SMALL = 4
 
 
 @functools.cache
+def pool_env(env: PursuitEnv, agent, max_snapshots: int = 1) -> PursuitEnv:
+    """`env` with the league's pool as its policy opponent, as `loop.make_train` needs."""
+    from jaxpursuit import league
+
+    template = jax.eval_shape(agent.init, jax.random.key(0)).actor_params
+    return league.pool_env(env, agent.deterministic_action, template, max_snapshots)
+
+
 def small_env(max_obstacles: int = K_SMALL, n_rays: int = 1, max_steps: int = 50, obs_mode: str = "egocentric"):
     return PursuitEnv(max_obstacles=max_obstacles, n_rays=n_rays, max_steps=max_steps, obs_mode=obs_mode)
 

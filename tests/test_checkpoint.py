@@ -14,19 +14,22 @@ import pytest
 
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.env import PursuitEnv
+from jaxpursuit.league import LeagueParams
 from jaxpursuit.loop import make_train
 from jaxpursuit.runs.checkpoint import Checkpointer, CheckpointError, release_free_memory
+from tests.conftest import pool_env
 
 
 @pytest.fixture(scope="module")
 def setup():
-    env = PursuitEnv(max_obstacles=2, max_steps=20)
-    agent = SAC(env.obs_size, env.action_size, hidden=(16, 16), target_policy=True)
+    plain = PursuitEnv(max_obstacles=2, max_steps=20)
+    agent = SAC(plain.obs_size, plain.action_size, hidden=(16, 16), target_policy=True)
+    env = pool_env(plain, agent)
     init, chunk = make_train(env, agent, num_envs=4, buffer_size=256, batch_size=16, learning_starts=16,
                              iters_per_chunk=8)
     params = env.make_params(n_obstacles_max=2)
     runner = jax.jit(init)(jax.random.key(0), params)
-    runner, _ = jax.jit(chunk)(runner, params, SACHyper.create(), jnp.int32(1))
+    runner, _ = jax.jit(chunk)(runner, params, LeagueParams.create(), SACHyper.create(), jnp.int32(1))
     return env, agent, init, params, runner
 
 
@@ -84,6 +87,7 @@ def test_a_checkpoint_of_another_config_is_refused_naming_the_first_differing_ar
     paper = PursuitEnv(max_obstacles=2, max_steps=20, obs_mode="paper")
     for other_env, agent in ((env, wider), (paper, SAC(paper.obs_size, paper.action_size, hidden=(16, 16),
                                                          target_policy=True))):
+        other_env = pool_env(other_env, agent)
         other_init, _ = make_train(other_env, agent, num_envs=4, buffer_size=256, batch_size=16,
                                    learning_starts=16, iters_per_chunk=8)
         template = jax.eval_shape(other_init, jax.random.key(0), other_env.make_params(n_obstacles_max=2))

@@ -76,6 +76,20 @@ def test_env_overrides_reach_env_and_params():
     (["stage=II..VII"], "stage"), (["stage=IV..II"], "stage"),
     (["stage=all", "train.total_env_steps=1000"], "train.total_env_steps"),
     (["env.max_steps=0"], "env.max_steps"), (["env.obs_mode=pixels"], "obs_mode"), (["noequals"], "noequals"),
+    # the league: sizes, weights, member names, the snapshot period, a Table 4 stage
+    (["league.max_snapshots=0"], "league.max_snapshots"), (["league.max_snapshots=-2"], "league.max_snapshots"),
+    (["league.snapshots=0"], "league.snapshots"), (["league.snapshots=9"], "league.snapshots"),  # max 8
+    (["league.max_snapshots=4", "league.snapshots=5"], "league.snapshots"),
+    (["league.anchors.random=-1"], "league.anchors.random"), (["league.anchors.evasive=.inf"], "league.anchors.evasive"),
+    (["league.anchors.no_such_controller=1"], "league.anchors.no_such_controller"),
+    ([*(f"league.anchors.{k}=0" for k in ("random", "pure_pursuit", "proportional_navigation", "evasive")),
+      "stage=all"], "league.anchors"),
+    (["league.snapshot_every=1000", "stage=all"], "league.snapshot_every"),  # one chunk is 16 x 500 steps
+    (["league.rule=softmax"], "league.rule"), (["league.newest_share=0.8", "league.anchor_share=0.3"],
+                                                "league.anchor_share"),
+    (["league.window=0"], "league.window"), (["eval.table4=VII"], "eval.table4"),
+    (["env.obs_mode=paper", "stage=all"], "league.anchors"),
+    (["env.k_rel=-1"], "env.k_rel"), (["env.stall_speed=0"], "env.stall_speed"),
 ])
 def test_bad_input_names_the_key_without_compiling(args, key):
     with backend_compilations() as compiles, pytest.raises(config.ConfigError) as err:
@@ -93,7 +107,8 @@ def test_base_config_round_trips_through_yaml(tmp_path):
 
 
 def test_static_options_match_the_env_constructor():
-    sig = set(inspect.signature(PursuitEnv.__init__).parameters) - {"self", "opponent_apply", "opponent_params"}
+    sig = set(inspect.signature(PursuitEnv.__init__).parameters) - {"self", "opponent_apply", "opponent_params",
+                                                                    "pool_size"}
     cfg = config.load()
     assert set(config.static_env_options(cfg)) == sig
     assert set(config.env_param_values(cfg)) == set(DEFAULTS)

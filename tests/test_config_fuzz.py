@@ -101,4 +101,4 @@ def test_every_valid_config_builds_and_traces(overrides):
     init, chunk = programs.init, programs.chunk
     runner = jax.eval_shape(init, setup.keys(), setup.stages[0].env_params)
     stage = setup.stages[-1]
-    jax.eval_shape(chunk, runner, stage.env_params, setup.opponent_template(), stage.hyper, 1)
+    jax.eval_shape(chunk, runner, stage.env_params, stage.league, stage.hyper, 1)

@@ -15,7 +15,7 @@ from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import DEFAULTS
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "env.yaml"
-NOT_STATIC = {"opponent_apply", "opponent_params"}  # code objects, not config values
+NOT_STATIC = {"opponent_apply", "opponent_params", "pool_size"}  # set by the code (the league), not config values
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +50,7 @@ def test_static_section_equals_constructor_defaults(config):
     static = config["static"]
     assert set(static) == set(defaults) - NOT_STATIC
     assert {n: defaults[n] for n in static} == static
-    assert all(defaults[n] is None for n in NOT_STATIC)
+    assert all(defaults[n] is None for n in NOT_STATIC - {"pool_size"}) and defaults["pool_size"] == 1
 
 
 def test_config_builds_a_working_env(config):

@@ -30,6 +30,11 @@ def test_tiny_stage_all_compiles_once_and_hands_a_to_b(all_run):
     assert summary["compilations"]["train_chunk"] == 1 and summary["complete"]
     assert [s["name"] for s in summary["stages"]] == ["I", "II", "III", "IV", "V", "VI"]
     assert [s["env_steps"] for s in summary["stages"]] == [32, 64, 96, 128, 160, 192]
+    # Table 4: the final actor as A against A after V as B, in VI's scene; VI's own evaluation plays the
+    # same pairing (its B is its frozen copy from its start: A after V) on the same episodes
+    assert summary["table4"]["versus"] == "A after V" and summary["table4"]["scene"] == "VI"
+    assert summary["table4"]["eval"] == summary["stages"][-1]["eval"]
+    assert {"win_rate", "capture_rate"} <= set(summary["table4"]["eval"]["A"])
     setup = Setup.create(cfg)
     ckpt = Checkpointer(tmp_path / "all" / "checkpoints")
     assert ckpt.latest_step() == 6  # one chunk per stage, each stage's end checkpointed
@@ -134,13 +139,20 @@ def test_cross_play_matrix_plays_every_pairing_in_one_program(all_run, tmp_path)
     pol = policy.main([f"run={root / 'all'}", f"out={tmp_path / 'pol'}"])
     out = tmp_path / "mx"
     rec = evaluate.main(["matrix=true", f"run={root / 'all'}", f"extra={pol}", "episodes=6", f"out={out}"])
-    names = ["I", "II", "III", "IV", "V", "VI", "pol", "pure pursuit", "prop. navigation", "evasive", "random"]
+    # the league's pool at the end: A after IV (V's frozen copy, taken at 128 env steps) and A after V (VI's)
+    names = ["I", "II", "III", "IV", "V", "VI", "pool@128", "pool@160", "pol", "pure pursuit", "prop. navigation",
+             "evasive", "random"]
     assert rec["players"] == names and rec["compilations"] == 1 and rec["final"] == "VI"
     p1_a, p1_b = np.array(rec["P1_A"]), np.array(rec["P1_B"])
-    assert p1_a.shape == (11, 11) and np.all(p1_a + p1_b <= 1 + 1e-9)
-    vi, pol_i = names.index("VI"), names.index("pol")  # the same actor twice: same rows, same columns
-    np.testing.assert_array_equal(p1_a[vi], p1_a[pol_i])
-    np.testing.assert_array_equal(p1_a[:, vi], p1_a[:, pol_i])
+    assert p1_a.shape == (13, 13) and np.all(p1_a + p1_b <= 1 + 1e-9)
+    for one, other in (("VI", "pol"), ("IV", "pool@128"), ("V", "pool@160")):  # the same actor twice
+        i, j = names.index(one), names.index(other)
+        np.testing.assert_array_equal(p1_a[i], p1_a[j])
+        np.testing.assert_array_equal(p1_a[:, i], p1_a[:, j])
+    vi = names.index("VI")
+    win, draw, loss = (np.array(rec[k]) for k in ("win_A", "draw", "win_B"))
+    np.testing.assert_allclose(win + draw + loss, 1.0)
+    assert np.all(win <= p1_a + 1e-9) and np.all(loss <= p1_b + 1e-9)  # a win also needs no crash
     # An actor pairing is the head-to-head evaluation of the same two actors.
     h2h = evaluate.main([f"run={root / 'all'}", f"opponent_run={root / 'all'}", "episodes=6",
                          f"out={tmp_path / 'h2h.json'}"])
@@ -165,6 +177,20 @@ def test_cross_play_matrix_plays_every_pairing_in_one_program(all_run, tmp_path)
                        (["matrix=yes"], "matrix: true or false")):
         with pytest.raises(SystemExit, match=match):
             evaluate.main(bad)
+    # league=true: the final actor against each controller both ways, the same pairings as the matrix's
+    league_out = tmp_path / "lg"
+    lg = evaluate.main([f"run={root / 'all'}", "league=true", "episodes=6", f"out={league_out}"])
+    assert lg["compilations"] == 1 and set(lg["verdict"]) == set(rec["final_vs_classical"])
+    for label, v in lg["verdict"].items():
+        j = names.index(label)
+        assert v == rec["final_vs_classical"][label]
+        assert (v["P1_as_A"], v["win_as_A"], v["loss_as_A"]) == (rec["P1_A"][vi][j], rec["win_A"][vi][j],
+                                                                 rec["win_B"][vi][j])
+        assert (v["P1_as_B"], v["win_as_B"]) == (rec["P1_B"][j][vi], rec["win_B"][j][vi])
+    table = (league_out / "league.md").read_text()
+    assert table.count("| A |") == 3 and table.count("| B |") == 3
+    with pytest.raises(SystemExit, match="b_mix: not with league=true"):
+        evaluate.main([f"run={root / 'all'}", "league=true", "b_mix=0,0,1,0"])
 
 
 def test_load_actor_reads_the_actors_alone_not_the_buffer(all_run, monkeypatch):

@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 # Bottom to top (docs/architecture.md); a module belongs to the first layer with a prefix of its name.
 LAYERS = (
-    ("core", ("jaxpursuit.env", "jaxpursuit.agents", "jaxpursuit.baselines", "jaxpursuit.loop",
+    ("core", ("jaxpursuit.env", "jaxpursuit.agents", "jaxpursuit.baselines", "jaxpursuit.loop", "jaxpursuit.league",
               "jaxpursuit.numpy_policy")),
     ("metrics", ("jaxpursuit.metrics",)),
     ("config", ("jaxpursuit.config", "jaxpursuit.curriculum", "jaxpursuit.parallel", "jaxpursuit.cli")),

@@ -13,7 +13,7 @@ from jaxpursuit.env import CarState, EnvParams, PursuitEnv
 from jaxpursuit.env.scene import Obstacles
 
 INFO_KEYS = {"I1_A", "I1_B", "I2_A", "lidar_A", "distance", "penalty", "collision_A", "collision_B", "in_sector_A",
-             "in_sector_B", "terminated", "truncated"}
+             "in_sector_B", "speed_A", "speed_B", "terminated", "truncated"}
 
 
 def test_api_shapes_and_info(env, params):

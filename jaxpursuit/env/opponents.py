@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxpursuit.env import fastmath, geometry, scene
-from jaxpursuit.env.params import B_CIRCLE, B_RANDOM, B_STRAIGHT
+from jaxpursuit.env.params import B_CIRCLE, B_POLICY, B_RANDOM, B_STRAIGHT
 
 if TYPE_CHECKING:
     from jaxpursuit.env.dynamics import CarState
@@ -32,6 +32,7 @@ class OpponentState:
     """B's maneuver for the episode, drawn at reset. Arrays of shape (H,) are per harmonic."""
 
     kind: jax.Array  # int32 index into params.b_mix: 0 straight, 1 circle, 2 random, 3 policy
+    member: jax.Array  # int32 index into params.b_pool: the pool member a policy B plays (0 otherwise)
     cruise: jax.Array  # mean target speed (m/s)
     speed_amp: jax.Array  # (H,) m/s; all 0 for a uniform speed
     speed_omega: jax.Array  # (H,) rad/s
@@ -45,16 +46,28 @@ class OpponentState:
 N_UNIFORMS = 1 + 8 * N_HARMONICS
 
 
-def sample(u: jax.Array, params: EnvParams) -> OpponentState:
-    """Draw B's kind from b_mix and its maneuver's parameters from N_UNIFORMS uniforms."""
-    h = N_HARMONICS
-    cdf = jnp.cumsum(params.b_mix) / jnp.sum(params.b_mix)
-    # In float32 the cdf may end just below 1; from the last kind of positive weight on it is set to
-    # exactly 1 so that no u < 1 reaches a kind of zero weight.
+def categorical(u: jax.Array, weights: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(index drawn with probabilities proportional to `weights` from u in [0, 1), u rescaled to [0, 1)
+    within the drawn index's interval: a second uniform, independent of the index)."""
+    total = jnp.sum(weights)
+    cdf = jnp.cumsum(weights) / jnp.where(total > 0, total, 1.0)
+    # In float32 the cdf may end just below 1; from the last index of positive weight on it is set to
+    # exactly 1 so that no u < 1 reaches an index of zero weight.
     idx = jnp.arange(cdf.shape[0])
-    last = jnp.max(jnp.where(params.b_mix > 0, idx, 0))
+    last = jnp.max(jnp.where(weights > 0, idx, 0))
     cdf = jnp.where(idx >= last, 1.0, cdf)
-    kind = jnp.sum(u[0] >= cdf[:-1]).astype(jnp.int32)
+    k = jnp.sum(u >= cdf[:-1]).astype(jnp.int32)
+    lo = jnp.where(k > 0, cdf[jnp.maximum(k - 1, 0)], 0.0)
+    rest = (u - lo) / jnp.maximum(cdf[k] - lo, 1e-30)
+    return k, jnp.clip(rest, 0.0, 1.0 - 2.0**-24)
+
+
+def sample(u: jax.Array, params: EnvParams) -> OpponentState:
+    """Draw B's kind from b_mix (and a policy B's pool member from b_pool, with the same uniform
+    rescaled) and its maneuver's parameters from N_UNIFORMS uniforms."""
+    h = N_HARMONICS
+    kind, rest = categorical(u[0], params.b_mix)
+    member = jnp.where(kind == B_POLICY, categorical(rest, params.b_pool)[0], 0)
     u = u[1:].reshape(8, h)
     cruise = params.b_speed_min + u[0, 0] * (params.b_speed_max - params.b_speed_min)
     varying = u[0, 1] < params.b_varying_prob
@@ -73,7 +86,8 @@ def sample(u: jax.Array, params: EnvParams) -> OpponentState:
         return 2.0 * jnp.pi / (params.b_maneuver_period_min + w * period)
 
     return OpponentState(
-        kind=kind, cruise=cruise, speed_amp=speed_amp, speed_omega=omega(u[3]), speed_phase=2.0 * jnp.pi * u[4],
+        kind=kind, member=member, cruise=cruise, speed_amp=speed_amp, speed_omega=omega(u[3]),
+        speed_phase=2.0 * jnp.pi * u[4],
         turn=turn, steer_amp=u[5] / jnp.sum(u[5]), steer_omega=omega(u[6]), steer_phase=2.0 * jnp.pi * u[7],
     )
 

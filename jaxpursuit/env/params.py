@@ -35,6 +35,14 @@ DEFAULTS: dict[str, Any] = {
     "collision_penalty": 50.0,
     "attack_angle": math.pi / 6.0,
     "attack_dist": 5.0,
+    # Levers against standoffs (all 0 = the paper's reward (25)): the weight of B's attack index in A's
+    # reward (1 = zero-sum in I1), and a stall cost per step that falls linearly from stall_cost at
+    # standstill to 0 at stall_speed.
+    "k_rel": 0.0,
+    "stall_cost": 0.0,
+    "stall_speed": 2.0,
+    # Outcome measure: seconds A must hold B in its attack sector within attack_dist to capture it.
+    "capture_time": 2.0,
     # Kinematic bicycle, eqs (1)-(5), shared by both cars.
     "l_r": 1.25,
     "l_f": 1.25,
@@ -84,8 +92,9 @@ class EnvParams:
 
     Build with `EnvParams.create(**overrides)` or `PursuitEnv.make_params`, which cast every leaf to
     its fixed dtype and validate on the host; `.replace` works but should be given jnp arrays.
-    ``opponent_params`` holds the frozen self-play actor's parameters (None when the env has no
-    policy opponent).
+    ``opponent_params`` holds the policy opponent's parameters (None when the env has no policy
+    opponent); ``b_pool`` (pool_size,) the draw weights of the members of a pool opponent, from which
+    an episode with a policy B draws its member at reset (one member, weight 1, by default).
     """
 
     w1: jax.Array
@@ -98,6 +107,10 @@ class EnvParams:
     collision_penalty: jax.Array
     attack_angle: jax.Array
     attack_dist: jax.Array
+    k_rel: jax.Array
+    stall_cost: jax.Array
+    stall_speed: jax.Array
+    capture_time: jax.Array
     l_r: jax.Array
     l_f: jax.Array
     dt: jax.Array
@@ -134,17 +147,19 @@ class EnvParams:
     b_avoid: jax.Array
     b_avoid_dist: jax.Array
     b_avoid_lookahead: jax.Array
+    b_pool: Any = None
     opponent_params: Any = None
 
     @classmethod
     def create(cls, **overrides: Any) -> EnvParams:
         """Defaults updated by `overrides`, every leaf cast to its dtype (no validation of values)."""
-        unknown = set(overrides) - set(DEFAULTS) - {"opponent_params"}
+        unknown = set(overrides) - set(DEFAULTS) - {"opponent_params", "b_pool"}
         if unknown:
             raise ValueError(f"unknown EnvParams field(s): {sorted(unknown)}")
         values = {**DEFAULTS, **overrides}
         opponent = values.pop("opponent_params", None)
-        return cls(**{k: cast_field(k, v) for k, v in values.items()}, opponent_params=opponent)
+        pool = cast_pool(values.pop("b_pool", None))
+        return cls(**{k: cast_field(k, v) for k, v in values.items()}, b_pool=pool, opponent_params=opponent)
 
     @property
     def diagonal(self) -> jax.Array:
@@ -169,14 +184,22 @@ def cast_field(name: str, value: Any) -> jax.Array:
     return jnp.asarray(arr, dtype=field_dtype(name))
 
 
+def cast_pool(value: Any) -> jax.Array:
+    """`b_pool` as float32 of shape (pool_size,) (default: one member of weight 1)."""
+    arr = np.ones(1) if value is None else np.asarray(value)
+    if arr.dtype.kind not in "biuf" or arr.ndim < 1 or arr.shape[-1] < 1:
+        raise ValueError(f"EnvParams.b_pool must be a non-empty vector of weights, got {value!r}")
+    return jnp.asarray(arr, dtype=jnp.float32)
+
+
 def canonicalize(params: EnvParams) -> EnvParams:
     """Re-cast every leaf of `params` to its fixed dtype (e.g. after `.replace(d0=3.0)`)."""
-    return params.replace(**{k: cast_field(k, getattr(params, k)) for k in DEFAULTS})
+    return params.replace(**{k: cast_field(k, getattr(params, k)) for k in DEFAULTS}, b_pool=cast_pool(params.b_pool))
 
 
-def validate(params: EnvParams, max_obstacles: int, has_policy_opponent: bool = False) -> None:
+def validate(params: EnvParams, max_obstacles: int, has_policy_opponent: bool = False, pool_size: int = 1) -> None:
     """Refuse impossible params on the host with a ValueError that names the field."""
-    v = {k: np.asarray(jax.device_get(getattr(params, k))) for k in DEFAULTS}
+    v = {k: np.asarray(jax.device_get(getattr(params, k))) for k in (*DEFAULTS, "b_pool")}
     for name, arr in v.items():
         expected = VECTOR_FIELDS.get(name, ())
         if arr.shape[arr.ndim - len(expected) :] != expected:
@@ -189,9 +212,10 @@ def validate(params: EnvParams, max_obstacles: int, has_policy_opponent: bool = 
             raise ValueError(f"EnvParams.{name} {what} (got {v[name] if name in v else name})")
 
     for name in ("dt", "l_r", "l_f", "d0", "car_radius", "lidar_range", "start_size", "obstacle_size_min",
-                 "attack_dist", "b_avoid_dist", "b_maneuver_period_min", "b_circle_radius_min"):
+                 "attack_dist", "b_avoid_dist", "b_maneuver_period_min", "b_circle_radius_min", "stall_speed"):
         need(v[name] > 0, name, "must be > 0")
-    for name in ("w4", "start_clearance", "collision_penalty", "b_avoid_lookahead", "b_speed_min", "v_init_min"):
+    for name in ("w4", "start_clearance", "collision_penalty", "b_avoid_lookahead", "b_speed_min", "v_init_min",
+                 "k_rel", "stall_cost", "capture_time"):
         need(v[name] >= 0, name, "must be >= 0")
     for lo, hi in (("x_min", "x_max"), ("y_min", "y_max")):
         need(v[lo] < v[hi], lo, f"must be < {hi}")
@@ -216,6 +240,10 @@ def validate(params: EnvParams, max_obstacles: int, has_policy_opponent: bool = 
     need(v["v_init_max"] <= v["v_max"], "v_init_max", "must be <= v_max")
     need(v["v_init_min"] >= v["v_min"], "v_init_min", "must be >= v_min")
     need(v["b_circle_radius_min"] > v["l_r"], "b_circle_radius_min", "must exceed l_r (tightest circle)")
+    need(v["b_pool"].shape[-1:] == (pool_size,), "b_pool", f"must have pool_size={pool_size} entries")
+    need(v["b_pool"] >= 0, "b_pool", "must be non-negative")
+    need((v["b_mix"][..., B_POLICY] == 0) | (np.sum(v["b_pool"], axis=-1) > 0), "b_pool",
+         "must have a positive sum where b_mix gives the policy opponent weight")
     if not has_policy_opponent:
         need(v["b_mix"][..., B_POLICY] == 0, "b_mix",
              "gives weight to the policy opponent but the env was built without opponent_apply")

@@ -19,8 +19,9 @@ from jaxpursuit.env.dynamics import CarState
 from jaxpursuit.env.params import B_POLICY, EnvParams
 from jaxpursuit.env.scene import Obstacles
 
-# apply(opponent_params, obs) -> normalised action in [-1, 1]^2 (deterministic), e.g. a tanh-mean actor.
-OpponentApply = Callable[[Any, jax.Array], jax.Array]
+# apply(opponent_params, obs) -> normalised action in [-1, 1]^2 (deterministic), e.g. a tanh-mean actor;
+# with pool_size > 1, apply(opponent_params, obs, member), member the episode's int32 pool index.
+OpponentApply = Callable[..., jax.Array]
 Info = dict[str, jax.Array]
 
 @struct.dataclass
@@ -47,6 +48,9 @@ class PursuitEnv:
         opponent_apply: the self-play actor's apply function ``apply(params, obs) -> action``, static;
             its parameters travel in ``EnvParams.opponent_params`` so a new opponent never recompiles.
         opponent_params: a template of those parameters, used by `default_params`.
+        pool_size: members of a pool opponent (an opponent league): an episode whose B is the policy
+            draws its member from ``EnvParams.b_pool`` at reset, and B plays
+            ``apply(params, obs, member)``; 1 (default) is one policy, ``apply(params, obs)``.
     """
 
     action_size = 2
@@ -59,9 +63,10 @@ class PursuitEnv:
         obs_mode: str = "egocentric",
         opponent_apply: OpponentApply | None = None,
         opponent_params: Any = None,
+        pool_size: int = 1,
     ) -> None:
         for name, value, least in (("max_obstacles", max_obstacles, 0), ("n_rays", n_rays, 1),
-                                   ("max_steps", max_steps, 1)):
+                                   ("max_steps", max_steps, 1), ("pool_size", pool_size, 1)):
             if not isinstance(value, int) or isinstance(value, bool) or value < least:
                 raise ValueError(f"PursuitEnv.{name} must be an int >= {least}, got {value!r}")
         self.obs_size = observation.obs_size(obs_mode, n_rays)
@@ -73,6 +78,7 @@ class PursuitEnv:
         self.obs_mode = obs_mode
         self.opponent_apply = opponent_apply
         self._opponent_template = opponent_params
+        self.pool_size = pool_size
 
     # ------------------------------------------------------------------ params
     @property
@@ -82,12 +88,13 @@ class PursuitEnv:
     def make_params(self, **overrides: Any) -> EnvParams:
         """Defaults with `overrides`, cast to fixed dtypes and validated (ValueError names the field)."""
         overrides.setdefault("opponent_params", self._opponent_template)
+        overrides.setdefault("b_pool", (1.0,) * self.pool_size)
         return self.validate(EnvParams.create(**overrides))
 
     def validate(self, params: EnvParams) -> EnvParams:
         """Check values on the host; return `params` with every leaf cast to its fixed dtype."""
         params = params_lib.canonicalize(params)
-        params_lib.validate(params, self.max_obstacles, self.opponent_apply is not None)
+        params_lib.validate(params, self.max_obstacles, self.opponent_apply is not None, self.pool_size)
         return params
 
     # ------------------------------------------------------------------ api
@@ -156,7 +163,7 @@ class PursuitEnv:
         gx, gy = car_b.x - car_a.x, car_b.y - car_a.y
         distance = jnp.sqrt(gx * gx + gy * gy)
         penalty = rewards.distance_penalty(distance, params)
-        reward = rewards.reward(i1_a, i2_a, penalty, collision_a, params)
+        reward = rewards.reward(i1_a, i2_a, penalty, collision_a, params, i1_b, car_a.v)
 
         time = state.time + 1
         terminated = collision_a | collision_b
@@ -173,6 +180,8 @@ class PursuitEnv:
             "collision_B": collision_b,
             "in_sector_A": rewards.in_attack_sector(*pa, *pb, params),
             "in_sector_B": rewards.in_attack_sector(*pb, *pa, params),
+            "speed_A": car_a.v,
+            "speed_B": car_b.v,
             "terminated": terminated,
             "truncated": truncated,
         }
@@ -252,7 +261,10 @@ class PursuitEnv:
             return accel, steer
 
         def policy(_):
-            return self._physical(self.opponent_apply(params.opponent_params, self.observe_b(state, params)), params)
+            args = (params.opponent_params, self.observe_b(state, params))
+            if self.pool_size > 1:
+                args = (*args, state.opponent.member)
+            return self._physical(self.opponent_apply(*args), params)
 
         # The predicate depends on params alone, so under a vmap over envs it stays unbatched and a
         # scripted stage skips the network instead of computing it and selecting.

@@ -49,9 +49,18 @@ def distance_penalty(distance: jax.Array, params: EnvParams) -> jax.Array:
     return jnp.where(distance > 0.5 * params.diagonal, -params.w4, 0.0)
 
 
-def reward(i1: jax.Array, i2: jax.Array, penalty: jax.Array, collided: jax.Array, params: EnvParams) -> jax.Array:
-    """r = k1 I1 + k2 I2 + k3 P, eqs (8), (25), minus `collision_penalty` when A collides (0 = the paper)."""
-    return total_index(i1, i2, params) + params.k3 * penalty - params.collision_penalty * collided
+def stall(v: jax.Array, params: EnvParams) -> jax.Array:
+    """The stall cost's share at speed v: 1 at standstill, falling linearly to 0 at stall_speed."""
+    return jnp.clip(1.0 - jnp.abs(v) / params.stall_speed, 0.0, 1.0)
+
+
+def reward(i1: jax.Array, i2: jax.Array, penalty: jax.Array, collided: jax.Array, params: EnvParams,
+           i1_other: jax.Array | float = 0.0, v: jax.Array | float = 1e9) -> jax.Array:
+    """r = k1 I1 + k2 I2 + k3 P, eqs (8), (25), minus `collision_penalty` when A collides; minus
+    k_rel k1 I1 of the other car on A (its attack index) and stall_cost times `stall(v)`. With
+    collision_penalty = k_rel = stall_cost = 0 this is the paper's (25)."""
+    return (total_index(i1, i2, params) + params.k3 * penalty - params.collision_penalty * collided
+            - params.k_rel * params.k1 * i1_other - params.stall_cost * stall(v, params))
 
 
 def in_attack_sector(px, py, ux, uy, qx, qy, wx, wy, params: EnvParams) -> jax.Array:

@@ -88,3 +88,45 @@ def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | Non
                     title: str = "Return per episode during training") -> Path:
     """`learning_curves_figure` written to `out` as PNG (the paper's Figure 6); returns `out`."""
     return save(learning_curves_figure(runs, labels, x, title), out)
+
+
+def league_curves_figure(run: Path, names: Sequence[str]) -> Figure:
+    """A's recent win rate (left) and the draw weight (right) against each league member over training,
+    from the `league_win_rate` / `league_weights` lists of a run's metrics.jsonl (the mean over seeds);
+    a member is drawn from the first chunk it was played or weighted in."""
+    lines = [r for r in MetricsLog(Path(run) / "metrics.jsonl").read() if "league_win_rate" in r]
+    if not lines:
+        raise ValueError(f"{run}: no league figures in metrics.jsonl to plot")
+    xs = np.array([r["env_steps"] for r in lines])
+    rates, weights = (np.array([r[k] for r in lines]) for k in ("league_win_rate", "league_weights"))
+    games = np.array([r["league_games"] for r in lines])
+    fig = Figure(figsize=(11, 4.5), dpi=120)
+    ax_w, ax_d = fig.subplots(1, 2)
+    for j, name in enumerate(names[: rates.shape[1]]):
+        seen = (games[:, j] > 0) | (weights[:, j] > 0)
+        if not seen.any():
+            continue
+        start = int(np.argmax(seen))
+        ax_w.plot(xs[start:], rates[start:, j], color=f"C{j % 10}", label=name,
+                  linestyle="-" if j < 10 else "--")
+        ax_d.plot(xs[start:], weights[start:, j], color=f"C{j % 10}", linestyle="-" if j < 10 else "--")
+    stages = [r["stage"] for r in lines]
+    for j in range(1, len(stages)):
+        if stages[j] != stages[j - 1]:
+            for ax in (ax_w, ax_d):
+                ax.axvline(xs[j - 1], color="grey", linestyle=":", linewidth=1.0)
+                ax.text(xs[j - 1], 0.99, f" {stages[j]}", va="top", fontsize=8, transform=ax.get_xaxis_transform())
+    ax_w.set_title("A's recent win rate against each member")
+    ax_w.set_ylim(0, 1)
+    ax_d.set_title("draw weight of each member")
+    for ax in (ax_w, ax_d):
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    ax_w.legend(loc="lower left", fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def league_curves(run: Path, out: Path, names: Sequence[str]) -> Path:
+    """`league_curves_figure` written to `out` as PNG; returns `out`."""
+    return save(league_curves_figure(run, names), out)

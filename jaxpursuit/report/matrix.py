@@ -1,4 +1,4 @@
-"""The cross-play matrix as a picture: P1 of A and A's collision rate for every pairing, as heatmaps."""
+"""The cross-play matrix as a picture: P1 of A, A's win rate and A's collision rate for every pairing, as heatmaps."""
 
 from __future__ import annotations
 
@@ -12,10 +12,13 @@ from jaxpursuit.viz.figures import save
 
 def heatmap(record: dict, out: Path) -> Path:
     names, n = record["players"], len(record["players"])
-    fig = Figure(figsize=(2 * (0.55 * n + 1.6), 0.55 * n + 1.4))
-    axes = fig.subplots(1, 2)
-    for ax, key, title, cmap in ((axes[0], "P1_A", "P1 of A (row) against B (column)", "RdBu"),
-                                 (axes[1], "collision_A", "A's collision rate", "Reds")):
+    panels = [("P1_A", "P1 of A (row) against B (column)", "RdBu"),
+              ("win_A", "A's win rate (P1, and A did not collide)", "RdBu"),
+              ("collision_A", "A's collision rate", "Reds")]
+    panels = [p for p in panels if p[0] in record]  # matrices made before the win rate have two
+    fig = Figure(figsize=(len(panels) * (0.55 * n + 1.6), 0.55 * n + 1.4))
+    axes = fig.subplots(1, len(panels))
+    for ax, (key, title, cmap) in zip(axes, panels, strict=True):
         m = np.asarray(record[key])
         im = ax.imshow(m, vmin=0, vmax=1, cmap=cmap)
         for i in range(n):

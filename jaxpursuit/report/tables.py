@@ -7,32 +7,64 @@ from __future__ import annotations
 def format_record(record: dict) -> str:
     a, b, t = record["A"], record["B"], record["ties"]
     seeds = f", mean of {record['seeds']} seeds" if "seeds" in record else ""
-    return (f"{record['episodes']} episodes{seeds}: A return {a['mean_return']:.1f}, "
+    text = (f"{record['episodes']} episodes{seeds}: A return {a['mean_return']:.1f}, "
             f"time ratio p1 {a['time_ratio']:.1%} "
             f"(B p3 {b['time_ratio']:.1%}, ties {t['time_ratio']:.1%}), episode ratio P1 {a['episode_ratio']:.1%} "
             f"(P3 {b['episode_ratio']:.1%}), collisions A {a['collision_rate']:.1%} B {b['collision_rate']:.1%}")
+    if "win_rate" in a:  # records made before the outcome measures have none
+        text += (f"; win/draw/loss {a['win_rate']:.0%}/{t['draw_rate']:.0%}/{b['win_rate']:.0%}, captures A "
+                 f"{a['capture_rate']:.0%} B {b['capture_rate']:.0%}, standoffs {record['standoff_rate']:.0%}")
+    return text
 
 
 def results_markdown(stages: list[dict]) -> str:
     """The stage records laid out like the paper's Tables 2-4: a Car A and a Car B row per stage; with
     several seeds each cell is "mean ± sample standard deviation (ddof=1)" over the seeds."""
-    rows = ["| after stage | car | time ratio | episode ratio | collision rate | mean return |",
-            "|---|---|---:|---:|---:|---:|"]
+    rows = ["| after stage | car | time ratio | episode ratio | win rate | capture rate | collision rate | "
+            "mean return | standoffs |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
 
-    def cell(rec: dict, car: str, key: str, fmt: str = ".1%") -> str:
-        text = format(rec[car][key], fmt)
-        return f"{text} ± {format(rec['spread'][car][key], fmt)}" if "spread" in rec else text
+    def cell(rec: dict, car: str | None, key: str, fmt: str = ".1%") -> str:
+        where, spread = (rec, rec.get("spread", {})) if car is None else (rec[car], rec.get("spread", {}).get(car, {}))
+        if key not in where:  # a record made before the outcome measures
+            return "–"
+        text = format(where[key], fmt)
+        return f"{text} ± {format(spread[key], fmt)}" if key in spread else text
 
     for s in stages:
         rec = s["eval"]
         rows.append(f"| {s['name']} | Car A | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
-                    f"{cell(rec, 'A', 'collision_rate')} | {cell(rec, 'A', 'mean_return', '.1f')} |")
+                    f"{cell(rec, 'A', 'win_rate')} | {cell(rec, 'A', 'capture_rate')} | "
+                    f"{cell(rec, 'A', 'collision_rate')} | {cell(rec, 'A', 'mean_return', '.1f')} | "
+                    f"{cell(rec, None, 'standoff_rate')} |")
         rows.append(f"| {s['name']} | Car B | {cell(rec, 'B', 'time_ratio')} | {cell(rec, 'B', 'episode_ratio')} | "
-                    f"{cell(rec, 'B', 'collision_rate')} | |")
-        if rec["ties"]["time_ratio"] or rec["ties"]["episode_ratio"]:
-            rows.append(f"| {s['name']} | ties | {cell(rec, 'ties', 'time_ratio')} | "
-                        f"{cell(rec, 'ties', 'episode_ratio')} | | |")
+                    f"{cell(rec, 'B', 'win_rate')} | {cell(rec, 'B', 'capture_rate')} | "
+                    f"{cell(rec, 'B', 'collision_rate')} | | |")
+        if rec["ties"]["time_ratio"] or rec["ties"]["episode_ratio"] or rec["ties"].get("draw_rate"):
+            rows.append(f"| {s['name']} | ties / draws | {cell(rec, 'ties', 'time_ratio')} | "
+                        f"{cell(rec, 'ties', 'episode_ratio')} | {cell(rec, 'ties', 'draw_rate')} | | | | |")
     return "\n".join(rows) + "\n"
+
+
+def verdict_rows(verdict: dict) -> list[str]:
+    """A player against each classical controller, as A and as B: P1 (P3), win / draw / loss, its
+    collisions and the standoffs."""
+    rows = ["| controller | as | P1 (P3 as B) | win | draw | loss | own collisions | standoffs |",
+            "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for label, v in verdict.items():
+        for side, p1 in (("A", v["P1_as_A"]), ("B", v["P1_as_B"])):
+            if f"win_as_{side}" not in v:  # a matrix made before the outcome measures
+                rows.append(f"| {label} | {side} | {p1:.0%} | – | – | – | – | – |")
+                continue
+            rows.append(f"| {label} | {side} | {p1:.0%} | {v[f'win_as_{side}']:.0%} | {v[f'draw_as_{side}']:.0%} | "
+                        f"{v[f'loss_as_{side}']:.0%} | {v[f'collision_as_{side}']:.0%} | "
+                        f"{v[f'standoff_as_{side}']:.0%} |")
+    return rows
+
+
+def verdict_markdown(record: dict) -> str:
+    """`evaluate league=true`'s table."""
+    return "\n".join([f"# {record['final']} against the classical controllers, {record['episodes']} episodes each "
+                      "way\n", *verdict_rows(record["verdict"])]) + "\n"
 
 
 def matrix_markdown(record: dict) -> str:
@@ -45,10 +77,12 @@ def matrix_markdown(record: dict) -> str:
 
     final = record["final"]
     lines = [f"# Cross-play, {record['episodes']} episodes per pairing (rows play A, columns B)\n",
-             "## P1 of A (episode ratio, eq 33)\n", table("P1_A"), "## A's collision rate\n", table("collision_A"),
-             "## B's collision rate\n", table("collision_B"),
-             f"## {final} against the classical controllers\n",
-             "| controller | P1 as A | P1 as B | beats it both ways |\n|---|---:|---:|---|"]
-    for label, v in record["final_vs_classical"].items():
-        lines.append(f"| {label} | {v['P1_as_A']:.0%} | {v['P1_as_B']:.0%} | {'yes' if v['beats'] else 'no'} |")
+             "## P1 of A (episode ratio, eq 33)\n", table("P1_A")]
+    for key, title in (("win_A", "A's win rate (P1's rule, and A did not collide)"),
+                       ("draw", "draws (neither won)"), ("win_B", "B's win rate (A's loss rate)"),
+                       ("capture_A", "A's capture rate"), ("standoff", "standoffs")):
+        if key in record:
+            lines += [f"## {title}\n", table(key)]
+    lines += ["## A's collision rate\n", table("collision_A"), "## B's collision rate\n", table("collision_B"),
+              f"## {final} against the classical controllers\n", *verdict_rows(record["final_vs_classical"])]
     return "\n".join(lines) + "\n"

@@ -15,6 +15,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from jaxpursuit import config, curriculum, parallel
@@ -110,6 +111,16 @@ def restore_actor(setup: Setup, ckpt: Checkpointer, step: int | None) -> tuple[A
     tree, meta = ckpt.restore(template, step, partial=True)
     actor, opponent = jax.tree.map(jnp.asarray, (tree["runner"]["agent"]["actor_params"], tree["opponent"]))
     return actor, opponent, meta
+
+
+def restore_pool(setup: Setup, ckpt: Checkpointer, step: int | None) -> tuple[Any, np.ndarray, np.ndarray]:
+    """(the league's snapshots, their validity (seeds, K), the env step each was taken at) of checkpoint
+    `step`, reading those arrays alone."""
+    shapes = setup.runner_shapes.league
+    template = {"runner": {"league": {"snapshots": shapes.snapshots, "valid": shapes.valid, "born": shapes.born}}}
+    tree, _ = ckpt.restore(template, step, partial=True)
+    pool = tree["runner"]["league"]
+    return jax.tree.map(jnp.asarray, pool["snapshots"]), np.asarray(pool["valid"]), np.asarray(pool["born"])
 
 
 def continue_from(setup: Setup, cfg: DictConfig) -> Restored:

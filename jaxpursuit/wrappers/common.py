@@ -42,7 +42,8 @@ def reward_b(env: PursuitEnv, state: EnvState, info: dict, params: EnvParams) ->
     c, s = dynamics.heading_vector(car, params.l_r, params.l_f)
     front = scene.cast_lidar(car.x, car.y, c, s, 1, state.obstacles, params)[0]
     i2_b = rewards.obstacle_index(car.v, front, params.d0)
-    return rewards.reward(info["I1_B"], i2_b, info["penalty"], info["collision_B"], params).astype(jnp.float32)
+    return rewards.reward(info["I1_B"], i2_b, info["penalty"], info["collision_B"], params, info["I1_A"],
+                          info["speed_B"]).astype(jnp.float32)
 
 
 def policy_env(run: str | Path = "shipped", seed_index: int = 0) -> tuple[PursuitEnv, EnvParams, Any]:
