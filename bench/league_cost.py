@@ -24,7 +24,6 @@ import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from jaxpursuit import config, league
 from jaxpursuit.experiment import Setup

@@ -80,7 +80,8 @@ def test_env_overrides_reach_env_and_params():
     (["league.max_snapshots=0"], "league.max_snapshots"), (["league.max_snapshots=-2"], "league.max_snapshots"),
     (["league.snapshots=0"], "league.snapshots"), (["league.snapshots=9"], "league.snapshots"),  # max 8
     (["league.max_snapshots=4", "league.snapshots=5"], "league.snapshots"),
-    (["league.anchors.random=-1"], "league.anchors.random"), (["league.anchors.evasive=.inf"], "league.anchors.evasive"),
+    (["league.anchors.random=-1"], "league.anchors.random"),
+    (["league.anchors.evasive=.inf"], "league.anchors.evasive"),
     (["league.anchors.no_such_controller=1"], "league.anchors.no_such_controller"),
     ([*(f"league.anchors.{k}=0" for k in ("random", "pure_pursuit", "proportional_navigation", "evasive")),
       "stage=all"], "league.anchors"),

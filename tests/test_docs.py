@@ -263,7 +263,7 @@ def test_every_results_table_shows_the_numbers_of_committed_files():
     assert not errors, "\n".join(errors)
 
 
-README_TABLE = "docs/results/stageall-seed0-2026-12-15/results.json docs/results/targets.json"
+README_TABLE = "docs/results/stageall-seed0-league/results.json docs/results/targets.json"
 
 
 def _readme_results_table() -> str:
@@ -274,7 +274,7 @@ def _readme_results_table() -> str:
 
 
 @pytest.mark.parametrize(("old", "new"), [("96.2%", "96.3%"),  # another number
-                                          ("| 7% | 3% |", "| 5% | 3% |"),  # another stage's number
+                                          ("| 93% | 7% |", "| 94% | 7% |"),  # another stage's number
                                           ("| met |", "| **not met** |")])  # a wrong verdict
 def test_the_check_fails_when_a_number_of_the_readme_table_changes(old, new):
     block = _readme_results_table()
@@ -301,11 +301,10 @@ def _generated_blocks(text: str) -> list[tuple[str, str]]:
     """(the block as the page shows it, as docs/results/table.py prints it) for every table of the kinds
     the script makes: the stage table against the paper and a run's summary row."""
     table = _table_script()
-    stage_header = "| after | B | A p1 | A P1 | A collisions | B collisions | paper (car A) | target | |"
     out = []
     for m in re.finditer(r"<!-- results: (\S+)[^>]*-->\n(\| [^\n]*)\n(?:\|[^\n]*\n?)*", text):
-        if m.group(2) in (stage_header, table.SUMMARY_HEADER):
-            out.append((m.group(0).rstrip("\n"), table.generate(ROOT / m.group(1))))
+        if m.group(2) in (table.STAGE_HEADER, table.SUMMARY_HEADER, table.TABLE4_HEADER):
+            out.append((m.group(0).rstrip("\n"), table.generate(ROOT / m.group(1), m.group(2))))
     return out
 
 
@@ -318,14 +317,18 @@ def test_every_stage_and_summary_table_is_exactly_what_its_file_gives():
              for page, (shown, made) in blocks if shown != made]
     assert not wrong, "\n\n".join(wrong)
     shown, made = blocks[0][1]
-    swapped = shown.replace("| 7% | 3% |", "| 3% | 7% |", 1)  # stage I's A and B collisions swapped
+    lines = shown.splitlines()
+    cells = lines[3].split("|")  # stage I's row: A's and B's collisions swapped (both numbers stay in the file)
+    assert cells[6] != cells[7], "pick a row whose two collision rates differ"
+    cells[6], cells[7] = cells[7], cells[6]
+    swapped = "\n".join([*lines[:3], "|".join(cells), *lines[4:]])
     assert swapped != shown and swapped != made
     assert not [e for t in tables("`python -m jaxpursuit.train stage=all`\n\n" + swapped) for e in check(t)]
 
 
 def test_the_table_script_prints_a_table_the_check_accepts():
     table = _table_script()
-    printed = table.table(ROOT / "docs" / "results" / "stageall-seed0-2026-12-15" / "results.json")
+    printed = table.table(ROOT / "docs" / "results" / "stageall-seed0-league" / "results.json")
     assert not [e for t in tables("`python -m jaxpursuit.train stage=all`\n\n" + printed) for e in check(t)]
     assert printed in (ROOT / "README.md").read_text()
 

@@ -31,8 +31,8 @@ def counts(**given):
 
 
 def test_summarise_hand_values():
-    per_episode = counts(steps=[10, 4], m1=[7, 1], m2=[1, 0], m3=[2, 3], advantage=[0.5, -0.25], collision_A=[False, True],
-                         collision_B=[False, False], **{"return": [3.0, -1.0]})
+    per_episode = counts(steps=[10, 4], m1=[7, 1], m2=[1, 0], m3=[2, 3], advantage=[0.5, -0.25],
+                         collision_A=[False, True], collision_B=[False, False], **{"return": [3.0, -1.0]})
     r = summarise(per_episode)
     assert r["A"]["time_ratio"] == pytest.approx((0.7 + 0.25) / 2)  # p1 per episode, then averaged
     assert r["B"]["time_ratio"] == pytest.approx((0.2 + 0.75) / 2)

@@ -1,12 +1,14 @@
-"""Several runs of one config (one per seed) as one result: each figure's mean, sample sd (ddof=1) and per-seed values.
+"""Several runs of one config (one per seed) as one result: each figure's mean, sample sd (ddof=1), per-seed values.
 
-    python docs/results/seeds.py OUT_DIR RUN_DIR...    # e.g. runs/stageall-seed0 runs/stageall-seed1 runs/stageall-seed2
+    python docs/results/seeds.py OUT_DIR runs/stageall-seed0 runs/stageall-seed1 runs/stageall-seed2
 
 Reads each run's summary.json (its stage records and `table4`) and, where `python -m jaxpursuit.evaluate
 run=RUN_DIR league=true` has written it, league/league.json (the final actor against each classical
 controller, as A and as B). Writes OUT_DIR/seeds.json: for every stage, for `table4` and for every
 controller, the runs' records combined by `jaxpursuit.metrics.mean_sd`, and each run's wall time and
-compilations; and copies each run's summary.json and league.json into OUT_DIR/<run name>/.
+compilations; OUT_DIR/results.json, the stage records in the layout of a several-seed run's (each figure
+the mean, "spread" its sample sd), which `python docs/results/table.py` prints as "mean ± sd"; and copies
+each run's summary.json and league.json into OUT_DIR/<run name>/.
 """
 
 import json
@@ -26,6 +28,17 @@ def combine(records: list[dict]) -> dict:
         return [r for r in records]
     mean, sd = mean_sd([float(r) for r in records])
     return {"mean": float(mean), "sd": float(sd), "per_seed": [float(r) for r in records]}
+
+
+def record_of(records: list[dict]) -> dict:
+    """One eval record of several seeds' records, as `jaxpursuit.metrics.summarise_seeds` lays it out."""
+    def tree(rs, i):
+        if isinstance(rs[0], dict):
+            return {k: tree([r[k] for r in rs], i) for k in rs[0] if k not in ("episodes", "per_seed", "spread")}
+        return float(mean_sd([float(r) for r in rs])[i])
+
+    return {"episodes": records[0]["episodes"], "seeds": len(records), **tree(records, 0),
+            "spread": tree(records, 1), "per_seed": records}
 
 
 def main(out: Path, runs: list[Path]) -> dict:
@@ -54,6 +67,10 @@ def main(out: Path, runs: list[Path]) -> dict:
         if lg is not None:
             shutil.copy(run / "league" / "league.json", out / run.name / "league.json")
     (out / "seeds.json").write_text(json.dumps(result, indent=1) + "\n")
+    stages = [{"name": n, "env_steps": next(s for s in summaries[0]["stages"] if s["name"] == n)["env_steps"],
+               "eval": record_of([next(s for s in sm["stages"] if s["name"] == n)["eval"] for sm in summaries])}
+              for n in names]
+    (out / "results.json").write_text(json.dumps(stages, indent=1) + "\n")
     return result
 
 

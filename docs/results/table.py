@@ -3,9 +3,11 @@
     python docs/results/table.py docs/results/stageall-seed0.json
     python docs/results/table.py docs/results/<run>/results.json   # a several-seed run: "mean ± sd"
     python docs/results/table.py docs/results/<run>/summary.json   # wall time, steps, XLA's compilations
+    python docs/results/table.py docs/results/<run>/summary.json table4   # the paper's Table 4 comparison
 
 The input is a run's `results.json` (a list of stage records) or a policy directory's `policy.json`
-(`{"stages": [...]}`); the paper's figures and the targets come from docs/results/targets.json. The
+(`{"stages": [...]}`); the paper's figures and the targets come from docs/results/targets.json, and B's
+kind per stage from the run's config.yaml beside the file (else configs/curriculum.yaml). The
 table starts with its `<!-- results: ... -->` line, so that tests/test_docs.py checks every number
 and every verdict in it against those two files. Paste it where it belongs; nothing is rewritten.
 """
@@ -26,9 +28,15 @@ def pct(x: float) -> str:
     return text.replace(".0%", "%")
 
 
-def cell(rec: dict, car: str, key: str) -> str:
-    text = pct(rec[car][key])
-    return f"{text} ± {pct(rec['spread'][car][key])}" if "spread" in rec else text
+def cell(rec: dict, car: str | None, key: str) -> str:
+    """A figure of the record (car None: of the episode, e.g. standoff_rate); "–" for a record made before it."""
+    where = rec if car is None else rec[car]
+    if key not in where:
+        return "–"
+    text = pct(where[key])
+    spread = rec.get("spread", {})
+    spread = spread if car is None else spread.get(car, {})
+    return f"{text} ± {pct(spread[key])}" if key in spread else text
 
 
 def field(record: dict, path: str) -> float:
@@ -47,7 +55,8 @@ def met(target: dict, stage: dict, by_name: dict) -> bool:
 
 
 def target_text(target: dict) -> str:
-    name = {"A.episode_ratio": "P1", "A.time_ratio": "p1", "A.collision_rate": "A collisions"}
+    name = {"A.episode_ratio": "P1", "A.time_ratio": "p1", "A.collision_rate": "A collisions",
+            "standoff_rate": "standoffs", "A.win_rate": "A win"}
     what = name[target["field"].removeprefix("eval.")]
     if "min" in target:
         return f"{what} ≥ {pct(target['min'])}"
@@ -56,8 +65,10 @@ def target_text(target: dict) -> str:
     return f"{what} above {target['above_stage']}"
 
 
-def b_kind(mix: list[float], previous: str | None) -> str:
-    kinds = [k for k, w in zip(("straight", "circle", "random", "policy"), mix, strict=True) if w > 0]
+def b_kind(stage: dict, previous: str | None) -> str:
+    if stage.get("league"):
+        return f"league (A after {previous}, A's snapshots, random, controllers)"
+    kinds = [k for k, w in zip(("straight", "circle", "random", "policy"), stage["b_mix"], strict=True) if w > 0]
     return f"A after {previous}" if kinds == ["policy"] else " / ".join(kinds)
 
 
@@ -68,14 +79,15 @@ def table(results: Path) -> str:
     paper = {s["name"]: s for s in json.loads(PAPER.read_text())["stages"]}
     import yaml  # PyYAML, which OmegaConf and mkdocs depend on
 
-    curriculum = yaml.safe_load((ROOT / "configs" / "curriculum.yaml").read_text())["stages"]
+    saved = results.parent / "config.yaml"  # the run's own curriculum where its config is committed beside it
+    curriculum = (yaml.safe_load(saved.read_text())["curriculum"]["stages"] if saved.exists() else
+                  yaml.safe_load((ROOT / "configs" / "curriculum.yaml").read_text())["stages"])
     rows = [f"<!-- results: {results.resolve().relative_to(ROOT)} {PAPER.relative_to(ROOT)} -->",
-            "| after | B | A p1 | A P1 | A collisions | B collisions | paper (car A) | target | |",
-            "|---|---|---:|---:|---:|---:|---|---|---|"]
+            STAGE_HEADER, "|---|---|---:|---:|---:|---:|---:|---:|---|---|---|"]
     previous = None
     for s in stages:
         rec, p = s["eval"], paper.get(s["name"], {})
-        b = b_kind(curriculum[s["name"]]["b_mix"], previous) if s["name"] in curriculum else ""
+        b = b_kind(curriculum[s["name"]], previous) if s["name"] in curriculum else ""
         shown = ", ".join(f"{label} {pct(p['paper']['A'][key])}" for label, key in
                           (("p1", "time_ratio"), ("P1", "episode_ratio"))
                           if key in p.get("paper", {}).get("A", {}))
@@ -83,12 +95,15 @@ def table(results: Path) -> str:
         targets = p.get("targets", [])
         verdict = ("met" if all(met(t, s, by_name) for t in targets) else "**not met**") if targets else ""
         rows.append(f"| {s['name']} | {b} | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
-                    f"{cell(rec, 'A', 'collision_rate')} | {cell(rec, 'B', 'collision_rate')} | {paper_text} | "
+                    f"{cell(rec, 'A', 'win_rate')} | {cell(rec, 'A', 'collision_rate')} | "
+                    f"{cell(rec, 'B', 'collision_rate')} | {cell(rec, None, 'standoff_rate')} | {paper_text} | "
                     f"{', '.join(target_text(t) for t in targets)} | {verdict} |")
         previous = s["name"]
     return "\n".join(rows)
 
 
+STAGE_HEADER = ("| after | B | A p1 | A P1 | A win | A collisions | B collisions | standoffs | paper (car A) | "
+                "target | |")
 SUMMARY_HEADER = ("| wall time (s) | env steps | updates | runner_init | train_chunk | evaluate_policy | "
                   "other (small host-side ops) |")
 
@@ -104,10 +119,42 @@ def summary_table(summary: Path) -> str:
                       f"{c['train_chunk']} | {c['evaluate_policy']} | {c.get('other', 0)} |"])
 
 
-def generate(path: Path) -> str:
-    """The table of `path`: a summary.json's row, else the stage table."""
+TABLE4_HEADER = ("| comparison | A p1 | A P1 | A win | A collisions | B collisions | standoffs | paper (car A) | "
+                 "target | |")
+
+
+def table4_table(summary: Path) -> str:
+    """The paper's Table 4 comparison of a run (its summary.json's `table4`, or a several-seed seeds.json's:
+    "mean ± sd"): the final actor as A against the end of stage V's as B."""
+    data = json.loads(summary.read_text())
+    rec = data["table4"]["eval"]
+    if "mean" in json.dumps(rec)[:200] and isinstance(rec["A"]["episode_ratio"], dict):  # seeds.py's layout
+        rec = {car: {k: v["mean"] for k, v in rec[car].items()} for car in ("A", "B", "ties")} | {
+            "standoff_rate": rec["standoff_rate"]["mean"],
+            "spread": {car: {k: v["sd"] for k, v in rec[car].items()} for car in ("A", "B", "ties")}
+            | {"standoff_rate": rec["standoff_rate"]["sd"]}}
+    paper = next(s for s in json.loads(PAPER.read_text())["stages"] if s["name"] == "table4")
+    targets = paper["targets"]
+    stage = {"eval": rec}
+    verdict = "met" if all(met(t, stage, {}) for t in targets) else "**not met**"
+    return "\n".join([f"<!-- results: {summary.resolve().relative_to(ROOT)} {PAPER.relative_to(ROOT)} -->",
+                      TABLE4_HEADER, "|---|---:|---:|---:|---:|---:|---:|---|---|---|",
+                      f"| table4 | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
+                      f"{cell(rec, 'A', 'win_rate')} | {cell(rec, 'A', 'collision_rate')} | "
+                      f"{cell(rec, 'B', 'collision_rate')} | {cell(rec, None, 'standoff_rate')} | "
+                      f"P1 {pct(paper['paper']['A']['episode_ratio'])} (Table 4) | "
+                      f"{', '.join(target_text(t) for t in targets)} | {verdict} |"])
+
+
+def generate(path: Path, header: str | None = None) -> str:
+    """The table of `path` with `header`: Table 4's row, a summary.json's row, else the stage table."""
+    if header == TABLE4_HEADER:
+        return table4_table(path)
     return summary_table(path) if path.name == "summary.json" else table(path)
 
 
 if __name__ == "__main__":
-    print(generate(Path(sys.argv[1])))
+    if len(sys.argv) > 2 and sys.argv[2] == "table4":
+        print(table4_table(Path(sys.argv[1])))
+    else:
+        print(generate(Path(sys.argv[1])))

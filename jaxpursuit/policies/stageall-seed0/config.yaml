@@ -4,7 +4,7 @@ seeds: 1
 resume: false
 run:
   name: stageall-seed0
-  dir: /work/scratch/final4
+  dir: /tmp/final
 train:
   num_envs: 16
   total_env_steps: null
@@ -15,17 +15,37 @@ train:
   checkpoint_every: 10
   checkpoint_buffer: true
   keep_checkpoints: 2
+  devices: 1
+  debug_nans: false
 eval:
   episodes: 100
   seed: 12345
   b_mix: null
   scene: null
+  table4: V
+league:
+  max_snapshots: 8
+  snapshots: null
+  snapshot_every: 200000
+  rule: hard
+  power: 2.0
+  newest_share: 0.2
+  anchor_share: 0.3
+  window: 200.0
+  anchors:
+    straight: 0.0
+    circle: 0.0
+    random: 1.0
+    pure_pursuit: 1.0
+    proportional_navigation: 1.0
+    evasive: 1.0
 sac:
   batch_size: 256
   hidden:
   - 256
   - 256
   lr: 0.001
+  lr_per_seed: null
   gamma: 0.99
   tau: 0.005
   target_entropy: null
@@ -55,6 +75,8 @@ curriculum:
       target_entropy: null
       collision_penalty: 10.0
       reset_buffer: null
+      env: {}
+      league: false
     II:
       b_mix:
       - 0.0
@@ -72,6 +94,8 @@ curriculum:
       target_entropy: null
       collision_penalty: null
       reset_buffer: null
+      env: {}
+      league: false
     III:
       b_mix:
       - 0.0
@@ -89,6 +113,8 @@ curriculum:
       target_entropy: null
       collision_penalty: null
       reset_buffer: null
+      env: {}
+      league: false
     IV:
       b_mix:
       - 0.0
@@ -106,6 +132,8 @@ curriculum:
       target_entropy: null
       collision_penalty: null
       reset_buffer: null
+      env: {}
+      league: false
     V:
       b_mix:
       - 0.0
@@ -123,6 +151,8 @@ curriculum:
       target_entropy: null
       collision_penalty: null
       reset_buffer: null
+      env: {}
+      league: false
     VI:
       b_mix:
       - 0.0
@@ -140,6 +170,10 @@ curriculum:
       target_entropy: null
       collision_penalty: null
       reset_buffer: true
+      env:
+        k_rel: 1.0
+        stall_cost: 0.3
+      league: true
 env:
   max_obstacles: 20
   n_rays: 9
@@ -155,6 +189,10 @@ env:
   collision_penalty: 50.0
   attack_angle: 0.5235987755982988
   attack_dist: 5.0
+  k_rel: 0.0
+  stall_cost: 0.0
+  stall_speed: 2.0
+  capture_time: 2.0
   l_r: 1.25
   l_f: 1.25
   dt: 0.1
@@ -195,3 +233,7 @@ env:
   b_avoid: 1.0
   b_avoid_dist: 8.0
   b_avoid_lookahead: 1.0
+dist:
+  coordinator: null
+  num_processes: 1
+  process_id: null
