@@ -39,7 +39,8 @@ league:               # the opponent league of a league stage (curriculum.stages
   newest_share: 0.2    # of the draws, to the newest snapshot
   anchor_share: 0.3    # of the draws, to the anchors below (by their priorities), so that A never forgets them
   window: 200.0        # episodes against a member over which its outcome counts fade (by 1 - 1/window each)
-  anchors:             # the fixed members and their base weights (0 = not in the pool)
+  anchors:             # the fixed members and their base weights (0 = not in the pool; with env.obs_mode=paper
+                       # the controllers, which read egocentric observations, are left out)
     straight: 0.0
     circle: 0.0
     random: 1.0

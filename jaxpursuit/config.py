@@ -343,10 +343,6 @@ def _validate_league(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> Non
     chunk = t.num_envs * t.iters_per_chunk
     need(lg.snapshot_every >= chunk, "league.snapshot_every", f"must be at least one chunk (train.num_envs x "
          f"train.iters_per_chunk = {chunk} env steps): a snapshot is taken at a chunk's end", lg.snapshot_every)
-    controllers_on = any(lg.anchors.get(k, 0) > 0 for k in league.ANCHORS[len(league.SCRIPTED):])
-    need(cfg.env.obs_mode == "egocentric" or not controllers_on, "league.anchors",
-         f"give the classical controllers weight, which read egocentric observations; env.obs_mode is "
-         f"{cfg.env.obs_mode!r} (set their anchors to 0)", dict(lg.anchors))
 
 
 def stage_chunks(env_steps: int, train: DictConfig) -> int:

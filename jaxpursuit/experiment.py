@@ -226,14 +226,16 @@ class Setup:
 
 
 def league_params(cfg: DictConfig, spec: curriculum.StageSpec) -> LeagueParams:
-    """The league values of stage `spec` from cfg.league (`snapshot_now` is set per chunk by the host)."""
+    """The league values of stage `spec` from cfg.league (`snapshot_now` is set per chunk by the host). The
+    classical controllers read egocentric observations: with env.obs_mode=paper they are left out."""
     lg = cfg.league
+    readable = set(league.ANCHORS) if cfg.env.obs_mode == "egocentric" else set(league.SCRIPTED)
     return LeagueParams.create(
         mode=league.LEAGUE if spec.league else league.FIXED, rule=lg.rule, power=lg.power,
         newest_share=lg.newest_share, anchor_share=lg.anchor_share, window=lg.window,
         snapshot_every=lg.snapshot_every if spec.league else 0,
         snapshots=lg.max_snapshots if lg.snapshots is None else lg.snapshots,
-        base=[float(lg.anchors.get(name, 0.0)) for name in league.ANCHORS])
+        base=[float(lg.anchors.get(name, 0.0)) if name in readable else 0.0 for name in league.ANCHORS])
 
 
 def device_count(cfg: DictConfig) -> int:

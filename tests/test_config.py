@@ -89,7 +89,6 @@ def test_env_overrides_reach_env_and_params():
     (["league.rule=softmax"], "league.rule"), (["league.newest_share=0.8", "league.anchor_share=0.3"],
                                                 "league.anchor_share"),
     (["league.window=0"], "league.window"), (["eval.table4=VII"], "eval.table4"),
-    (["env.obs_mode=paper", "stage=all"], "league.anchors"),
     (["env.k_rel=-1"], "env.k_rel"), (["env.stall_speed=0"], "env.stall_speed"),
 ])
 def test_bad_input_names_the_key_without_compiling(args, key):
@@ -148,8 +147,11 @@ def test_non_progressive_baseline_spends_the_whole_budget_in_the_last_scene():
     (spec,) = curriculum.specs(cfg)
     assert spec.name == "baseline" and not spec.self_play and cfg.run.name == "stageall-baseline-seed0"
     assert spec.env_steps == sum(s.env_steps for s in curriculum.specs(config.load(["stage=all"])))
+    # VI's scene and its own env values (its reward's levers), against random B
     assert spec.env_overrides == {"b_mix": (0.0, 0.0, 1.0, 0.0), "n_obstacles_min": 12, "n_obstacles_max": 15,
-                                  "obstacle_size_min": 6.0, "obstacle_size_max": 20.0, "start_size": 80.0}
+                                  "obstacle_size_min": 6.0, "obstacle_size_max": 20.0, "start_size": 80.0,
+                                  "k_rel": 1.0, "stall_cost": 0.3}
+    assert not spec.league
     assert config.load(["stage=all", "curriculum=none"]) == cfg  # the spelling, the same config
     with pytest.raises(config.ConfigError, match="curriculum: only curriculum=none"):
         config.load(["curriculum=progressive"])

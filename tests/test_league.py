@@ -174,3 +174,17 @@ def test_only_one_controller_drawn_means_every_episode_against_it(loop):
     runner, m = chunk(runner, params, one, SACHyper.create(), jnp.int32(1))
     games = np.asarray(runner.league.total_games) - before
     assert games[4] == int(m["episodes"]) > 0 and games.sum() == games[4]
+
+
+def test_the_default_curriculum_s_league_stage_and_paper_observations():
+    from jaxpursuit import config
+    from jaxpursuit.experiment import Setup
+
+    for mode, controllers_in in (("egocentric", True), ("paper", False)):
+        setup = Setup.create(config.load(["stage=all", f"env.obs_mode={mode}"]))
+        vi = setup.stages[-1]
+        assert vi.spec.league and int(vi.league.mode) == LEAGUE and int(vi.league.snapshot_every) == 200000
+        assert [int(s.league.mode) for s in setup.stages[:-1]] == [league.FIXED] * 5
+        base = np.asarray(vi.league.base)
+        assert base[2] == 1.0 and bool(np.all(base[3:] > 0)) == controllers_in  # random, then the controllers
+        assert setup.train_env.pool_size == league.pool_size(8) and setup.env.pool_size == 1

@@ -15,7 +15,7 @@ def test_short_stage_one_run_learns(tmp_path):
     setup = Setup.create(cfg)
     untrained_params = setup.agent.init(jax.random.key(cfg.seed)).actor_params
     evaluator = jax.jit(metrics.make_evaluator(setup.env, setup.agent.deterministic_action, cfg.eval.episodes))
-    untrained = metrics.summarise(evaluator(untrained_params, setup.stages[0].env_params,
+    untrained = metrics.summarise(evaluator(untrained_params, setup.stages[0].eval_params,
                                              jax.random.key(cfg.eval.seed)))
     print("untrained", untrained, "trained", trained)
     assert trained["A"]["mean_return"] > untrained["A"]["mean_return"] + LEARN_RETURN_MARGIN
