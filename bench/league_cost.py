@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> dict:
     for num_envs in (16, 1024):
         n_steps = (100 if args.quick else 400) if num_envs == 16 else (20 if args.quick else 50)
         cases, steps = env_case(setup, num_envs, n_steps)
-        out["env"][str(num_envs)] = {"steps": steps, **measure(cases, steps, repeats)}
+        out["env"][str(num_envs)] = {"num_envs": num_envs, "steps": steps, **measure(cases, steps, repeats)}
     cases, steps = chunk_case(setup)
     out["chunk"] = {"num_envs": cfg.train.num_envs, "steps": steps, **measure(cases, steps, repeats)}
     print(json.dumps({k: v for k, v in out.items()}, indent=1, default=float))
