@@ -4,8 +4,9 @@
 
 Reads each run's summary.json (its stage records and `table4`) and, where `python -m jaxpursuit.evaluate
 run=RUN_DIR league=true` has written it, league/league.json (the final actor against each classical
-controller, as A and as B). Writes OUT_DIR/seeds.json: for every stage, for `table4` and for every
-controller, the runs' records combined by `jaxpursuit.metrics.mean_sd`, and each run's wall time and
+controller, as A and as B). Writes OUT_DIR/seeds.json: for every stage and for every controller, the
+runs' records combined by `jaxpursuit.metrics.mean_sd` (each number {mean, sd, per_seed}), `table4` in the
+layout of a several-seed record (means, "spread" the sds), and each run's wall time and
 compilations; OUT_DIR/results.json, the stage records in the layout of a several-seed run's (each figure
 the mean, "spread" its sample sd), which `python docs/results/table.py` prints as "mean ± sd"; and copies
 each run's summary.json and league.json into OUT_DIR/<run name>/.
@@ -56,7 +57,7 @@ def main(out: Path, runs: list[Path]) -> dict:
     }
     if all("table4" in s for s in summaries):
         result["table4"] = {"versus": summaries[0]["table4"]["versus"],
-                            "eval": combine([s["table4"]["eval"] for s in summaries])}
+                            "eval": record_of([s["table4"]["eval"] for s in summaries])}
     if all(lg is not None for lg in leagues):
         result["versus_controllers"] = {"episodes": leagues[0]["episodes"],
                                         "verdict": combine([lg["verdict"] for lg in leagues])}
