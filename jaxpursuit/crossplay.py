@@ -77,18 +77,26 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
                 add_actor(f"pool@{int(born[0, k])}", jax.tree.map(lambda x, k=k: x[0, k], snapshots), run_dir)
     for d in map(loading.resolve, extra):
         add_actor(d.name, first(loading.load_actor(d, key="extra").actor), d)
-    for kind in controllers.KINDS:
-        labels.append(CONTROLLER_LABELS[kind])
-        out.append(Player(kind=jnp.int32(CONTROLLER), actor=template_actor,
-                          controller=controllers.make(setup.env, env_params, kind)))
-    labels.append("random")
-    out.append(Player(kind=jnp.int32(RANDOM), actor=template_actor, controller=template_ctrl))
-    # Fresh host-made arrays of one dtype for every player: jit compiles once per combination of placements
-    # and dtypes, and the players come from checkpoints, policy files and the controllers' constructors.
-    out = [jax.tree.map(lambda x, t: jnp.asarray(np.asarray(x), t.dtype), p, out[0]) for p in out]
+    ctrl_labels, ctrl_players = classical(setup, env_params, template_actor)
+    labels += [*ctrl_labels, "random"]
+    out = uniform([*out, *ctrl_players, Player(kind=jnp.int32(RANDOM), actor=template_actor,
+                                              controller=template_ctrl)])
     if len(set(labels)) != len(labels):
         raise ConfigError(f"extra: two players share a name ({labels}); give the runs distinct directory names")
     return labels, out, final
+
+
+def classical(setup: Setup, env_params: Any, template_actor: Any) -> tuple[list[str], list[Player]]:
+    """The three classical controllers as labelled players."""
+    return ([CONTROLLER_LABELS[k] for k in controllers.KINDS],
+            [Player(kind=jnp.int32(CONTROLLER), actor=template_actor,
+                    controller=controllers.make(setup.env, env_params, kind)) for kind in controllers.KINDS])
+
+
+def uniform(roster_: list[Player]) -> list[Player]:
+    """Fresh host-made arrays of one dtype for every player: jit compiles once per combination of placements
+    and dtypes, and the players come from checkpoints, policy files and the controllers' constructors."""
+    return [jax.tree.map(lambda x, t: jnp.asarray(np.asarray(x), t.dtype), p, roster_[0]) for p in roster_]
 
 
 def league_verdict(run: str, overrides: Sequence[str], out: Path | None) -> dict:
@@ -99,12 +107,10 @@ def league_verdict(run: str, overrides: Sequence[str], out: Path | None) -> dict
     setup, cfg = loaded.setup, loaded.setup.cfg
     template_actor = setup.stages[0].eval_params.opponent_params
     final = "final actor"
-    labels = [final, *(CONTROLLER_LABELS[k] for k in controllers.KINDS)]
-    roster_ = [Player(kind=jnp.int32(ACTOR), actor=jax.tree.map(lambda x: x[0], loaded.actor),
-                      controller=controllers.make(setup.env, loaded.env_params))]
-    roster_ += [Player(kind=jnp.int32(CONTROLLER), actor=template_actor,
-                       controller=controllers.make(setup.env, loaded.env_params, kind)) for kind in controllers.KINDS]
-    roster_ = [jax.tree.map(lambda x, t: jnp.asarray(np.asarray(x), t.dtype), p, roster_[0]) for p in roster_]
+    ctrl_labels, ctrl_players = classical(setup, loaded.env_params, template_actor)
+    labels = [final, *ctrl_labels]
+    roster_ = uniform([Player(kind=jnp.int32(ACTOR), actor=jax.tree.map(lambda x: x[0], loaded.actor),
+                              controller=controllers.make(setup.env, loaded.env_params)), *ctrl_players])
     record = players.play_all(setup, loaded.env_params, labels, roster_, cfg.eval.episodes,
                               jax.random.key(cfg.eval.seed))
     record.update(run=str(run_dir), checkpoint=loaded.step, seed=cfg.eval.seed, final=final,

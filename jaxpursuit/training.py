@@ -40,6 +40,7 @@ from tqdm import tqdm
 
 from jaxpursuit import config, curriculum, experiment, league, parallel
 from jaxpursuit.agents.sac import SAC
+from jaxpursuit.evaluation import POLICY_B
 from jaxpursuit.experiment import PROGRAMS, CompileCounter, Setup, Stage
 from jaxpursuit.loop import RunnerState
 from jaxpursuit.metrics import summarise_seeds
@@ -51,7 +52,6 @@ from jaxpursuit.runs.metrics_log import MetricsLog
 
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
 COUNT_KEYS = ("env_steps", "updates", "episodes", "collisions_A", "collisions_B", "nonfinite_params", "nonfinite_obs")
-POLICY_ONLY = (0.0, 0.0, 0.0, 1.0)  # b_mix: B is always the opponent actor
 OTHER = "other"  # compilations of anything but the named programs (small eager ops on the host side)
 
 
@@ -144,14 +144,13 @@ def chunk_record(m: dict, chunk: int, stage: str) -> dict:
             return x.astype(int if count else float).tolist()
         return int(x) if count else float(x)
 
+    m = {k: np.asarray(v) for k, v in m.items()}
+    counts = {k: k in COUNT_KEYS or v.dtype.kind in "biu" for k, v in m.items()}
     for k, v in m.items():
-        v = np.asarray(v)
-        count = k in COUNT_KEYS or v.dtype.kind in "biu"
         one = k == "env_steps" or seeds == 1  # env_steps is the same for all seeds
-        rec[k] = value(v[0], count) if one else value(v.mean(axis=0), False)
+        rec[k] = value(v[0], counts[k]) if one else value(v.mean(axis=0), False)
     if seeds > 1:
-        rec["per_seed"] = {k: [value(np.asarray(x), k in COUNT_KEYS or np.asarray(x).dtype.kind in "biu")
-                               for x in v] for k, v in m.items() if k != "env_steps"}
+        rec["per_seed"] = {k: [value(x, counts[k]) for x in v] for k, v in m.items() if k != "env_steps"}
     return rec
 
 
@@ -329,7 +328,7 @@ class Session:
         number = curriculum.number(self.cfg, name)
         versus, _, _ = loading.restore_actor(self.setup, self.stage_ckpt, number)
         last = self.setup.stages[-1]
-        params = last.eval_params.replace(b_mix=jnp.asarray(POLICY_ONLY, jnp.float32))
+        params = last.eval_params.replace(b_mix=jnp.asarray(POLICY_B, jnp.float32))
         per_episode = self.evaluate(*self.replicate((self.runner.agent.actor_params, versus, params,
                                                      jax.random.key(self.cfg.eval.seed))))
         record = summarise_seeds(per_episode)
