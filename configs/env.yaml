@@ -25,7 +25,8 @@ params:
   k_rel: 0.0              # weight of B's attack index on A in A's reward: r -= k_rel k1 I1_B (1 = zero-sum in I1)
   stall_cost: 0.0         # per step at standstill, falling linearly to 0 at stall_speed
   stall_speed: 2.0
-  capture_time: 2.0       # s that A must hold B in its attack sector within attack_dist: a capture (a measure)
+  capture_time: 2.0       # s that a car must hold the other in its attack sector within attack_dist: a capture
+  capture_reward: 0.0     # > 0: a capture ends the episode, +this to A for its capture, -this for B's (0 = the paper)
   # Kinematic bicycle, eqs (1)-(5), both cars: a car 2.5 m between axles, 3 m across its disc.
   l_r: 1.25
   l_f: 1.25

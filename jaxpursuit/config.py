@@ -137,7 +137,7 @@ def _param_type(name: str) -> Any:
 
 # The fields added after runs were saved: a saved config without them loads with the default (the
 # paper's reward, which those runs trained with).
-_LATER_PARAMS = ("k_rel", "stall_cost", "stall_speed", "capture_time")
+_LATER_PARAMS = ("k_rel", "stall_cost", "stall_speed", "capture_time", "capture_reward")
 
 # One schema field per static option and per EnvParams field; values come from configs/env.yaml.
 EnvConfig = dataclasses.make_dataclass(

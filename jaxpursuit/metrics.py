@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxpursuit.env import EnvState, PursuitEnv
+from jaxpursuit.env import EnvState, PursuitEnv, rewards
 from jaxpursuit.env.params import EnvParams
 
 # act(actor_params, obs) -> action in [-1, 1]^2, e.g. SAC.deterministic_action (tanh of the mean).
@@ -58,13 +58,8 @@ def empty_counts(episodes: int) -> dict:
 
 def holds(info: dict, params: EnvParams) -> tuple[jax.Array, jax.Array]:
     """Whether A (B) holds the other in its attack sector within attack_dist at this step."""
-    near = info["distance"] <= params.attack_dist
-    return info["in_sector_A"] & near, info["in_sector_B"] & near
-
-
-def steps_of(seconds: jax.Array, params: EnvParams) -> jax.Array:
-    """The whole number of steps that last at least `seconds`."""
-    return jnp.ceil(seconds / params.dt - 1e-4).astype(jnp.int32)
+    return (rewards.holding(info["in_sector_A"], info["distance"], params),
+            rewards.holding(info["in_sector_B"], info["distance"], params))
 
 
 def count_step(acc: dict, alive: jax.Array, info: dict, reward: jax.Array, params: EnvParams) -> dict:
@@ -80,7 +75,6 @@ def count_step(acc: dict, alive: jax.Array, info: dict, reward: jax.Array, param
     def run(count, on):
         return jnp.where(alive, jnp.where(on, count + 1, 0), count)
 
-    need = steps_of(params.capture_time, params)
     run_a, run_b = run(acc["hold_A"], hold_a), run(acc["hold_B"], hold_b)
     return {
         "steps": acc["steps"] + live,
@@ -91,7 +85,8 @@ def count_step(acc: dict, alive: jax.Array, info: dict, reward: jax.Array, param
         "collision_A": acc["collision_A"] | (alive & info["collision_A"]),
         "collision_B": acc["collision_B"] | (alive & info["collision_B"]),
         "hold_A": run_a, "hold_B": run_b,
-        "capture_A": acc["capture_A"] | (run_a >= need), "capture_B": acc["capture_B"] | (run_b >= need),
+        "capture_A": acc["capture_A"] | rewards.captured(run_a, params),
+        "capture_B": acc["capture_B"] | rewards.captured(run_b, params),
         "slow": run(acc["slow"], slow),
     }
 
@@ -99,7 +94,7 @@ def count_step(acc: dict, alive: jax.Array, info: dict, reward: jax.Array, param
 def finish_counts(acc: dict, params: EnvParams) -> dict:
     """The per-episode counts an evaluation keeps: the running counters become the standoff flag."""
     out = {k: v for k, v in acc.items() if k not in ("hold_A", "hold_B", "slow")}
-    out["standoff"] = acc["slow"] >= steps_of(jnp.float32(STANDOFF_TIME), params)
+    out["standoff"] = acc["slow"] >= rewards.steps_of(jnp.float32(STANDOFF_TIME), params)
     return out
 
 

@@ -35,6 +35,22 @@ def pytest_xdist_auto_num_workers(config):
     return (os.cpu_count() or 1) + 1
 
 
+# Seconds each slow test file took in a whole-suite run on 2 cores (pytest --durations=0, summed per file).
+# xdist hands out whole files (--dist loadfile) in collection order (--no-loadscope-reorder), so the
+# slowest start first and the short ones fill in around them, instead of one slow file running alone at
+# the end. Only the order depends on these figures: a stale one costs time, never a result.
+FILE_SECONDS = {"test_curriculum.py": 200, "test_train.py": 200, "test_train_resilience.py": 145,
+                "test_parallel.py": 140, "test_loop.py": 100, "test_pursuit.py": 90, "test_notebooks.py": 80,
+                "test_experiment.py": 80, "test_sac.py": 60, "test_wrappers.py": 60, "test_train_learns.py": 55,
+                "test_checkpoint.py": 45, "test_config_fuzz.py": 45, "test_export.py": 45, "test_controllers.py": 45,
+                "test_policy.py": 40, "test_league.py": 35, "test_observation.py": 30}
+
+
+def pytest_collection_modifyitems(config, items):
+    """The slowest files first (a stable sort: tests keep their order within a file)."""
+    items.sort(key=lambda item: -FILE_SECONDS.get(item.path.name, 0))
+
+
 # The suite replays the same examples on every run, so a green CI stays green on the same code; a
 # search for new counterexamples is `pytest --hypothesis-profile=explore`.
 settings.register_profile("suite", derandomize=True)

@@ -13,7 +13,7 @@ from jaxpursuit.env import CarState, EnvParams, PursuitEnv
 from jaxpursuit.env.scene import Obstacles
 
 INFO_KEYS = {"I1_A", "I1_B", "I2_A", "lidar_A", "distance", "penalty", "collision_A", "collision_B", "in_sector_A",
-             "in_sector_B", "speed_A", "speed_B", "terminated", "truncated"}
+             "in_sector_B", "capture_A", "capture_B", "speed_A", "speed_B", "terminated", "truncated"}
 
 
 def test_api_shapes_and_info(env, params):
@@ -407,6 +407,8 @@ def test_invalid_params_are_refused_naming_the_field(env, overrides, field):
 def test_invalid_params_refused_by_validate_and_create(env):
     with pytest.raises(ValueError, match="d0"):
         env.validate(env.default_params.replace(d0=jnp.float32(-1.0)))
+    with pytest.raises(ValueError, match="capture_reward must be >= 0"):
+        env.validate(env.default_params.replace(capture_reward=jnp.float32(-1.0)))
     with pytest.raises(ValueError, match="unknown EnvParams"):
         EnvParams.create(not_a_field=1.0)
     with pytest.raises(ValueError, match="b_mix"):
@@ -434,3 +436,38 @@ def test_carried_b_push_matches_a_fresh_computation(env, params):
     for _ in range(3):
         np.testing.assert_allclose(np.asarray(states.b_push), np.asarray(refresh(states, params).b_push), atol=1e-6)
         _, states, _, _, _ = vstep_env(None, states, jnp.full((8, 2), 0.5), params)
+
+
+@pytest.mark.parametrize("a_x", [-4.0, 4.0])  # A 4 m behind B (A captures) or 4 m ahead of it (B captures)
+def test_a_capture_ends_the_episode_with_its_reward_only_where_it_is_rewarded(a_x):
+    """Two parked cars in line, both heading east: the one behind holds the other in its attack sector
+    within attack_dist, and after capture_time (2 s = 20 steps) it has captured it. With capture_reward
+    > 0 that step ends the episode and A's reward gains +capture_reward for A's capture, -capture_reward
+    for B's; with 0 the episode goes on, the capture only reported, the rewards those minus the term."""
+    env = small_env(max_steps=50)
+    parked = dict(v_init_min=0.0, v_init_max=0.0, b_speed_min=0.0, b_speed_max=0.0, b_mix=(1.0, 0.0, 0.0, 0.0),
+                  b_varying_prob=0.0, n_obstacles_min=0, n_obstacles_max=0)
+    reset, step_env, _, _, _ = jitted(env)
+    sign = 1.0 if a_x < 0 else -1.0
+    rewards_by = {}
+    for bonus in (0.0, 30.0):
+        params = env.make_params(capture_reward=bonus, **parked)
+        _, state = reset(jax.random.key(3), params)
+        state = env.refresh(state.replace(car_a=state.car_a.replace(x=jnp.float32(a_x), y=jnp.float32(0.0),
+                                                                    phi=jnp.float32(0.0)),
+                                          car_b=state.car_b.replace(x=jnp.float32(0.0), y=jnp.float32(0.0),
+                                                                    phi=jnp.float32(0.0))), params)
+        got = []
+        for t in range(1, 26):
+            _, state, reward, done, info = step_env(None, state, jnp.array([-1.0, 0.0]), params)
+            got.append(float(reward))
+            captured = bool(info["capture_A"] if sign > 0 else info["capture_B"])
+            assert not bool(info["capture_B"] if sign > 0 else info["capture_A"])
+            assert captured == (t >= 20), t
+            assert bool(done) == (bonus > 0 and t >= 20), t
+            if done:
+                break
+        rewards_by[bonus] = got
+    assert len(rewards_by[30.0]) == 20 and len(rewards_by[0.0]) == 25
+    np.testing.assert_allclose(rewards_by[30.0][:19], rewards_by[0.0][:19], rtol=1e-6)
+    np.testing.assert_allclose(rewards_by[30.0][19] - rewards_by[0.0][19], sign * 30.0, rtol=1e-5)

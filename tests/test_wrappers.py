@@ -129,7 +129,8 @@ def test_b_reward_is_as_reward_seen_from_b():
     env = PursuitParallelEnv(ENV, PARAMS)
     obs, _ = env.reset(seed=11)
     swap = jax.jit(lambda s, a, b: ENV.step_env(None, s, a, PARAMS, b))
-    mirror = jax.jit(lambda s: ENV.refresh(s.replace(car_a=s.car_b, car_b=s.car_a), PARAMS))
+    mirror = jax.jit(lambda s: ENV.refresh(s.replace(car_a=s.car_b, car_b=s.car_a, held_a=s.held_b,
+                                                     held_b=s.held_a), PARAMS))
     observe = jax.jit(lambda s: ENV.observe(s, PARAMS))
     rng = np.random.default_rng(1)
     for _ in range(ENV.max_steps):

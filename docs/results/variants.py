@@ -20,8 +20,32 @@ import yaml
 def vi_settings(run: Path) -> dict:
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     vi = cfg["curriculum"]["stages"]["VI"]
-    return {"league": bool(vi.get("league", False)), "k_rel": float(vi.get("env", {}).get("k_rel", 0.0)),
-            "stall_cost": float(vi.get("env", {}).get("stall_cost", 0.0))}
+    env = vi.get("env") or {}
+    penalty = vi.get("collision_penalty")
+    return {"league": bool(vi.get("league", False)), "k_rel": float(env.get("k_rel", 0.0)),
+            "stall_cost": float(env.get("stall_cost", 0.0)), "capture_reward": float(env.get("capture_reward", 0.0)),
+            "v_min": float(env.get("v_min", cfg["env"]["v_min"])),
+            "collision_penalty": float(cfg["env"]["collision_penalty"] if penalty is None else penalty)}
+
+
+def pct(x: float) -> str:
+    return f"{100 * x:.0f}%"
+
+
+def markdown(result: dict) -> str:
+    """The Results page's table of the variants: against A after V, and against proportional navigation."""
+    lines = ["| variant | VI's B | k_rel | stall_cost | capture_reward | collision_penalty | v_min | P1 vs A(V) | win vs A(V) "
+             "| A collisions | standoffs | P1 as A vs PN | win as A vs PN | A collisions vs PN | P3 as B vs PN |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for v in result["variants"]:
+        e, pn = v["vi_eval"], v["versus_controllers"]["prop. navigation"]
+        lines.append(f"| {v['variant']} | {'league' if v['league'] else 'A after V'} | {v['k_rel']:g} | "
+                     f"{v['stall_cost']:g} | {v.get('capture_reward', 0.0):g} | {v.get('collision_penalty', 50.0):g} | "
+                     f"{v.get('v_min', 0.0):g} | "
+                     f"{pct(e['A']['episode_ratio'])} | {pct(e['A']['win_rate'])} | {pct(e['A']['collision_rate'])} | "
+                     f"{pct(e['standoff_rate'])} | {pct(pn['P1_as_A'])} | {pct(pn['win_as_A'])} | "
+                     f"{pct(pn['collision_as_A'])} | {pct(pn['P1_as_B'])} |")
+    return "\n".join(lines)
 
 
 def main(out: Path, runs: dict[str, Path]) -> dict:
@@ -41,4 +65,4 @@ if __name__ == "__main__":
     if len(sys.argv) < 3:
         raise SystemExit("usage: python docs/results/variants.py OUT.json name=RUN_DIR ...")
     pairs = dict(a.split("=", 1) for a in sys.argv[2:])
-    print(json.dumps(main(Path(sys.argv[1]), {k: Path(v) for k, v in pairs.items()}), indent=1)[:3000])
+    print(markdown(main(Path(sys.argv[1]), {k: Path(v) for k, v in pairs.items()})))

@@ -41,8 +41,11 @@ DEFAULTS: dict[str, Any] = {
     "k_rel": 0.0,
     "stall_cost": 0.0,
     "stall_speed": 2.0,
-    # Outcome measure: seconds A must hold B in its attack sector within attack_dist to capture it.
+    # A capture: a car holds the other in its attack sector within attack_dist for capture_time s in a
+    # row (an outcome measure). With capture_reward > 0 it also ends the episode, A's reward gaining
+    # capture_reward for its capture and losing it for B's (0 = the paper: captures only measured).
     "capture_time": 2.0,
+    "capture_reward": 0.0,
     # Kinematic bicycle, eqs (1)-(5), shared by both cars.
     "l_r": 1.25,
     "l_f": 1.25,
@@ -111,6 +114,7 @@ class EnvParams:
     stall_cost: jax.Array
     stall_speed: jax.Array
     capture_time: jax.Array
+    capture_reward: jax.Array
     l_r: jax.Array
     l_f: jax.Array
     dt: jax.Array
@@ -215,7 +219,7 @@ def validate(params: EnvParams, max_obstacles: int, has_policy_opponent: bool = 
                  "attack_dist", "b_avoid_dist", "b_maneuver_period_min", "b_circle_radius_min", "stall_speed"):
         need(v[name] > 0, name, "must be > 0")
     for name in ("w4", "start_clearance", "collision_penalty", "b_avoid_lookahead", "b_speed_min", "v_init_min",
-                 "k_rel", "stall_cost", "capture_time"):
+                 "k_rel", "stall_cost", "capture_time", "capture_reward"):
         need(v[name] >= 0, name, "must be >= 0")
     for lo, hi in (("x_min", "x_max"), ("y_min", "y_max")):
         need(v[lo] < v[hi], lo, f"must be < {hi}")

@@ -35,6 +35,9 @@ class EnvState:
     # opponents.body_sense). Derived from car_b and obstacles: after editing either by hand, refresh
     # it with `env.refresh(state, params)`.
     b_push: jax.Array
+    # int32 steps in a row that A (B) has held the other in its attack sector within attack_dist.
+    held_a: jax.Array
+    held_b: jax.Array
 
 
 class PursuitEnv:
@@ -120,6 +123,8 @@ class PursuitEnv:
             opponent=opponents.sample(u_opp, params),
             time=jnp.zeros((), jnp.int32),
             b_push=opponents.body_sense(x[1], y[1], obstacles, params)[1],
+            held_a=jnp.zeros((), jnp.int32),
+            held_b=jnp.zeros((), jnp.int32),
         )
         return self.observe(state, params), state
 
@@ -163,10 +168,16 @@ class PursuitEnv:
         gx, gy = car_b.x - car_a.x, car_b.y - car_a.y
         distance = jnp.sqrt(gx * gx + gy * gy)
         penalty = rewards.distance_penalty(distance, params)
-        reward = rewards.reward(i1_a, i2_a, penalty, collision_a, params, i1_b, car_a.v)
+        sector_a, sector_b = rewards.in_attack_sector(*pa, *pb, params), rewards.in_attack_sector(*pb, *pa, params)
+        held_a = jnp.where(rewards.holding(sector_a, distance, params), state.held_a + 1, 0)
+        held_b = jnp.where(rewards.holding(sector_b, distance, params), state.held_b + 1, 0)
+        capture_a, capture_b = rewards.captured(held_a, params), rewards.captured(held_b, params)
+        capture = capture_a.astype(jnp.float32) - capture_b.astype(jnp.float32)
+        reward = rewards.reward(i1_a, i2_a, penalty, collision_a, params, i1_b, car_a.v, capture)
 
         time = state.time + 1
-        terminated = collision_a | collision_b
+        # A capture ends the game only where it is rewarded; with capture_reward = 0 it is only measured.
+        terminated = collision_a | collision_b | ((params.capture_reward > 0) & (capture_a | capture_b))
         truncated = (time >= self.max_steps) & ~terminated
         obs = observation.observe(self.obs_mode, car_a, (ca, sa), car_b, (cb, sb), lidar_a, params)
         info = {
@@ -178,14 +189,16 @@ class PursuitEnv:
             "penalty": penalty,
             "collision_A": collision_a,
             "collision_B": collision_b,
-            "in_sector_A": rewards.in_attack_sector(*pa, *pb, params),
-            "in_sector_B": rewards.in_attack_sector(*pb, *pa, params),
+            "in_sector_A": sector_a,
+            "in_sector_B": sector_b,
+            "capture_A": capture_a,
+            "capture_B": capture_b,
             "speed_A": car_a.v,
             "speed_B": car_b.v,
             "terminated": terminated,
             "truncated": truncated,
         }
-        new_state = state.replace(car_a=car_a, car_b=car_b, time=time, b_push=b_push)
+        new_state = state.replace(car_a=car_a, car_b=car_b, time=time, b_push=b_push, held_a=held_a, held_b=held_b)
         return obs, new_state, reward.astype(jnp.float32), terminated | truncated, info
 
     def step(

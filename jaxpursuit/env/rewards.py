@@ -55,12 +55,30 @@ def stall(v: jax.Array, params: EnvParams) -> jax.Array:
 
 
 def reward(i1: jax.Array, i2: jax.Array, penalty: jax.Array, collided: jax.Array, params: EnvParams,
-           i1_other: jax.Array | float = 0.0, v: jax.Array | float = 1e9) -> jax.Array:
+           i1_other: jax.Array | float = 0.0, v: jax.Array | float = 1e9,
+           capture: jax.Array | float = 0.0) -> jax.Array:
     """r = k1 I1 + k2 I2 + k3 P, eqs (8), (25), minus `collision_penalty` when A collides; minus
-    k_rel k1 I1 of the other car on A (its attack index) and stall_cost times `stall(v)`. With
-    collision_penalty = k_rel = stall_cost = 0 this is the paper's (25)."""
+    k_rel k1 I1 of the other car on A (its attack index) and stall_cost times `stall(v)`; plus
+    capture_reward times `capture` (+1 when A captures B, -1 when B captures A). With
+    collision_penalty = k_rel = stall_cost = capture_reward = 0 this is the paper's (25)."""
     return (total_index(i1, i2, params) + params.k3 * penalty - params.collision_penalty * collided
-            - params.k_rel * params.k1 * i1_other - params.stall_cost * stall(v, params))
+            - params.k_rel * params.k1 * i1_other - params.stall_cost * stall(v, params)
+            + params.capture_reward * capture)
+
+
+def steps_of(seconds: jax.Array, params: EnvParams) -> jax.Array:
+    """The whole number of steps that last at least `seconds`."""
+    return jnp.ceil(seconds / params.dt - 1e-4).astype(jnp.int32)
+
+
+def holding(in_sector: jax.Array, distance: jax.Array, params: EnvParams) -> jax.Array:
+    """Whether a car in the other's attack sector (`in_attack_sector`) is also within attack_dist of it."""
+    return in_sector & (distance <= params.attack_dist)
+
+
+def captured(held: jax.Array, params: EnvParams) -> jax.Array:
+    """Whether a car that has held the other for `held` steps in a row has captured it (capture_time)."""
+    return held >= steps_of(params.capture_time, params)
 
 
 def in_attack_sector(px, py, ux, uy, qx, qy, wx, wy, params: EnvParams) -> jax.Array:

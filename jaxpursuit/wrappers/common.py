@@ -37,13 +37,15 @@ def box_bounds(env: PursuitEnv, params: EnvParams) -> tuple[np.ndarray, np.ndarr
 
 def reward_b(env: PursuitEnv, state: EnvState, info: dict, params: EnvParams) -> jax.Array:
     """B's reward (25) from its own side: its attack index on A (I1_B), its obstacle index from its own
-    front ray and speed, the same distance penalty, and the collision penalty where B hit something."""
+    front ray and speed, the same distance penalty, the collision penalty where B hit something and the
+    capture reward from B's side."""
     car = state.car_b
     c, s = dynamics.heading_vector(car, params.l_r, params.l_f)
     front = scene.cast_lidar(car.x, car.y, c, s, 1, state.obstacles, params)[0]
     i2_b = rewards.obstacle_index(car.v, front, params.d0)
+    capture_a, capture_b = (info[k].astype(jnp.float32) for k in ("capture_A", "capture_B"))
     return rewards.reward(info["I1_B"], i2_b, info["penalty"], info["collision_B"], params, info["I1_A"],
-                          info["speed_B"]).astype(jnp.float32)
+                          info["speed_B"], capture_b - capture_a).astype(jnp.float32)
 
 
 def policy_env(run: str | Path = "shipped", seed_index: int = 0) -> tuple[PursuitEnv, EnvParams, Any]:
