@@ -34,8 +34,9 @@ def pct(x: float) -> str:
 
 def markdown(result: dict) -> str:
     """The Results page's table of the variants: against A after V, and against proportional navigation."""
-    lines = ["| variant | VI's B | k_rel | stall_cost | capture_reward | collision_penalty | v_min | P1 vs A(V) | win vs A(V) "
-             "| A collisions | standoffs | P1 as A vs PN | win as A vs PN | A collisions vs PN | P3 as B vs PN |",
+    lines = ["| variant | VI's B | k_rel | stall_cost | capture_reward | collision_penalty | v_min | P1 vs A(V) "
+             "| win vs A(V) | A collisions | standoffs | P1 as A vs PN | win as A vs PN | A collisions vs PN "
+             "| P3 as B vs PN |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for v in result["variants"]:
         e, pn = v["vi_eval"], v["versus_controllers"]["prop. navigation"]
