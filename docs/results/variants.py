@@ -5,8 +5,8 @@
     python -m jaxpursuit.evaluate run=runs/<name> league=true                        # for each variant
     python docs/results/variants.py OUT.json name=RUN_DIR ...                         # this file
 
-For each variant: the overrides its config has beyond the defaults of stage VI (read from its saved
-config.yaml), its end-of-VI evaluation (the final actor against A after V, VI's 100 episodes) and its
+For each variant: its stage VI's settings (read from its saved config.yaml; `vi_env` is the stage's own
+env values whole), its end-of-VI evaluation (the final actor against A after V, VI's 100 episodes) and its
 final actor against each classical controller as A and as B (its league/league.json).
 """
 
@@ -25,7 +25,8 @@ def vi_settings(run: Path) -> dict:
     return {"league": bool(vi.get("league", False)), "k_rel": float(env.get("k_rel", 0.0)),
             "stall_cost": float(env.get("stall_cost", 0.0)), "capture_reward": float(env.get("capture_reward", 0.0)),
             "v_min": float(env.get("v_min", cfg["env"]["v_min"])),
-            "collision_penalty": float(cfg["env"]["collision_penalty"] if penalty is None else penalty)}
+            "collision_penalty": float(cfg["env"]["collision_penalty"] if penalty is None else penalty),
+            "vi_env": env}
 
 
 def pct(x: float) -> str:
