@@ -41,7 +41,9 @@ def test_the_counter_counts_only_its_own_threads_compilations():
 
 def test_a_stage_that_recompiles_the_chunk_shows_in_the_summary(tmp_path, monkeypatch):
     """The count is XLA's: a stage whose values change a shape or dtype (here stage II's discount as a
-    float16, which validation would never give) compiles the chunk again, and the summary says 2."""
+    float16, which validation would never give) compiles the chunk again, and the summary says 2, while
+    the programs it does not touch still compile once. (That an unchanged multi-stage run compiles its
+    chunk once is tests/test_curriculum.py's stage=all test.)"""
     create = Setup.create
 
     def retyped(cfg):
@@ -49,13 +51,11 @@ def test_a_stage_that_recompiles_the_chunk_shows_in_the_summary(tmp_path, monkey
         setup.stages[1].hyper = setup.stages[1].hyper.replace(gamma=jnp.float16(0.99))
         return setup
 
-    cfg = config.load([*TINY_TWO, f"run.dir={tmp_path}", "run.name=plain"])
-    plain = training.run(cfg, progress=False)
-    assert plain["compilations"]["train_chunk"] == 1 and plain["compilations"]["runner_init"] == 1
-    assert plain["compilations"]["evaluate_policy"] == 1  # both stages' evaluations share it
     monkeypatch.setattr(Setup, "create", staticmethod(retyped))
     summary = training.run(config.load([*TINY_TWO, f"run.dir={tmp_path}", "run.name=retyped"]), progress=False)
     assert summary["compilations"]["train_chunk"] == 2 and summary["complete"]
+    assert summary["compilations"]["runner_init"] == 1
+    assert summary["compilations"]["evaluate_policy"] == 1  # both stages' evaluations share it
 
 
 def test_loading_a_config_asks_nothing_of_the_machine(monkeypatch):
