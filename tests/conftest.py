@@ -19,17 +19,14 @@ def pytest_configure(config):
     """One XLA compilation cache per test session, in the session's temporary root (shared by the xdist
     workers and, through the environment, by the notebook kernels and subprocesses; pytest removes old
     roots): many tests compile the very same program in separate functions (a run and its resume, a
-    run and the evaluate CLI on it). Every program is kept, however fast it compiled (JAX keeps only
-    those over 1 s by default): the CLI subprocesses and kernels would otherwise compile each small one
-    again. Compilation counts are of traces, so they do not change, and each session starts cold, so
-    CI times a cold suite."""
+    run and the evaluate CLI on it). Compilation counts are of traces, so they do not change, and
+    each session starts cold, so CI times a cold suite."""
     base = config._tmp_path_factory.getbasetemp()
     cache = (base.parent if hasattr(config, "workerinput") else base) / "xla-cache"
     cache.mkdir(exist_ok=True)
     os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache)
-    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
     jax.config.update("jax_compilation_cache_dir", str(cache))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.3)
 
 def pytest_xdist_auto_num_workers(config):
     """`-n auto`: one worker more than cores (at most 4, --maxprocesses): much of the suite waits on
