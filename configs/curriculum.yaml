@@ -10,7 +10,8 @@
 #   env_steps: the stage's budget (curriculum.stage_env_steps overrides every stage's).
 #   target_entropy: the stage's H-bar (Algorithm 1 line 7); null = sac.target_entropy.
 #   collision_penalty: the stage's own (optional; absent = env.collision_penalty). Stage I keeps 10:
-#          with 50 from the start A learns caution before pursuit, and chases less.
+#          with 50 from the start A learns caution before pursuit, and chases less. IV and VI pay 100:
+#          with 50, A crashes in 6% of IV's episodes, with 100 in 5% (docs/results/iv-crash100/).
 #   reset_buffer: the stage's own (optional; absent = curriculum.reset_buffer). VI starts empty: V's
 #          transitions show B as A after IV, not the new B.
 #   env: the stage's own values of any other traced env.* field (optional), e.g.
@@ -20,9 +21,12 @@
 #          by prioritized fictitious self-play; see league.* in train.yaml), and b_mix only says whom the
 #          stage's evaluation plays (policy: A's copy from the stage's start). The paper's protocol, B one
 #          frozen copy: curriculum.stages.VI.league=false.
-#   VI's env: k_rel 1 (A's reward also pays for B's attack index on A: zero-sum in I1) and a stall cost of
-#          0.3 per step at standstill; with the paper's reward (25) the self-play stages end in standoffs
-#          (docs/results.md). The paper's reward: curriculum.stages.VI.env.k_rel=0 ...stall_cost=0.
+#   VI's env: k_rel 1 (A's reward also pays for B's attack index on A: zero-sum in I1), a stall cost of
+#          0.3 per step at standstill, a capture worth 100 that ends the episode (capture_reward) and a
+#          speed floor of 1 m/s (v_min, v_init_min); with the paper's reward (25) the self-play stages end
+#          in standoffs, and with a capture but no floor too: the cars park overlapping
+#          (docs/results.md). The paper's game: curriculum.stages.VI.env.k_rel=0 ...stall_cost=0
+#          ...capture_reward=0 ...v_min=0 ...v_init_min=0 ...collision_penalty=50.
 progressive: true        # false: the non-progressive baseline - the selected stages' total budget spent
                          # directly in the last one's scene against random B (the paper's Figure 6)
 init_from: null          # a run directory: a run starting at a later stage (stage=III) continues from that
@@ -33,6 +37,7 @@ stages:
   I:   {b_mix: [0.5, 0.5, 0.0, 0.0], n_obstacles: [1, 3],   obstacle_size: [1.0, 4.0],  start_size: 30.0, env_steps: 400000, target_entropy: null, collision_penalty: 10.0}
   II:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [2, 5],   obstacle_size: [2.0, 5.0],  start_size: 40.0, env_steps: 500000, target_entropy: null}
   III: {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [3, 10],  obstacle_size: [3.0, 6.0],  start_size: 50.0, env_steps: 600000, target_entropy: null}
-  IV:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [8, 15],  obstacle_size: [4.0, 8.0],  start_size: 60.0, env_steps: 800000, target_entropy: null}
+  IV:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [8, 15],  obstacle_size: [4.0, 8.0],  start_size: 60.0, env_steps: 800000, target_entropy: null, collision_penalty: 100.0}
   V:   {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [10, 17], obstacle_size: [4.0, 9.0],  start_size: 70.0, env_steps: 800000, target_entropy: null}
-  VI:  {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [12, 15], obstacle_size: [6.0, 20.0], start_size: 80.0, env_steps: 1000000, target_entropy: null, reset_buffer: true, league: true, env: {k_rel: 1.0, stall_cost: 0.3}}
+  VI:  {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [12, 15], obstacle_size: [6.0, 20.0], start_size: 80.0, env_steps: 1000000, target_entropy: null, reset_buffer: true, league: true, collision_penalty: 100.0,
+         env: {k_rel: 1.0, stall_cost: 0.3, capture_reward: 100.0, v_min: 1.0, v_init_min: 1.0}}

@@ -125,7 +125,8 @@ def test_stage_selection_and_specs():
     specs = curriculum.specs(cfg)
     assert [s.env_steps for s in specs] == [1000] * 3 and [s.self_play for s in specs] == [False, True, True]
     assert specs[0].env_overrides == {"b_mix": (0.0, 0.0, 1.0, 0.0), "n_obstacles_min": 8, "n_obstacles_max": 15,
-                                      "obstacle_size_min": 4.0, "obstacle_size_max": 8.0, "start_size": 60.0}
+                                      "obstacle_size_min": 4.0, "obstacle_size_max": 8.0, "start_size": 60.0,
+                                      "collision_penalty": 100.0}
     cfg = config.load(["stage=III", "train.total_env_steps=7777", "curriculum.init_from=runs/x"])
     assert curriculum.specs(cfg)[0].env_steps == 7777
 
@@ -150,7 +151,8 @@ def test_non_progressive_baseline_spends_the_whole_budget_in_the_last_scene():
     # VI's scene and its own env values (its reward's levers), against random B
     assert spec.env_overrides == {"b_mix": (0.0, 0.0, 1.0, 0.0), "n_obstacles_min": 12, "n_obstacles_max": 15,
                                   "obstacle_size_min": 6.0, "obstacle_size_max": 20.0, "start_size": 80.0,
-                                  "k_rel": 1.0, "stall_cost": 0.3}
+                                  "collision_penalty": 100.0, "k_rel": 1.0, "stall_cost": 0.3,
+                                  "capture_reward": 100.0, "v_min": 1.0, "v_init_min": 1.0}
     assert not spec.league
     assert config.load(["stage=all", "curriculum=none"]) == cfg  # the issue's spelling, the same config
     with pytest.raises(config.ConfigError, match="curriculum: only curriculum=none"):
@@ -162,9 +164,9 @@ def test_a_stage_may_set_its_own_collision_penalty():
 
     cfg = config.load(["stage=all", "curriculum.stages.III.collision_penalty=20"])
     penalties = [s.env_overrides.get("collision_penalty") for s in curriculum.specs(cfg)]
-    assert penalties == [10.0, None, 20.0, None, None, None]  # I's default, III's override, the rest env's
+    assert penalties == [10.0, None, 20.0, 100.0, None, 100.0]  # the defaults' I, IV and VI, III's override
     setup = Setup.create(cfg)
-    assert [float(s.env_params.collision_penalty) for s in setup.stages] == [10.0, 50.0, 20.0, 50.0, 50.0, 50.0]
+    assert [float(s.env_params.collision_penalty) for s in setup.stages] == [10.0, 50.0, 20.0, 100.0, 50.0, 100.0]
     with pytest.raises(config.ConfigError, match="curriculum.stages.II.*collision_penalty"):
         config.load(["stage=all", "curriculum.stages.II.collision_penalty=-1"])
 
@@ -174,8 +176,8 @@ def test_a_stage_may_set_any_traced_env_value():
     cfg = config.load(["stage=all", "curriculum.stages.V.env.v_min=2.0", "curriculum.stages.V.env.v_init_min=2.0",
                        "curriculum.stages.VI.env.attack_angle=0.4"])
     stages = Setup.create(cfg).stages
-    assert [float(s.env_params.v_min) for s in stages] == [0.0] * 4 + [2.0, 0.0]
-    assert [float(s.eval_params.v_min) for s in stages] == [0.0] * 4 + [2.0, 0.0]  # its evaluation plays by its rules
+    assert [float(s.env_params.v_min) for s in stages] == [0.0] * 4 + [2.0, 1.0]  # V's override, VI's default
+    assert [float(s.eval_params.v_min) for s in stages] == [0.0] * 4 + [2.0, 1.0]  # its evaluation plays by its rules
     assert float(stages[5].env_params.attack_angle) == pytest.approx(0.4)
     for key, match in (("v_min=2.0", "curriculum.stages.V.*v_init_min must be >= v_min"),
                        ("max_obstacles=3", "curriculum.stages.V.env.max_obstacles is not"),

@@ -263,7 +263,7 @@ def test_every_results_table_shows_the_numbers_of_committed_files():
     assert not errors, "\n".join(errors)
 
 
-README_TABLE = "docs/results/stageall-seed0-league/results.json docs/results/targets.json"
+README_TABLE = "docs/results/stageall-seed0-capture/results.json docs/results/targets.json"
 
 
 def _readme_results_table() -> str:
@@ -328,7 +328,7 @@ def test_every_stage_and_summary_table_is_exactly_what_its_file_gives():
 
 def test_the_table_script_prints_a_table_the_check_accepts():
     table = _table_script()
-    printed = table.table(ROOT / "docs" / "results" / "stageall-seed0-league" / "results.json")
+    printed = table.table(ROOT / "docs" / "results" / "stageall-seed0-capture" / "results.json")
     assert not [e for t in tables("`python -m jaxpursuit.train stage=all`\n\n" + printed) for e in check(t)]
     assert printed in (ROOT / "README.md").read_text()
 

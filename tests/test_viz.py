@@ -2,6 +2,8 @@
 animation come out as valid, non-trivial image files (PNG, GIF; MP4 through ffmpeg's pipe)."""
 
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -44,6 +46,30 @@ def test_recorder_plays_the_evaluations_episodes(episodes):
         assert np.all(np.isfinite(ep.pos)) and np.all((ep.attack_angle >= 0) & (ep.attack_angle <= np.pi))
         assert 4 <= len(ep.obstacles["centers"]) <= 8
     assert len({ep.steps for ep in eps}) > 1 or len({float(ep.reward.sum()) for ep in eps}) > 1
+
+
+def test_a_rewarded_capture_is_recorded_and_named_as_how_the_episode_ended():
+    """With capture_reward > 0 a capture ends the episode: the recording keeps who captured whom at its last
+    step, equal to the evaluation's capture counts, and the figures' title names it instead of the time limit."""
+    from jaxpursuit.baselines import controllers
+
+    env = PursuitEnv(max_steps=120)
+    params = env.make_params(n_obstacles_min=0, n_obstacles_max=2, obstacle_size_min=1.0, obstacle_size_max=2.0,
+                             start_size=20.0, b_mix=(0.5, 0.5, 0.0, 0.0), capture_reward=100.0, capture_time=0.5,
+                             attack_dist=15.0, attack_angle=1.2)
+    key = jax.random.key(7)
+    cp = controllers.make(env, params, "pure_pursuit")
+    eps = record.record(env, controllers.act, cp, params, record.episode_keys(key, 8, episodes=8))
+    counts = jax.device_get(jax.jit(metrics.make_evaluator(env, controllers.act, 8))(cp, params, key))
+    for i, ep in enumerate(eps):
+        assert ep.captured == (bool(counts["capture_A"][i]), bool(counts["capture_B"][i]))
+        assert ep.steps == env.max_steps or ep.collided != (False, False) or ep.captured != (False, False)
+        if ep.captured == (True, False) and ep.collided == (False, False):
+            assert "(A captured B)" in figures.outcome(ep)
+    assert sum(ep.captured[0] for ep in eps) >= 2 and any(ep.steps == env.max_steps for ep in eps)
+    # where captures are only reported, the title does not claim one ended the episode
+    unrewarded = dataclasses.replace(eps[0], captured=(True, False), params={**eps[0].params, "capture_reward": 0.0})
+    assert "(time limit)" in figures.outcome(unrewarded)
 
 
 def test_best_attack_point_is_attack_dist_behind(episodes):

@@ -38,6 +38,7 @@ class Episode:
     collided: tuple[bool, bool]  # how it ended: A, B hit an obstacle or a wall
     obstacles: dict[str, np.ndarray]  # the slots in use: centers (K,2), sizes (K,2), angles (K,), kinds (K,)
     params: dict[str, float]  # the values the figures draw with (arena, attack sector, lidar, car size)
+    captured: tuple[bool, bool] = (False, False)  # A, B had captured the other at the last step
 
     @property
     def steps(self) -> int:
@@ -99,7 +100,7 @@ def make_recorder(env: PursuitEnv, act: Act) -> Callable[[Any, EnvParams, jax.Ar
     def keep(state, params, info, reward, alive):
         return {"state": vsnap(state, params), "i1": jnp.stack([info["I1_A"], info["I1_B"]], -1),
                 "reward": reward, "collided": jnp.stack([info["collision_A"], info["collision_B"]], -1),
-                "alive": alive}
+                "captured": jnp.stack([info["capture_A"], info["capture_B"]], -1), "alive": alive}
 
     rollout = metrics.make_rollout(env, act, keep)
 
@@ -117,7 +118,7 @@ def to_episodes(stacked: dict, env_params: EnvParams, n_rays: int) -> list[Episo
     o = s["obstacles"]
     offsets = np.asarray(scene.ray_offsets(n_rays, jnp.float32(p.lidar_fov)))
     values = {k: float(getattr(p, k)) for k in ("x_min", "x_max", "y_min", "y_max", "attack_angle", "attack_dist",
-                                                  "car_radius", "lidar_range", "dt")}
+                                                  "car_radius", "lidar_range", "dt", "capture_reward")}
     out = []
     for e in range(len(s["trace"]["reward"][0])):
         steps = int(np.sum(s["trace"]["alive"][:, e]))  # alive before each step: the steps it played
@@ -136,6 +137,7 @@ def to_episodes(stacked: dict, env_params: EnvParams, n_rays: int) -> list[Episo
             collided=tuple(bool(c) for c in s["trace"]["collided"][steps - 1, e]) if steps else (False, False),
             obstacles=used_obstacles(jax.tree.map(lambda x, e=e: x[e], o)),
             params=values,
+            captured=tuple(bool(c) for c in s["trace"]["captured"][steps - 1, e]) if steps else (False, False),
         ))
     return out
 

@@ -4,7 +4,7 @@ seeds: 1
 resume: false
 run:
   name: stageall-seed0
-  dir: /tmp/final
+  dir: runs
 train:
   num_envs: 16
   total_env_steps: null
@@ -130,7 +130,7 @@ curriculum:
       start_size: 60.0
       env_steps: 800000
       target_entropy: null
-      collision_penalty: null
+      collision_penalty: 100.0
       reset_buffer: null
       env: {}
       league: false
@@ -168,11 +168,14 @@ curriculum:
       start_size: 80.0
       env_steps: 1000000
       target_entropy: null
-      collision_penalty: null
+      collision_penalty: 100.0
       reset_buffer: true
       env:
         k_rel: 1.0
         stall_cost: 0.3
+        capture_reward: 100.0
+        v_min: 1.0
+        v_init_min: 1.0
       league: true
 env:
   max_obstacles: 20
@@ -193,6 +196,7 @@ env:
   stall_cost: 0.0
   stall_speed: 2.0
   capture_time: 2.0
+  capture_reward: 0.0
   l_r: 1.25
   l_f: 1.25
   dt: 0.1
