@@ -21,6 +21,11 @@
 #          by prioritized fictitious self-play; see league.* in train.yaml), and b_mix only says whom the
 #          stage's evaluation plays (policy: A's copy from the stage's start). The paper's protocol, B one
 #          frozen copy: curriculum.stages.VI.league=false.
+#   until: criteria that end the stage early (optional; absent = the whole budget), e.g.
+#          [A.episode_ratio >= 0.95, A.time_ratio >= 0.9]: every check_every env steps (optional; absent =
+#          5% of the budget, at least one chunk) the stage's own evaluation runs, and where all are met the
+#          stage ends there. A figure is one of the eval record's (A.*, B.*, ties.*, standoff_rate,
+#          mean_length; with seeds > 1 the seeds' mean). The budget stays the cap; nothing recompiles.
 #   VI's env: k_rel 1 (A's reward also pays for B's attack index on A: zero-sum in I1), a stall cost of
 #          0.3 per step at standstill, a capture worth 100 that ends the episode (capture_reward) and a
 #          speed floor of 1 m/s (v_min, v_init_min); with the paper's reward (25) the self-play stages end

@@ -88,6 +88,8 @@ class StageConfig:
     reset_buffer: bool | None = None  # the stage's own; None = curriculum.reset_buffer
     env: dict[str, Any] = field(default_factory=dict)  # the stage's own env.* values (traced fields only)
     league: bool = False  # B drawn from the opponent league (PFSP) instead of b_mix (a default: older configs load)
+    until: list[str] | None = None  # criteria ("A.episode_ratio >= 0.95") that end the stage early when all met
+    check_every: int | None = None  # env steps between the until checks; None = 5% of the stage's budget
 
 
 @dataclass
@@ -297,6 +299,11 @@ def validate(cfg: DictConfig) -> None:
     need(cfg.eval.table4 is None or cfg.eval.table4 in curriculum.names(cfg), "eval.table4",
          f"must be null or a stage of the curriculum {curriculum.names(cfg)}", cfg.eval.table4)
     _validate_league(cfg, stages)
+    for stage in stages:
+        need(stage.check_every is None or stage.check_every >= t.num_envs * t.iters_per_chunk,
+             f"curriculum.stages.{stage.name}.check_every",
+             f"must be null or at least one chunk (train.num_envs * train.iters_per_chunk = "
+             f"{t.num_envs * t.iters_per_chunk} env steps)", stage.check_every)
     for name in curriculum.STAGE_FIELDS:
         given, default = OmegaConf.to_container(cfg.env)[name], params_lib.DEFAULTS[name]
         need(list(given) == list(default) if isinstance(given, list) else given == default, f"env.{name}",
@@ -348,6 +355,13 @@ def _validate_league(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> Non
 def stage_chunks(env_steps: int, train: DictConfig) -> int:
     """Chunks a stage of `env_steps` trains for: its budget rounded up to whole chunks."""
     return -(-env_steps // (train.num_envs * train.iters_per_chunk))
+
+
+def check_chunks(spec: curriculum.StageSpec, train: DictConfig) -> int:
+    """Chunks between a stage's `until` checks: its check_every (default 5% of its budget) in whole
+    chunks, at least one."""
+    every = spec.check_every if spec.check_every is not None else spec.env_steps // 20
+    return max(1, every // (train.num_envs * train.iters_per_chunk))
 
 
 def _validate_dist(d: DictConfig) -> None:

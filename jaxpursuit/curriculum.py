@@ -16,6 +16,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from jaxpursuit.env.params import B_POLICY, DEFAULTS
+from jaxpursuit.metrics import RECORD_FIGURES, figure
 
 BASELINE_B_MIX = (0.0, 0.0, 1.0, 0.0)  # random maneuvering
 # The EnvParams fields of a stage's scene (obstacles and start area; eval.scene takes them from a stage),
@@ -29,6 +30,45 @@ class CurriculumError(ValueError):
 
 
 @dataclass(frozen=True)
+class Criterion:
+    """One of a stage's `until` criteria: the eval record's figure at `path` compared with `value`."""
+
+    path: str  # a dotted figure of the eval record (metrics.RECORD_FIGURES), e.g. "A.episode_ratio"
+    op: str  # ">=" or "<="
+    value: float
+
+    def met(self, record: dict) -> bool:
+        x = figure(record, self.path)
+        return x >= self.value if self.op == ">=" else x <= self.value
+
+    def __str__(self) -> str:
+        return f"{self.path} {self.op} {self.value:g}"
+
+
+def parse_until(name: str, texts: Sequence[str] | None) -> tuple[Criterion, ...]:
+    """Stage `name`'s `until` list ("A.episode_ratio >= 0.95", ...) as criteria; a bad one names the key."""
+    out = []
+    for text in texts or ():
+        key = f"curriculum.stages.{name}.until"
+        for op in (">=", "<="):
+            path, sep, value = str(text).partition(op)
+            if sep:
+                break
+        else:
+            raise CurriculumError(f"{key}: {text!r} must read '<figure> >= <number>' or '<figure> <= <number>'")
+        path = path.strip()
+        if path not in RECORD_FIGURES:
+            raise CurriculumError(f"{key}: {path!r} is not a figure of the evaluation record; one of "
+                                  f"{list(RECORD_FIGURES)}")
+        try:
+            number = float(value)
+        except ValueError:
+            raise CurriculumError(f"{key}: {text!r}: {value.strip()!r} is not a number") from None
+        out.append(Criterion(path, op, number))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
 class StageSpec:
     name: str
     env_overrides: dict[str, Any]  # EnvParams field -> value
@@ -39,6 +79,8 @@ class StageSpec:
     reset_buffer: bool = False  # the replay buffer is emptied when this stage begins
     number: int | None = None  # its 1-based place in the curriculum (its stage checkpoint); None: the baseline
     league: bool = False  # B drawn from the opponent league (PFSP) rather than as b_mix says
+    until: tuple[Criterion, ...] = ()  # the stage ends at a check where all are met (the budget stays a cap)
+    check_every: int | None = None  # env steps between those checks (None: 5% of the budget)
 
 
 def names(cfg: DictConfig) -> list[str]:
@@ -135,7 +177,8 @@ def specs(cfg: DictConfig) -> list[StageSpec]:
         league = bool(s.get("league", False))
         out.append(StageSpec(name=name, env_overrides=own, env_steps=int(budget), target_entropy=s.target_entropy,
                              self_play=bool(s.b_mix[B_POLICY] > 0) or league, eval_overrides=eval_overrides(cfg, own),
-                             reset_buffer=reset, number=number(cfg, name), league=league))
+                             reset_buffer=reset, number=number(cfg, name), league=league,
+                             until=parse_until(name, s.get("until")), check_every=s.get("check_every")))
     if cfg.curriculum.progressive:
         return out
     # The non-progressive baseline (the paper's Figure 6): the same total budget spent directly in the

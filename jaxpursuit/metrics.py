@@ -143,6 +143,20 @@ def make_evaluator(env: PursuitEnv, act: Act, episodes: int) -> Callable[[Any, E
     return evaluate
 
 
+# The figures of an `eval` record (`summarise`), as dotted paths: what a stage's `until` criteria may name.
+RECORD_FIGURES = ("A.time_ratio", "A.episode_ratio", "A.collision_rate", "A.mean_return", "A.win_rate",
+                  "A.capture_rate", "B.time_ratio", "B.episode_ratio", "B.collision_rate", "B.win_rate",
+                  "B.capture_rate", "ties.time_ratio", "ties.episode_ratio", "ties.draw_rate", "standoff_rate",
+                  "mean_length")
+
+
+def figure(record: dict, path: str) -> float:
+    """The figure at dotted `path` ("A.episode_ratio") of an eval record."""
+    for part in path.split("."):
+        record = record[part]
+    return float(record)
+
+
 def summarise(per_episode: dict) -> dict:
     """The `eval` record of eqs (31) and (33) from `make_evaluator`'s per-episode arrays (host side)."""
     e = {k: np.asarray(v) for k, v in jax.device_get(per_episode).items()}

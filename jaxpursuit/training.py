@@ -43,7 +43,7 @@ from jaxpursuit.agents.sac import SAC
 from jaxpursuit.evaluation import POLICY_B
 from jaxpursuit.experiment import PROGRAMS, CompileCounter, Setup, Stage
 from jaxpursuit.loop import RunnerState
-from jaxpursuit.metrics import summarise_seeds
+from jaxpursuit.metrics import figure, summarise_seeds
 from jaxpursuit.report import tables
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.atomic import write_json_atomic, write_text_atomic
@@ -284,15 +284,41 @@ class Session:
         self.bar.set_postfix(ep=rec["episodes"], ret=f"{rec['mean_return']:.1f}", p1=f"{rec['time_ratio_A']:.2f}",
                              alpha=f"{rec['alpha']:.3f}", refresh=False)
 
-    def end_stage(self, stage: Stage) -> None:
-        """Evaluate the deterministic policy on the stage's evaluation params, keep a stage checkpoint
-        (for curriculum.init_from), write results.json/md and the learning curve, and checkpoint."""
+    def evaluation(self, stage: Stage) -> dict:
+        """The deterministic policy's eval record on the stage's evaluation params and episodes."""
         per_episode = self.evaluate(*self.replicate((self.runner.agent.actor_params, self.opponent,
                                                      stage.eval_params, jax.random.key(self.cfg.eval.seed))))
-        record = summarise_seeds(per_episode)
+        return summarise_seeds(per_episode)
+
+    def until_met(self, stage: Stage) -> dict | None:
+        """A check of the stage's `until` criteria (on the seeds' mean record): the record where all are
+        met, else None. It reads the runner and changes nothing, so a stage that goes on trains as one
+        without criteria would."""
+        record = self.evaluation(stage)
+        met = all(c.met(record) for c in stage.spec.until)
+        shown = ", ".join(f"{c.path} {figure(record, c.path):.3g}" for c in stage.spec.until)
+        self.bar.write(f"stage {stage.name} check at {int(self.runner.env_steps[0])} env steps: {shown}: "
+                       + ("met, the stage ends" if met else "not yet"))
+        return record if met else None
+
+    def end_stage(self, stage: Stage, record: dict | None = None) -> None:
+        """Evaluate the deterministic policy on the stage's evaluation params (`record`, where an until
+        check just made it), keep a stage checkpoint (for curriculum.init_from), write results.json/md and
+        the learning curve, and checkpoint."""
+        early = record is not None
+        record = self.evaluation(stage) if record is None else record
         env_steps = int(self.runner.env_steps[0])
-        self.state.stages.append({"name": stage.name, "env_steps": env_steps, "eval": record})
-        self.bar.write(f"stage {stage.name} done at {env_steps} env steps: {tables.format_record(record)}")
+        entry = {"name": stage.name, "env_steps": env_steps, "eval": record}
+        if stage.spec.until:  # checks come every `every` chunks before the budget's last
+            every = config.check_chunks(stage.spec, self.cfg.train)
+            budget = self.chunks_per_stage[self.state.stage_index]
+            entry["until"] = {"criteria": [str(c) for c in stage.spec.until], "met": early,
+                              "checks": (self.state.stage_chunks if early else budget - 1) // every,
+                              "stage_env_steps": self.state.stage_chunks * self.steps_per_chunk,
+                              "budget_env_steps": budget * self.steps_per_chunk}
+        self.state.stages.append(entry)
+        self.bar.write(f"stage {stage.name} done at {env_steps} env steps"
+                       + (" (its until criteria met)" if early else "") + f": {tables.format_record(record)}")
         if stage.spec.number is not None:  # the baseline's one stage is no curriculum stage to continue from
             self.stage_ckpt.save(stage.spec.number, self.setup.stored(self.runner, self.opponent),
                                  {"stage": stage.name, "run": str(self.run_dir)})
@@ -359,6 +385,8 @@ class Session:
             stage = stages[self.state.stage_index]
             self.begin_stage(stage)
             budget = self.chunks_per_stage[self.state.stage_index]
+            every = config.check_chunks(stage.spec, self.cfg.train) if stage.spec.until else None
+            met = None
             while self.state.stage_chunks < budget:
                 if stop_after_chunks is not None and self.state.chunk >= stop_after_chunks:
                     return "stop_after_chunks"
@@ -369,9 +397,16 @@ class Session:
                 rec = self.run_chunk(stage)
                 self.watchdog(rec, stage)
                 self.show(rec)
+                # the last chunk's check is the stage's own evaluation; a met check ends the stage here, and a
+                # resume from an earlier checkpoint makes the same checks at the same chunks
+                if every and self.state.stage_chunks % every == 0 and self.state.stage_chunks < budget:
+                    met = self.until_met(stage)
+                    if met is not None:
+                        self.bar.update((budget - self.state.stage_chunks) * self.steps_per_chunk)
+                        break
                 if self.state.chunk % self.cfg.train.checkpoint_every == 0 and self.state.stage_chunks < budget:
                     self.save()  # the stage's end saves after its evaluation
-            self.end_stage(stage)
+            self.end_stage(stage, met)
         return None
 
     def summary(self, stopped: str | None) -> dict:

@@ -7,7 +7,7 @@ import jax
 import numpy as np
 import pytest
 
-from jaxpursuit import config, evaluate, metrics, policy, training
+from jaxpursuit import config, curriculum, evaluate, metrics, policy, training
 from jaxpursuit.experiment import Setup
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import Checkpointer
@@ -209,3 +209,60 @@ def test_load_actor_reads_the_actors_alone_not_the_buffer(all_run, monkeypatch):
     assert partial and names and all(n.startswith(("['runner']['agent']['actor_params']", "['opponent']"))
                                      for n in names), names
     assert loaded.step == 6 and jax.tree.leaves(loaded.actor)[0].shape[0] == 1
+
+
+def runner_leaves(cfg, run_dir):
+    """The runner's and opponent's leaves at a run's last checkpoint, keys as their data."""
+    restored = loading.restore(Setup.create(cfg), Checkpointer(run_dir / "checkpoints"), None)
+    leaves = jax.tree.leaves((restored.runner, restored.opponent))
+    return [np.asarray(jax.random.key_data(x) if jax.numpy.issubdtype(x.dtype, jax.dtypes.prng_key) else x)
+            for x in leaves]
+
+
+def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_would(tmp_path):
+    """I (3 chunks of budget) ends at its first check, where its criterion is met; II's criterion is never
+    met, so it trains its whole budget. The run equals one with I's budget one chunk and no criteria,
+    bit for bit, and a run cut before II's checks and resumed makes the same decisions."""
+    base = [*TINY_ALL[:5], *TINY_ALL[6:], "stage=I..II", f"run.dir={tmp_path}", "curriculum.stages.II.env_steps=96"]
+    fixed_cfg = config.load([*base, "curriculum.stages.I.env_steps=32", "run.name=fixed"])
+    until = [*base, "curriculum.stages.I.env_steps=96", "curriculum.stages.I.until=[A.time_ratio >= 0]",
+             "curriculum.stages.I.check_every=32", "curriculum.stages.II.until=[A.time_ratio >= 2,A.win_rate>=0]",
+             "curriculum.stages.II.check_every=32"]
+    until_cfg = config.load([*until, "run.name=until"])
+    fixed, early = (training.run(c, progress=False) for c in (fixed_cfg, until_cfg))
+    assert [s["env_steps"] for s in early["stages"]] == [s["env_steps"] for s in fixed["stages"]] == [32, 128]
+    assert [s["eval"] for s in early["stages"]] == [s["eval"] for s in fixed["stages"]]
+    assert early["stages"][0]["until"] == {"criteria": ["A.time_ratio >= 0"], "met": True, "checks": 1,
+                                           "stage_env_steps": 32, "budget_env_steps": 96}
+    assert early["stages"][1]["until"] == {"criteria": ["A.time_ratio >= 2", "A.win_rate >= 0"], "met": False,
+                                           "checks": 2, "stage_env_steps": 96, "budget_env_steps": 96}
+    assert "until" not in fixed["stages"][0]
+    assert early["compilations"]["train_chunk"] == 1 and early["compilations"]["evaluate_policy"] == 1
+    for x, y in zip(runner_leaves(fixed_cfg, tmp_path / "fixed"), runner_leaves(until_cfg, tmp_path / "until"),
+                    strict=True):
+        np.testing.assert_array_equal(x, y)
+    results = (tmp_path / "until" / "results.md").read_text()
+    assert "- stage I (A.time_ratio >= 0): ended early at check 1, after 32 of its 96 env steps, all met." in results
+    assert "- stage II (A.time_ratio >= 2; A.win_rate >= 0): ran its whole budget of 96 env steps" in results
+
+    cut_cfg = config.load([*until, "run.name=cut", "train.checkpoint_every=1"])
+    assert not training.run(cut_cfg, stop_after_chunks=2, progress=False)["complete"]  # inside II, one check in
+    resumed = training.run(loading.resume_config([*until, "run.name=cut", "train.checkpoint_every=1", "resume=true"]),
+                           progress=False)
+    assert resumed["stages"] == early["stages"]
+
+
+def test_until_criteria_name_a_figure_of_the_evaluation_record():
+    stage = "curriculum.stages.II"
+    for value, match in (("[A.p1 >= 0.9]", f"{stage}.until: 'A.p1' is not a figure of the evaluation record"),
+                         ("[A.episode_ratio > 0.9]", f"{stage}.until: .* must read '<figure> >= <number>'"),
+                         ("[A.episode_ratio >= high]", f"{stage}.until: .* 'high' is not a number")):
+        with pytest.raises(config.ConfigError, match=match):
+            config.load([*TINY_ALL, f"{stage}.until={value}"])
+    with pytest.raises(config.ConfigError, match=f"{stage}.check_every must be null or at least one chunk"):
+        config.load([*TINY_ALL, f"{stage}.until=[A.episode_ratio >= 0.9]", f"{stage}.check_every=16"])
+    cfg = config.load([*TINY_ALL, f"{stage}.until=[A.episode_ratio>=0.95, A.collision_rate <= 0.05]"])
+    (spec,) = [s for s in curriculum.specs(cfg) if s.name == "II"]
+    record = {"A": {"episode_ratio": 0.95, "collision_rate": 0.06}}
+    assert [str(c) for c in spec.until] == ["A.episode_ratio >= 0.95", "A.collision_rate <= 0.05"]
+    assert [c.met(record) for c in spec.until] == [True, False]

@@ -8,9 +8,11 @@ import pytest
 
 from jaxpursuit.env import EnvParams
 from jaxpursuit.metrics import (
+    RECORD_FIGURES,
     STANDOFF_SPEED,
     count_step,
     empty_counts,
+    figure,
     finish_counts,
     make_evaluator,
     mean_sd,
@@ -235,3 +237,19 @@ def test_results_markdown_has_a_row_per_car_and_stage():
     assert md[2:] == ["| VI | Car A | 96.5% | 100.0% | 90.0% | 40.0% | 2.0% | 12.0 | 3.0% |",
                       "| VI | Car B | 3.5% | 0.0% | 5.0% | 0.0% | 10.0% | | |",
                       "| VI | ties / draws | 0.0% | 0.0% | 5.0% | | | | |"]
+
+
+def test_record_figures_are_the_paths_of_an_eval_record():
+    """`until` criteria are checked against RECORD_FIGURES: it must list every figure summarise writes."""
+    n = 3
+    zeros, false = np.zeros(n, np.float32), np.zeros(n, bool)
+    record = summarise({"steps": np.full(n, 5), "advantage": np.array([1.0, -1.0, 0.0]), "m1": zeros,
+                                "m2": zeros, "m3": zeros, "return": zeros, "collision_A": false,
+                                "collision_B": false, "capture_A": false, "capture_B": false, "standoff": false})
+
+    def paths(tree, prefix=""):
+        return [p for k, v in tree.items() for p in (paths(v, f"{prefix}{k}.") if isinstance(v, dict)
+                                                     else [f"{prefix}{k}"])]
+
+    assert sorted(paths(record)) == sorted([*RECORD_FIGURES, "episodes"])
+    assert figure(record, "A.episode_ratio") == pytest.approx(1 / 3)

@@ -42,7 +42,17 @@ def results_markdown(stages: list[dict]) -> str:
         if rec["ties"]["time_ratio"] or rec["ties"]["episode_ratio"] or rec["ties"].get("draw_rate"):
             rows.append(f"| {s['name']} | ties / draws | {cell(rec, 'ties', 'time_ratio')} | "
                         f"{cell(rec, 'ties', 'episode_ratio')} | {cell(rec, 'ties', 'draw_rate')} | | | | |")
-    return "\n".join(rows) + "\n"
+    ends = [until_line(s) for s in stages if "until" in s]
+    return "\n".join(rows) + "\n" + ("\n" + "\n".join(ends) + "\n" if ends else "")
+
+
+def until_line(stage: dict) -> str:
+    """When a stage with `until` criteria ended: early at a check where all were met, or at its budget."""
+    u = stage["until"]
+    when = (f"ended early at check {u['checks']}, after {u['stage_env_steps']} of its {u['budget_env_steps']} env "
+            "steps, all met" if u["met"] else
+            f"ran its whole budget of {u['budget_env_steps']} env steps, not all met at its {u['checks']} checks")
+    return f"- stage {stage['name']} ({'; '.join(u['criteria'])}): {when}."
 
 
 def verdict_rows(verdict: dict) -> list[str]:
