@@ -8,6 +8,7 @@ import os
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 from hypothesis import settings
 
@@ -99,6 +100,21 @@ def tree_allclose(a, b, atol=1e-6) -> bool:
     return len(leaves_a) == len(leaves_b) and all(
         bool(jnp.allclose(x, y, atol=atol, equal_nan=True)) for x, y in zip(leaves_a, leaves_b, strict=True)
     )
+
+
+def checkpoint_leaves(cfg, run_dir) -> tuple[dict, list[np.ndarray]]:
+    """A run's latest checkpoint: its meta, and the runner's and opponent's leaves as NumPy arrays (PRNG
+    keys as their data), for bit-for-bit comparisons of runs."""
+    from jaxpursuit.experiment import Setup
+    from jaxpursuit.runs import loading
+    from jaxpursuit.runs.checkpoint import Checkpointer
+
+    ckpt = Checkpointer(run_dir / "checkpoints")
+    restored = loading.restore(Setup.create(cfg), ckpt, None)
+    ckpt.close()
+    leaves = [jax.random.key_data(x) if jnp.issubdtype(x.dtype, jax.dtypes.prng_key) else x
+              for x in jax.tree.leaves((restored.runner, restored.opponent))]
+    return restored.meta, [np.asarray(x) for x in leaves]
 
 
 @contextlib.contextmanager

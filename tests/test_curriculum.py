@@ -11,6 +11,7 @@ from jaxpursuit import config, curriculum, evaluate, metrics, policy, training
 from jaxpursuit.experiment import Setup
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import Checkpointer
+from tests.conftest import checkpoint_leaves
 
 TINY_ALL = ["stage=all", "env.max_obstacles=17", "env.max_steps=20", "train.num_envs=4", "train.iters_per_chunk=8",
             "curriculum.stage_env_steps=32", "train.learning_starts=16", "train.buffer_size=256",
@@ -211,14 +212,6 @@ def test_load_actor_reads_the_actors_alone_not_the_buffer(all_run, monkeypatch):
     assert loaded.step == 6 and jax.tree.leaves(loaded.actor)[0].shape[0] == 1
 
 
-def runner_leaves(cfg, run_dir):
-    """The runner's and opponent's leaves at a run's last checkpoint, keys as their data."""
-    restored = loading.restore(Setup.create(cfg), Checkpointer(run_dir / "checkpoints"), None)
-    leaves = jax.tree.leaves((restored.runner, restored.opponent))
-    return [np.asarray(jax.random.key_data(x) if jax.numpy.issubdtype(x.dtype, jax.dtypes.prng_key) else x)
-            for x in leaves]
-
-
 def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_would(tmp_path):
     """I (3 chunks of budget) ends at its first check, where its criterion is met; II's criterion is never
     met, so it trains its whole budget. The run equals one with I's budget one chunk and no criteria,
@@ -238,8 +231,8 @@ def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_wou
                                            "checks": 2, "stage_env_steps": 96, "budget_env_steps": 96}
     assert "until" not in fixed["stages"][0]
     assert early["compilations"]["train_chunk"] == 1 and early["compilations"]["evaluate_policy"] == 1
-    for x, y in zip(runner_leaves(fixed_cfg, tmp_path / "fixed"), runner_leaves(until_cfg, tmp_path / "until"),
-                    strict=True):
+    for x, y in zip(checkpoint_leaves(fixed_cfg, tmp_path / "fixed")[1],
+                    checkpoint_leaves(until_cfg, tmp_path / "until")[1], strict=True):
         np.testing.assert_array_equal(x, y)
     results = (tmp_path / "until" / "results.md").read_text()
     assert "- stage I (A.time_ratio >= 0): ended early at check 1, after 32 of its 96 env steps, all met." in results

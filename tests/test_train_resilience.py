@@ -14,15 +14,14 @@ import subprocess
 import sys
 import time
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxpursuit import config, train, training
 from jaxpursuit.experiment import Setup
-from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import Checkpointer
+from tests.conftest import checkpoint_leaves
 from tests.test_train import TINY, metric_lines, tiny  # every line parsed: a torn line fails there
 
 CHUNKS, EVERY = 16, 4
@@ -56,15 +55,8 @@ def latest(run_dir):
 
 
 def final_leaves(root, name):
-    cfg = config.load(args(root, name))
-    setup = Setup.create(cfg)
-    ckpt = Checkpointer(root / name / "checkpoints")
-    restored = loading.restore(setup, ckpt, None)
-    runner, opponent, meta = restored.runner, restored.opponent, restored.meta
-    ckpt.close()
-    leaves = [jax.random.key_data(x) if jax.numpy.issubdtype(x.dtype, jax.dtypes.prng_key) else x
-              for x in jax.tree.leaves((runner, opponent))]
-    return meta["chunk"], [np.asarray(x) for x in leaves]
+    meta, leaves = checkpoint_leaves(config.load(args(root, name)), root / name)
+    return meta["chunk"], leaves
 
 
 def assert_same_run(summary, run_dir, root, name, reference):

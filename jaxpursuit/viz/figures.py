@@ -60,10 +60,9 @@ def outcome(ep: Episode) -> str:
     adv = float(np.sum(ep.delta_i1))
     who = "A" if adv > 0 else "B" if adv < 0 else "neither"
     ended = {(True, False): "A collided", (False, True): "B collided", (True, True): "both collided"}
-    # a capture ends an episode only where it is rewarded (capture_reward > 0)
     captured = {(True, False): "A captured B", (False, True): "B captured A"}
-    by_capture = captured.get(ep.captured, "time limit") if ep.params.get("capture_reward", 0.0) > 0 else "time limit"
-    end = ended.get(ep.collided, by_capture)
+    rewarded = ep.params.get("capture_reward", 0.0) > 0  # a capture ends an episode only where it is rewarded
+    end = ended.get(ep.collided) or (rewarded and captured.get(ep.captured)) or "time limit"
     return f"{ep.steps} steps ({end}); advantage to {who}, p1 {np.mean(ep.delta_i1 > 0):.0%}"
 
 
