@@ -7,6 +7,10 @@ All in one run, side by side:
 - matmul: a 2048 x 2048 float32 matmul's FLOP rate, the yardstick of what this machine can do.
 - isolated update (batch 256 and 1024, the default networks): `SAC.update` on a fixed batch, many in
   one jitted `lax.scan`; FLOPs per update from XLA's cost analysis; achieved rate / matmul rate.
+- the same matmuls alone: every dot of the update's HLO (the same shapes and dimension numbers), one
+  after another in one jitted scan, with nothing else; the update's time over theirs is the share of the
+  update spent in matrix products, its FLOP rate over the rate of a matmul of the same sizes
+  (`own_matmul_ratio`, 1 = nothing but matmuls).
 - fused loop at the default config (configs/train.yaml, configs/sac.yaml): `train_chunk` with
   learning from the first iteration; env steps/s, updates/s, its updates/s / the isolated update's
   at the same batch size, and the chunk's compile time.
@@ -17,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import statistics
 import time
 
@@ -41,6 +46,56 @@ def matmul_case(n: int = 2048):
     return (lambda: mm(a)), 2 * n**3
 
 
+# one instruction of an HLO module's text: name, element type, shape, opcode, operands, attributes
+_INSTRUCTION = re.compile(r"^\s*(?:ROOT )?([\w.\-]+) = (\w+)\[([\d,]*)\]\S* ([\w\-]+)\(([^)]*)\)(.*)$")
+
+
+def _dims(attrs: str, name: str) -> tuple[int, ...]:
+    m = re.search(name + r"=\{([\d,]*)\}", attrs)
+    return tuple(int(d) for d in m.group(1).split(",") if d) if m else ()
+
+
+def hlo_dots(hlo: str) -> list[tuple[tuple[int, ...], tuple[int, ...], tuple]]:
+    """(lhs shape, rhs shape, dot_general dimension numbers) of every dot in an HLO module's text."""
+    shapes, dots = {}, []
+    for line in hlo.splitlines():
+        m = _INSTRUCTION.match(line)
+        if not m:
+            continue
+        name, _, dims, op, operands, attrs = m.groups()
+        shapes[name] = tuple(int(d) for d in dims.split(",") if d)
+        if op == "dot":
+            lhs, rhs = (o.strip() for o in operands.split(",")[:2])
+            dn = ((_dims(attrs, "lhs_contracting_dims"), _dims(attrs, "rhs_contracting_dims")),
+                  (_dims(attrs, "lhs_batch_dims"), _dims(attrs, "rhs_batch_dims")))
+            dots.append((lhs, rhs, dn))
+    return [(shapes[lhs], shapes[rhs], dn) for lhs, rhs, dn in dots]
+
+
+def dots_case(dots: list, n_updates: int):
+    """(run, flops per round of dots): the given dots alone, `n_updates` rounds in one jitted scan; each
+    operand gets the previous round's (negligible) output added, so that no round can be hoisted."""
+    keys = jax.random.split(jax.random.key(7), 2 * len(dots))
+    operands = [(jax.random.normal(keys[2 * i], lhs), jax.random.normal(keys[2 * i + 1], rhs))
+                for i, (lhs, rhs, _) in enumerate(dots)]
+    flops = 0
+    for lhs, rhs, ((lc, _), (lb, _)) in dots:
+        batch, contract = math.prod(lhs[i] for i in lb), math.prod(lhs[i] for i in lc)
+        flops += 2 * batch * contract * (math.prod(lhs) // (batch * contract)) * (math.prod(rhs) // (batch * contract))
+
+    def many(carry):
+        def body(c, _):
+            total = jnp.zeros(())
+            for (a, b), (_, _, dn) in zip(operands, dots, strict=True):
+                total = total + jnp.sum(jax.lax.dot_general(a + c, b, dn))
+            return total * 1e-30, None
+
+        return jax.lax.scan(body, carry, None, length=n_updates)[0]
+
+    compiled = jax.jit(many).lower(jnp.zeros(())).compile()
+    return (lambda: compiled(jnp.zeros(()))), flops
+
+
 def update_case(cfg, batch_size: int, n_updates: int = 50):
     """(run, flops per update): `n_updates` SAC updates on a fixed batch in one jitted scan."""
     setup = Setup.create(cfg)
@@ -52,8 +107,10 @@ def update_case(cfg, batch_size: int, n_updates: int = 50):
              "reward": jax.random.normal(k[2], (batch_size,)),
              "next_obs": jax.random.normal(k[3], (batch_size, env.obs_size)), "terminated": jnp.zeros(batch_size)}
     state = agent.init(jax.random.key(0))
-    cost = jax.jit(agent.update).lower(state, batch, jax.random.key(2), hyper).compile().cost_analysis()
+    lowered = jax.jit(agent.update).lower(state, batch, jax.random.key(2), hyper)
+    cost = lowered.compile().cost_analysis()
     flops = (cost[0] if isinstance(cost, list) else cost)["flops"]
+    dots = hlo_dots(lowered.as_text(dialect="hlo"))
 
     def many(state, key):
         def body(s, k):
@@ -62,7 +119,7 @@ def update_case(cfg, batch_size: int, n_updates: int = 50):
         return jax.lax.scan(body, state, jax.random.split(key, n_updates))[0]
 
     compiled = jax.jit(many).lower(state, jax.random.key(3)).compile()
-    return (lambda: compiled(state, jax.random.key(3))), flops, n_updates
+    return (lambda: compiled(state, jax.random.key(3))), flops, n_updates, dots_case(dots, n_updates)
 
 
 def fused_case(cfg):
@@ -97,11 +154,13 @@ def fused_case(cfg):
 
 def markdown(result: dict) -> str:
     m, mm, f = result["machine"], result["matmul_gflop_per_s"], result["fused"]
-    rows = ["| measurement | updates/s | GFLOP/update | GFLOP/s | / matmul |", "|---|---:|---:|---:|---:|"]
+    rows = ["| measurement | updates/s | GFLOP/update | GFLOP/s | / matmul | / its own matmuls alone |",
+            "|---|---:|---:|---:|---:|---:|"]
     for u in result["isolated"]:
         rows.append(f"| isolated update, batch {u['batch_size']} | {u['updates_per_s']:.1f} | "
-                    f"{u['gflop_per_update']:.3f} | {u['gflop_per_s']:.1f} | {u['flop_ratio']:.2f} |")
-    rows.append(f"| 2048² float32 matmul | | | {mm:.1f} | 1.00 |")
+                    f"{u['gflop_per_update']:.3f} | {u['gflop_per_s']:.1f} | {u['flop_ratio']:.2f} | "
+                    f"{u['own_matmul_ratio']:.2f} |")
+    rows.append(f"| 2048² float32 matmul | | | {mm:.1f} | 1.00 | |")
     head = (f"Measured {result['date']} with `python -m bench.sac_throughput` on {m['cpu_count']} CPU cores "
             f"({m['backend']}, jax {m['jax']}); networks {result['hidden']}; medians of {result['repeats']} "
             "interleaved rounds, ratios taken within a round.")
@@ -125,13 +184,14 @@ def main(argv: list[str] | None = None) -> dict:
     fused_run, fused = fused_case(cfg)
     # Rounds interleave every measurement, so that a slow spell of this shared machine hits all alike;
     # each ratio is taken within a round and the medians are reported.
-    for run in (mm_run, *(u[0] for u in updates.values())):
+    for run in (mm_run, *(u[0] for u in updates.values()), *(u[3][0] for u in updates.values())):
         seconds(run)  # warm
     rounds = []
     for _ in range(repeats):
         r = {"matmul": mm_flops / seconds(mm_run) / 1e9}
-        for b, (run, _, n) in updates.items():
+        for b, (run, _, n, (dots_run, _)) in updates.items():
             r[b] = n / seconds(run)
+            r[f"{b}-dots"] = n / seconds(dots_run)  # rounds of the update's matmuls alone per second
         r["fused"] = seconds(fused_run)
         rounds.append(r)
 
@@ -141,8 +201,10 @@ def main(argv: list[str] | None = None) -> dict:
     matmul = med(lambda r: r["matmul"])
     isolated = [{"batch_size": b, "updates_per_s": med(lambda r, b=b: r[b]), "gflop_per_update": f / 1e9,
                  "gflop_per_s": med(lambda r, b=b, f=f: r[b] * f / 1e9),
-                 "flop_ratio": med(lambda r, b=b, f=f: r[b] * f / 1e9 / r["matmul"])}
-                for b, (_, f, _) in updates.items()]
+                 "flop_ratio": med(lambda r, b=b, f=f: r[b] * f / 1e9 / r["matmul"]),
+                 "matmul_gflop_per_update": d_f / 1e9,
+                 "own_matmul_ratio": med(lambda r, b=b: r[b] / r[f"{b}-dots"])}
+                for b, (_, f, _, (_, d_f)) in updates.items()]
     fused.update(env_steps_per_s=med(lambda r: fused["env_steps"] / r["fused"]),
                  updates_per_s=med(lambda r: fused["updates"] / r["fused"]))
     b0 = cfg.sac.batch_size
@@ -151,6 +213,7 @@ def main(argv: list[str] | None = None) -> dict:
         "machine": report.machine(), "hidden": list(cfg.sac.hidden), "matmul_gflop_per_s": matmul,
         "isolated": isolated, "fused": fused,
         "flop_ratio": {str(u["batch_size"]): u["flop_ratio"] for u in isolated},
+        "own_matmul_ratio": {str(u["batch_size"]): u["own_matmul_ratio"] for u in isolated},
         "fused_over_isolated": med(lambda r: fused["updates"] / r["fused"] / r[b0]),
         "targets": {"flop_ratio_min": 0.75, "fused_over_isolated_min": 0.9, "compile_s_max": 15.0},
     }

@@ -2,8 +2,11 @@
 # stage=I train.num_envs=64 seed=3 run.name=demo env.k1=2.0`. env.<field> keys come from configs/env.yaml
 # (its static and params sections, flattened) and sac.<key> from configs/sac.yaml.
 stage: I               # the stage(s) to train: a name from configs/curriculum.yaml (Table 1), "all", or "II..IV"
+agent: sac             # the learner: sac, or crossq (batch-renormalised critics, no target nets; configs/crossq.yaml)
 seed: 0                # seeds the networks, the envs and the exploration noise
 seeds: 1               # K > 1 trains seeds seed .. seed+K-1 side by side in one jitted program (vmap)
+sweep: {}              # per-seed values of traced learner keys, e.g. seeds=3 sweep.sac.lr=[3e-4,1e-3,3e-3]:
+                       # sac.lr, sac.gamma, sac.tau, sac.target_entropy, train.updates_per_iter (docs/training.md)
 resume: false          # continue runs/<name> from its last complete checkpoint
 
 run:

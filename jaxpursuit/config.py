@@ -22,12 +22,18 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from jaxpursuit import curriculum, league, parallel
+from jaxpursuit.agents.crossq import CrossQ
 from jaxpursuit.agents.sac import SAC, SACHyper, check_hyper
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env import params as params_lib
 from jaxpursuit.env.params import EnvParams
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+AGENTS = ("sac", "crossq")  # agent=<name>: SAC (agents/sac.py) or CrossQ (agents/crossq.py), same actor and loop
+# The keys a sweep may give each seed its own value of: traced in the chunk (the optimisers' step size,
+# SACHyper, the update count), so one program serves them all. Shapes (sac.hidden, sac.batch_size,
+# train.num_envs) and the env's values (shared by every seed's envs and evaluation) are not among them.
+SWEEPABLE = ("sac.lr", "sac.gamma", "sac.tau", "sac.target_entropy", "train.updates_per_iter")
 
 
 class ConfigError(ValueError):
@@ -74,6 +80,17 @@ class SACConfig:
     init_alpha: float = MISSING
     grad_clip: float | None = MISSING
     target_policy: bool = MISSING
+
+
+@dataclass
+class CrossQConfig:  # every key has a default, so that older run configs load
+    critic_hidden: list[int] | None = None  # the critics' widths; None = sac.hidden
+    policy_delay: int = 3  # critic updates per actor (and temperature) update
+    adam_b1: float = 0.5  # Adam's first-moment decay for every optimiser
+    momentum: float = 0.99  # of the running statistics
+    r_max: float = 3.0  # bounds of batch renormalisation's corrections r and d
+    d_max: float = 5.0
+    warmup: int = 10_000  # updates of plain batch norm (r = 1, d = 0) before the corrections apply
 
 
 @dataclass
@@ -153,6 +170,7 @@ EnvConfig = dataclasses.make_dataclass(
 @dataclass
 class Config:
     stage: str = MISSING
+    agent: str = "sac"  # the learner (AGENTS); a default, so that older run configs load
     seed: int = MISSING
     seeds: int = MISSING
     resume: bool = MISSING
@@ -161,6 +179,10 @@ class Config:
     eval: EvalConfig = field(default_factory=EvalConfig)
     league: LeagueConfig = field(default_factory=LeagueConfig)
     sac: SACConfig = field(default_factory=SACConfig)
+    crossq: CrossQConfig = field(default_factory=CrossQConfig)
+    # per-seed values of traced learner keys: sweep.<key>=[v_0, ..., v_{seeds-1}] (SWEEPABLE); a default,
+    # so that older run configs load
+    sweep: dict[str, Any] = field(default_factory=dict)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     env: Any = field(default_factory=EnvConfig)
     dist: DistConfig = field(default_factory=DistConfig)
@@ -171,6 +193,7 @@ def _defaults(config_dir: Path) -> DictConfig:
     return OmegaConf.merge(
         OmegaConf.load(config_dir / "train.yaml"),
         {"sac": OmegaConf.load(config_dir / "sac.yaml")},
+        {"crossq": OmegaConf.load(config_dir / "crossq.yaml")},
         {"curriculum": OmegaConf.load(config_dir / "curriculum.yaml")},
         {"env": OmegaConf.merge(env_yaml.static, env_yaml.params)},
     )
@@ -280,6 +303,17 @@ def validate(cfg: DictConfig) -> None:
     need(budget < 2**31 and budget // t.num_envs * t.updates_per_iter < 2**31, budget_key,
           f"gives a run of {budget} env steps ({budget // t.num_envs * t.updates_per_iter} updates); the int32 "
           "step and update counters hold < 2**31", budget)
+    need(cfg.agent in AGENTS, "agent", f"is not a known agent; known: {', '.join(AGENTS)}", cfg.agent)
+    q = cfg.crossq
+    need(q.critic_hidden is None or (len(q.critic_hidden) >= 1 and all(h >= 1 for h in q.critic_hidden)),
+         "crossq.critic_hidden", "must be null or a non-empty list of positive widths",
+         None if q.critic_hidden is None else list(q.critic_hidden))
+    need(q.policy_delay >= 1, "crossq.policy_delay", "must be >= 1", q.policy_delay)
+    need(0 <= q.adam_b1 < 1, "crossq.adam_b1", "must lie in [0, 1)", q.adam_b1)
+    need(0 <= q.momentum < 1, "crossq.momentum", "must lie in [0, 1)", q.momentum)
+    need(q.r_max >= 1, "crossq.r_max", "must be >= 1", q.r_max)
+    need(q.d_max >= 0, "crossq.d_max", "must be >= 0", q.d_max)
+    need(q.warmup >= 0, "crossq.warmup", "must be >= 0", q.warmup)
     s = cfg.sac
     devices = t.devices
     need(devices == "auto" or (isinstance(devices, int) and not isinstance(devices, bool) and devices >= 1),
@@ -292,6 +326,7 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(str(e)) from None
     need(s.batch_size <= t.buffer_size, "sac.batch_size", f"must not exceed train.buffer_size={t.buffer_size}",
          s.batch_size)
+    _validate_sweep(cfg, stages)
     need(s.lr_per_seed is None or (len(s.lr_per_seed) == cfg.seeds and all(v > 0 for v in s.lr_per_seed)),
          "sac.lr_per_seed", f"must be null or a list of seeds={cfg.seeds} positive step sizes, one per seed",
          None if s.lr_per_seed is None else list(s.lr_per_seed))
@@ -408,9 +443,60 @@ def make_env_params(cfg: DictConfig, env: PursuitEnv, **overrides: Any) -> EnvPa
 
 
 def make_agent(cfg: DictConfig, env: PursuitEnv) -> SAC:
+    """The learner `agent` names (a CrossQ is a SAC: the same actor, interface and state)."""
     s = cfg.sac
+    if cfg.agent == "crossq":
+        q = cfg.crossq
+        return CrossQ(env.obs_size, env.action_size, hidden=tuple(s.hidden), lr=s.lr, grad_clip=s.grad_clip,
+                      init_alpha=s.init_alpha,
+                      critic_hidden=None if q.critic_hidden is None else tuple(q.critic_hidden),
+                      policy_delay=q.policy_delay, adam_b1=q.adam_b1,
+                      renorm={"momentum": q.momentum, "r_max": q.r_max, "d_max": q.d_max, "warmup": q.warmup})
     return SAC(env.obs_size, env.action_size, hidden=tuple(s.hidden), lr=s.lr, grad_clip=s.grad_clip,
                init_alpha=s.init_alpha, target_policy=s.target_policy)
+
+
+def sweep_values(cfg: DictConfig) -> dict[str, Any]:
+    """The sweep as {dotted key: per-seed values}: `sweep.sac.lr=[...]` nests as {"sac": {"lr": [...]}}."""
+    out: dict[str, Any] = {}
+
+    def walk(node: Any, prefix: str) -> None:
+        if isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{prefix}.{k}" if prefix else str(k))
+        else:
+            out[prefix] = node
+
+    sweep = cfg.get("sweep")
+    walk(OmegaConf.to_container(sweep) if isinstance(sweep, DictConfig) else dict(sweep or {}), "")
+    return out
+
+
+def _validate_sweep(cfg: DictConfig, stages: list) -> None:
+    for key, values in sweep_values(cfg).items():
+        name = f"sweep.{key}"
+        need(key in SWEEPABLE, name, "cannot differ between the seeds of one program: only the traced learner values "
+             f"{', '.join(SWEEPABLE)} can (shapes such as sac.hidden, sac.batch_size or train.num_envs: compare them "
+             "as separate runs, e.g. with python -m bench.time_to_target)", values)
+        need(isinstance(values, list) and len(values) == cfg.seeds, name,
+             f"must be a list of seeds={cfg.seeds} values, one per seed", values)
+        if key == "train.updates_per_iter":
+            need(all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in values), name,
+                 "must hold whole numbers >= 1", values)
+        elif key == "sac.target_entropy":
+            need(all(isinstance(v, int | float) and not isinstance(v, bool) for v in values), name,
+                 "must hold numbers", values)
+            own = [st.name for st in stages if st.target_entropy is not None]
+            need(not own, name, f"would be overridden by the stages' own target_entropy ({', '.join(own)})", values)
+        else:
+            field_name = key.split(".", 1)[1]
+            for v in values:
+                try:
+                    check_hyper(**{field_name: v})
+                except ValueError as e:
+                    raise ConfigError(f"{name}: {e}") from None
+        need(key != "sac.lr" or cfg.sac.lr_per_seed is None, name, "and sac.lr_per_seed both set the step sizes; "
+             "give one", values)
 
 
 def make_hyper(cfg: DictConfig, env: PursuitEnv, stage_target_entropy: float | None = None) -> SACHyper:

@@ -153,13 +153,29 @@ class Setup:
         train_env = league.pool_env(env, agent.deterministic_action, template, cfg.league.max_snapshots)
         stages = [Stage(spec=s, env_params=config.make_env_params(cfg, train_env, **s.env_overrides),
                         eval_params=config.make_env_params(cfg, env, **s.eval_overrides),
-                        hyper=config.make_hyper(cfg, env, s.target_entropy), league=league_params(cfg, s))
+                        hyper=swept_hyper(cfg, config.make_hyper(cfg, env, s.target_entropy)),
+                        league=league_params(cfg, s))
                   for s in curriculum.specs(cfg)]
         return cls(cfg=cfg, env=env, train_env=train_env, agent=agent, stages=stages)
 
     @property
     def seeds(self) -> int:
         return self.cfg.seeds
+
+    @property
+    def sweep(self) -> dict[str, list]:
+        """sweep.<key> values, one per seed (config.SWEEPABLE keys)."""
+        return config.sweep_values(self.cfg)
+
+    @property
+    def hyper_per_seed(self) -> bool:
+        """Whether the stages' SACHyper carry a seed axis (a sweep of one of its fields)."""
+        return any(f"sac.{k}" in self.sweep for k in HYPER_FIELDS)
+
+    def updates_per_iter(self) -> jax.Array:
+        """The chunk's update count: one int32, or one per seed (sweep.train.updates_per_iter)."""
+        values = self.sweep.get("train.updates_per_iter")
+        return jnp.int32(self.cfg.train.updates_per_iter) if values is None else jnp.asarray(values, jnp.int32)
 
     @functools.cached_property
     def mesh(self) -> Any:
@@ -191,8 +207,9 @@ class Setup:
                                  iters_per_chunk=t.iters_per_chunk, max_snapshots=self.cfg.league.max_snapshots,
                                  shard_batch=None if mesh is None else parallel.batch_constraint(mesh))
         init_seeds = over_seeds(init, self.seeds, (0, None))
-        if s.lr_per_seed is not None:  # each seed its own step size: a learning-rate sweep in one program
-            lrs = jnp.asarray(list(s.lr_per_seed), jnp.float32)
+        lrs = self.sweep.get("sac.lr", None if s.lr_per_seed is None else list(s.lr_per_seed))
+        if lrs is not None:  # each seed its own step size, held in its optimiser states
+            lrs = jnp.asarray(lrs, jnp.float32)
             plain = init_seeds
 
             def init_seeds(keys, env_params):
@@ -200,7 +217,9 @@ class Setup:
                 return runner.replace(agent=SAC.with_lr(runner.agent, lrs))
 
         return Programs(init=named(init_seeds, PROGRAMS[0]),
-                        chunk=named(over_seeds(chunk, self.seeds, (0, None, None, None, None)), PROGRAMS[1]),
+                        chunk=named(over_seeds(chunk, self.seeds, (0, None, None, 0 if self.hyper_per_seed else None,
+                                                                    0 if "train.updates_per_iter" in self.sweep
+                                                                    else None)), PROGRAMS[1]),
                         evaluate=self.evaluator(self.cfg.eval.episodes))
 
     def evaluator(self, episodes: int) -> Callable:
@@ -223,6 +242,19 @@ class Setup:
         if not self.cfg.train.checkpoint_buffer:
             runner = runner.replace(buffer=None)
         return {"runner": runner, "opponent": opponent}
+
+
+HYPER_FIELDS = ("gamma", "tau", "target_entropy")  # SACHyper's, which sweep.sac.<field> may set per seed
+
+
+def swept_hyper(cfg: DictConfig, hyper: SACHyper) -> SACHyper:
+    """`hyper`, with a leading seed axis on every field where the sweep sets one of them (each seed its
+    own swept value, the others repeated); as it is otherwise."""
+    sweep = config.sweep_values(cfg)
+    if not any(f"sac.{k}" in sweep for k in HYPER_FIELDS):
+        return hyper
+    return hyper.replace(**{k: jnp.asarray(sweep[f"sac.{k}"], jnp.float32) if f"sac.{k}" in sweep
+                            else jnp.full((cfg.seeds,), getattr(hyper, k), jnp.float32) for k in HYPER_FIELDS})
 
 
 def league_params(cfg: DictConfig, spec: curriculum.StageSpec) -> LeagueParams:

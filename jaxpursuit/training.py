@@ -111,6 +111,9 @@ class LoopState:
     compile_s: float = 0.0
     wall_s: float = 0.0
     compilations: dict[str, int] = field(default_factory=dict)  # XLA's, per program
+    # when each finished stage ended: wall seconds since the run began (over all sessions), env steps and
+    # updates; kept apart from the stage records, which a resumed run must reproduce exactly
+    stage_ends: list[dict] = field(default_factory=list)
     start_env_steps: int = 0  # the counters a curriculum.init_from run starts at (not its throughput)
     start_updates: int = 0
 
@@ -169,7 +172,7 @@ class Session:
         t = cfg.train
         self.steps_per_chunk = t.num_envs * t.iters_per_chunk
         self.chunks_per_stage = [config.stage_chunks(s.env_steps, t) for s in self.setup.stages]
-        self.updates_per_iter = jnp.int32(t.updates_per_iter)
+        self.updates_per_iter = self.setup.updates_per_iter()
         self.log = MetricsLog(run_dir / "metrics.jsonl")
         if self.mesh is None:
             self.shardings = None
@@ -211,7 +214,8 @@ class Session:
             restored = loading.restore(self.setup, self.ckpt, None, sharded=True)
             self.runner, self.opponent = restored.runner, restored.opponent
             self.earlier = LoopState.from_meta(restored.meta)
-            self.state = dataclasses.replace(self.earlier, stages=list(self.earlier.stages))
+            self.state = dataclasses.replace(self.earlier, stages=list(self.earlier.stages),
+                                             stage_ends=list(self.earlier.stage_ends))
             if self.primary:
                 self.log.truncate(self.state.chunk)
             print(f"resumed {self.run_dir} at chunk {self.state.chunk} ({int(self.runner.env_steps[0])} env steps)",
@@ -317,6 +321,8 @@ class Session:
                               "stage_env_steps": self.state.stage_chunks * self.steps_per_chunk,
                               "budget_env_steps": budget * self.steps_per_chunk}
         self.state.stages.append(entry)
+        self.state.stage_ends.append({"name": stage.name, "wall_s": self.totals().wall_s, "env_steps": env_steps,
+                                      "updates": int(self.runner.agent.updates[0])})
         self.bar.write(f"stage {stage.name} done at {env_steps} env steps"
                        + (" (its until criteria met)" if early else "") + f": {tables.format_record(record)}")
         if stage.spec.number is not None:  # the baseline's one stage is no curriculum stage to continue from
@@ -417,6 +423,7 @@ class Session:
         summary = {
             "seeds": seeds,
             "lr_per_seed": [float(f"{v:.7g}") for v in SAC.lr(self.runner.agent).reshape(-1)],  # as given
+            "sweep": self.setup.sweep,
             "devices": 1 if self.mesh is None else self.mesh.size,
             "processes": jax.process_count(),
             "envs_per_device": int(self.runner.obs.addressable_shards[0].data.shape[1]),
@@ -432,6 +439,7 @@ class Session:
             "chunks": state.chunk,
             "interrupted": None if stopped == "stop_after_chunks" else stopped,  # the signal that stopped it
             "stages": state.stages,
+            "stage_ends": state.stage_ends,
         }
         if stopped is None:
             table4 = self.table4()

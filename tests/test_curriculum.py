@@ -243,6 +243,9 @@ def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_wou
     resumed = training.run(loading.resume_config([*until, "run.name=cut", "train.checkpoint_every=1", "resume=true"]),
                            progress=False)
     assert resumed["stages"] == early["stages"]
+    ends = resumed["stage_ends"]  # stage I's end came through the checkpoint; II ended in the resumed session
+    assert [(e["name"], e["env_steps"]) for e in ends] == [("I", 32), ("II", 128)]
+    assert 0 < ends[0]["wall_s"] < ends[1]["wall_s"] <= resumed["wall_time_s"]
 
 
 def test_until_criteria_name_a_figure_of_the_evaluation_record():

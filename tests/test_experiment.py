@@ -97,3 +97,54 @@ def test_check_resources_refuses_what_the_machine_cannot_give():
     with pytest.raises(config.ConfigError, match="train.buffer_size.*GiB of replay buffer"):
         experiment.check_resources(config.load(["train.buffer_size=2000000000"]))
     experiment.check_resources(config.load([]))  # the defaults fit
+
+
+def _sweep_run(tmp_path, name, gammas, updates):
+    from tests.test_train import TINY
+
+    cfg = config.load([*TINY, f"run.dir={tmp_path}", f"run.name={name}", "seeds=2",
+                       f"sweep.sac.gamma=[{gammas[0]},{gammas[1]}]", f"sweep.train.updates_per_iter=[{updates[0]},"
+                       f"{updates[1]}]"])
+    return cfg, training.run(cfg, stop_after_chunks=2, progress=False)  # updates from chunk 2 on; its checkpoint
+
+
+def test_a_sweep_gives_each_seed_its_own_value_bit_for_bit(tmp_path):
+    """seeds=2 with sweep values (gamma, updates per iteration) of 0.9, 1 for seed 0 and 0.99, 2 for seed 1:
+    each seed's whole runner equals, bit for bit, the same seed of a program whose seeds all have its values."""
+    import numpy as np
+
+    from tests.conftest import checkpoint_leaves
+    from tests.test_train import final_state
+
+    cfg, summary = _sweep_run(tmp_path, "mixed", (0.9, 0.99), (1, 2))
+    assert summary["compilations"]["train_chunk"] == 1
+    assert summary["sweep"] == {"sac.gamma": [0.9, 0.99], "train.updates_per_iter": [1, 2]}
+    meta, mixed = checkpoint_leaves(cfg, tmp_path / "mixed")
+    assert meta["chunk"] == 2
+    for seed, values in ((0, ((0.9, 0.9), (1, 1))), (1, ((0.99, 0.99), (2, 2)))):
+        cfg_same, _ = _sweep_run(tmp_path, f"same{seed}", *values)
+        _, same = checkpoint_leaves(cfg_same, tmp_path / f"same{seed}")
+        assert len(same) == len(mixed)
+        for a, b in zip(mixed, same, strict=True):
+            np.testing.assert_array_equal(a[seed], b[seed])
+    # and the values did act: seed 1 took two updates per iteration where seed 0 took one
+    runner, _ = final_state(cfg, tmp_path / "mixed")
+    assert np.asarray(runner.agent.updates).tolist() == [9, 18]
+
+
+@pytest.mark.parametrize("override,match", [
+    ("sweep.sac.hidden=[[8],[16]]", r"^sweep\.sac\.hidden cannot differ between the seeds of one program"),
+    ("sweep.train.num_envs=[4,8]", r"^sweep\.train\.num_envs cannot differ"),
+    ("sweep.env.k1=[1.0,2.0]", r"^sweep\.env\.k1 cannot differ"),
+    ("sweep.sac.gamma=[0.9]", r"^sweep\.sac\.gamma must be a list of seeds=2 values"),
+    ("sweep.sac.gamma=[0.9,1.0]", r"^sweep\.sac\.gamma: sac\.gamma must lie in \[0, 1\)"),
+    ("sweep.train.updates_per_iter=[1,0]", r"^sweep\.train\.updates_per_iter must hold whole numbers >= 1"),
+])
+def test_a_bad_sweep_is_refused_naming_the_key(override, match):
+    with pytest.raises(config.ConfigError, match=match):
+        config.load(["seeds=2", override])
+
+
+def test_a_sweep_of_the_step_size_and_lr_per_seed_together_are_refused():
+    with pytest.raises(config.ConfigError, match=r"^sweep\.sac\.lr and sac\.lr_per_seed both"):
+        config.load(["seeds=2", "sweep.sac.lr=[1e-3,1e-4]", "sac.lr_per_seed=[1e-3,1e-4]"])

@@ -51,6 +51,9 @@ def test_run_writes_its_directory_and_compiles_once(full_run):
     for k in ("compile_s", "wall_time_s", "env_steps_per_s", "updates_per_s"):
         assert summary[k] > 0
     assert json.loads((run_dir / "summary.json").read_text()) == summary
+    (end,) = summary["stage_ends"]  # when the stage ended, kept apart from its record
+    assert end["name"] == "I" and 0 < end["wall_s"] <= summary["wall_time_s"]
+    assert (end["env_steps"], end["updates"]) == (summary["env_steps"], summary["updates"])
     (stage,) = summary["stages"]
     assert stage["name"] == "I" and stage["env_steps"] == 128
     ev = stage["eval"]

@@ -9,12 +9,15 @@ without conversion.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 
 import distrax
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+
+from jaxpursuit.agents.batch_renorm import BatchRenorm
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 # The actor's layers by name (an export reads them by these names, not by flax's automatic numbering).
@@ -66,6 +69,39 @@ class TwinCritic(nn.Module):
         heads = nn.vmap(nn.Dense, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=0,
                         out_axes=0, axis_size=self.n_critics)
         return heads(1)(h)[..., 0]
+
+
+class RenormCritic(nn.Module):
+    """One CrossQ critic: batch renormalisation of the (obs, action) input and after each hidden layer's
+    affine map, before its ReLU; `train` picks the batch statistics (training) or the running ones."""
+
+    hidden: Sequence[int]
+    train: bool
+    renorm: dict = dataclasses.field(default_factory=dict)  # BatchRenorm's momentum, r_max, d_max, warmup
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        x = BatchRenorm(self.train, name="input_norm", **self.renorm)(x)
+        for width, name in zip(self.hidden, hidden_names(len(self.hidden)), strict=True):
+            x = nn.Dense(width, name=name)(x)
+            x = nn.relu(BatchRenorm(self.train, name=f"{name}_norm", **self.renorm)(x))
+        return nn.Dense(1, name="head")(x)[..., 0]
+
+
+class RenormTwinCritic(nn.Module):
+    """(obs, action) -> Q values (n_critics, ...) of independent `RenormCritic`s, each with its own
+    parameters and statistics."""
+
+    hidden: Sequence[int] = (256, 256)
+    n_critics: int = 2
+    renorm: dict = dataclasses.field(default_factory=dict)
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action: jax.Array, train: bool = False) -> jax.Array:
+        x = jnp.concatenate([obs, action], axis=-1)
+        ensemble = nn.vmap(RenormCritic, variable_axes={"params": 0, "batch_stats": 0},
+                           split_rngs={"params": True}, in_axes=None, out_axes=0, axis_size=self.n_critics)
+        return ensemble(tuple(self.hidden), train, dict(self.renorm), name="critics")(x)
 
 
 def policy_distribution(mean: jax.Array, log_std: jax.Array) -> distrax.Distribution:

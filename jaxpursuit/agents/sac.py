@@ -107,8 +107,11 @@ class SAC:
     def init(self, key: jax.Array) -> SACState:
         k_a, k_c = jax.random.split(key)
         obs, act = jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.action_dim))
-        actor_params = self.actor.init(k_a, obs)
-        critic_params = self.critic.init(k_c, obs, act)
+        return self.initial_state(self.actor.init(k_a, obs), self.critic.init(k_c, obs, act))
+
+    def initial_state(self, actor_params: Any, critic_params: Any) -> SACState:
+        """The state of freshly initialised networks: targets equal to them, fresh optimisers, alpha at
+        init_alpha, no updates."""
         log_alpha = jnp.log(jnp.float32(self.init_alpha))
         return SACState(actor_params=actor_params, critic_params=critic_params, target_critic_params=critic_params,
                         target_actor_params=actor_params if self.target_policy else None,
