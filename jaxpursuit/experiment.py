@@ -162,7 +162,7 @@ class Setup:
     def seeds(self) -> int:
         return self.cfg.seeds
 
-    @property
+    @functools.cached_property
     def sweep(self) -> dict[str, list]:
         """sweep.<key> values, one per seed (config.SWEEPABLE keys)."""
         return config.sweep_values(self.cfg)
@@ -170,7 +170,7 @@ class Setup:
     @property
     def hyper_per_seed(self) -> bool:
         """Whether the stages' SACHyper carry a seed axis (a sweep of one of its fields)."""
-        return any(f"sac.{k}" in self.sweep for k in HYPER_FIELDS)
+        return hyper_swept(self.sweep)
 
     def updates_per_iter(self) -> jax.Array:
         """The chunk's update count: one int32, or one per seed (sweep.train.updates_per_iter)."""
@@ -247,11 +247,16 @@ class Setup:
 HYPER_FIELDS = ("gamma", "tau", "target_entropy")  # SACHyper's, which sweep.sac.<field> may set per seed
 
 
+def hyper_swept(sweep: dict[str, list]) -> bool:
+    """Whether `sweep` (config.sweep_values) sets any of SACHyper's fields per seed."""
+    return any(f"sac.{k}" in sweep for k in HYPER_FIELDS)
+
+
 def swept_hyper(cfg: DictConfig, hyper: SACHyper) -> SACHyper:
     """`hyper`, with a leading seed axis on every field where the sweep sets one of them (each seed its
     own swept value, the others repeated); as it is otherwise."""
     sweep = config.sweep_values(cfg)
-    if not any(f"sac.{k}" in sweep for k in HYPER_FIELDS):
+    if not hyper_swept(sweep):
         return hyper
     return hyper.replace(**{k: jnp.asarray(sweep[f"sac.{k}"], jnp.float32) if f"sac.{k}" in sweep
                             else jnp.full((cfg.seeds,), getattr(hyper, k), jnp.float32) for k in HYPER_FIELDS})
