@@ -3,7 +3,7 @@
     python -m bench.env_throughput            # the full grid; prints JSON, rewrites bench/README.md's table
     python -m bench.env_throughput --quick    # a small grid, README untouched
     python -m bench.env_throughput --against HEAD~1 --sizes 4096:16:1,1:16:1 --out r.json
-                                              # the working tree's env/pursuit.py against REV's, alternating
+                                              # the working tree's env against REV's, alternating
 
 The JAX side is one jitted `lax.scan` over `vmap(env.step)` (auto-reset included) whose actions and
 per-env keys are drawn inside the scan from a counter hash, as a policy's would be; the NumPy side is
@@ -12,15 +12,16 @@ scripted car B (straight and circle, with avoidance) and obstacles sized by the 
 obstacle count fixed at the grid's value. Each figure is the median of `--repeats` timed runs after a
 warm-up; compile_s is the XLA compile time of the scan.
 
-`--against REV` times only JAX: the working tree's `PursuitEnv` and the one in `jaxpursuit/env/pursuit.py`
-at git revision REV (every other module is the working tree's), compiled side by side and timed in
-alternating runs, so that a load that comes and goes on a shared machine falls on both alike.
+`--against REV` times only JAX: the working tree's `PursuitEnv` and REV's (its whole `jaxpursuit/env/`
+package, loaded beside the working tree's), compiled side by side and timed in alternating runs, so that
+a load that comes and goes on a shared machine falls on both alike.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import functools
+import importlib
 import json
 import statistics
 import subprocess
@@ -41,12 +42,16 @@ ROOT = Path(__file__).resolve().parents[1]
 GRID_ENVS = (1, 256, 4096, 16384)
 GRID_OBSTACLES = (0, 16)
 GRID_RAYS = (1, 16)
+# --scene: obstacle sizes and start square of the default env, or of Table 1's stage VI (obstacles of
+# 6-20 m, crowded enough that B's broad-phase set often falls back to the full pass)
+SCENES = {"default": {}, "VI": {"obstacle_size_min": 6.0, "obstacle_size_max": 20.0, "start_size": 80.0}}
 
 
-def jax_rollout(num_envs: int, n_obstacles: int, n_rays: int, n_steps: int, env_cls: type = PursuitEnv):
+def jax_rollout(num_envs: int, n_obstacles: int, n_rays: int, n_steps: int, env_cls: type = PursuitEnv,
+                scene: str = "default"):
     """A compiled function (state, key) -> (state, key, reward sum) running n_steps of all envs."""
     env = env_cls(max_obstacles=n_obstacles, n_rays=n_rays)
-    params = env.make_params(n_obstacles_min=n_obstacles, n_obstacles_max=n_obstacles)
+    params = env.make_params(n_obstacles_min=n_obstacles, n_obstacles_max=n_obstacles, **SCENES[scene])
     vstep = jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
     def body(carry, _):
@@ -112,16 +117,22 @@ def time_numpy(num_envs: int, n_obstacles: int, n_rays: int, repeats: int, work:
 
 
 def env_class_at(rev: str) -> type:
-    """`PursuitEnv` as defined in jaxpursuit/env/pursuit.py at git revision `rev`."""
-    source = subprocess.run(["git", "show", f"{rev}:jaxpursuit/env/pursuit.py"], cwd=ROOT, check=True,
-                            capture_output=True, text=True).stdout
-    path = Path(tempfile.mkdtemp()) / "pursuit_at_rev.py"
-    path.write_text(source)
-    spec = importlib.util.spec_from_file_location("pursuit_at_rev", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module.PursuitEnv
+    """`PursuitEnv` as jaxpursuit/env/ defines it at git revision `rev`: the whole env package of that
+    revision (it imports nothing outside itself), loaded under another name beside the working tree's."""
+    name = "env_at_" + git_rev(rev)[:12]
+    if name not in sys.modules:
+        listing = subprocess.run(["git", "ls-tree", "--name-only", rev, "jaxpursuit/env/"], cwd=ROOT, check=True,
+                                 capture_output=True, text=True).stdout.split()
+        root = Path(tempfile.mkdtemp()) / name
+        root.mkdir()
+        for path in listing:
+            if path.endswith(".py"):
+                source = subprocess.run(["git", "show", f"{rev}:{path}"], cwd=ROOT, check=True, capture_output=True,
+                                        text=True).stdout
+                (root / Path(path).name).write_text(source.replace("jaxpursuit.env", name))
+        sys.path.insert(0, str(root.parent))
+        importlib.import_module(name)
+    return importlib.import_module(f"{name}.pursuit").PursuitEnv
 
 
 def git_rev(rev: str) -> str:
@@ -136,14 +147,17 @@ def changed() -> list[str]:
     return out.stdout.split()
 
 
-def compare(rev: str, sizes: list[tuple[int, int, int]], repeats: int, work: float) -> list[dict]:
-    """Env-steps/s of the working tree's env ("new") and REV's ("old") at each (envs, obstacles, rays),
-    `repeats` timed runs of each, alternating new, old, new, ... after a warm-up of both."""
-    variants = {"new": PursuitEnv, "old": env_class_at(rev)}
+def compare(rev: str, sizes: list[tuple[int, int, int]], repeats: int, work: float,
+            scene: str = "default", near: tuple[int, ...] = ()) -> list[dict]:
+    """Env-steps/s of the working tree's env ("new"), REV's ("old") and the working tree's with each
+    broad-phase size in `near` ("near<M>") at each (envs, obstacles, rays), `repeats` timed runs of each,
+    alternating new, old, ..., new, old, ... after a warm-up of all."""
+    variants = {"new": PursuitEnv, "old": env_class_at(rev),
+                **{f"near{m}": functools.partial(PursuitEnv, near_obstacles=m) for m in near}}
     rows = []
     for n, k, r in sizes:
         n_steps = n_jax_steps(n, work)
-        runs = {name: list(jax_rollout(n, k, r, n_steps, cls)) for name, cls in variants.items()}
+        runs = {name: list(jax_rollout(n, k, r, n_steps, cls, scene)) for name, cls in variants.items()}
         rates = {name: [] for name in variants}
         for i in range(repeats + 1):
             for name, run in runs.items():
@@ -158,7 +172,7 @@ def compare(rev: str, sizes: list[tuple[int, int, int]], repeats: int, work: flo
         rows.append({"num_envs": n, "n_obstacles": k, "n_rays": r, "steps_per_run": n_steps,
                      **{f"{name}_steps_per_s": report.spread(v) for name, v in rates.items()},
                      **{f"{name}_compile_s": runs[name][3] for name in variants},
-                     "new_over_old": med["new"] / med["old"]})
+                     **{f"{name}_over_old": med[name] / med["old"] for name in variants if name != "old"}})
         print(json.dumps(rows[-1]), file=sys.stderr)
     return rows
 
@@ -182,8 +196,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--work", type=float, default=2e6, help="env-steps per timed JAX run (NumPy: a quarter)")
     ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
-    ap.add_argument("--against", metavar="REV", help="time the working tree's env/pursuit.py against REV's (JAX only)")
+    ap.add_argument("--against", metavar="REV", help="time the working tree's env against REV's (JAX only)")
     ap.add_argument("--sizes", default="4096:16:1,1:16:1", help="with --against: envs:obstacles:rays, comma separated")
+    ap.add_argument("--scene", default="default", choices=list(SCENES), help="with --against: the obstacles' sizes")
+    ap.add_argument("--near", default="", help="with --against: also the working tree's env with these broad-phase "
+                                               "sizes (near_obstacles), comma separated")
     ap.add_argument("--out", type=Path, help="also write the JSON result to this file")
     args = ap.parse_args(argv)
     if args.against:
@@ -191,8 +208,9 @@ def main(argv: list[str] | None = None) -> dict:
         result = {"benchmark": "env_throughput_against", "date": time.strftime("%Y-%m-%d"),
                   "command": "python -m bench.env_throughput " + " ".join(sys.argv[1:] if argv is None else argv),
                   "against": git_rev(args.against), "working_tree": git_rev("HEAD"), "uncommitted": changed(),
-                  "repeats": args.repeats, "work": args.work, "machine": report.machine(),
-                  "results": compare(args.against, sizes, args.repeats, args.work)}
+                  "repeats": args.repeats, "work": args.work, "scene": args.scene, "machine": report.machine(),
+                  "results": compare(args.against, sizes, args.repeats, args.work, args.scene,
+                                     tuple(int(m) for m in args.near.split(",") if m))}
         print(json.dumps(result, indent=1))
         if args.out:
             args.out.write_text(json.dumps(result, indent=1) + "\n")
@@ -209,6 +227,8 @@ def main(argv: list[str] | None = None) -> dict:
     result = {"benchmark": "env_throughput", "date": time.strftime("%Y-%m-%d"), "repeats": args.repeats,
               "machine": report.machine(), "results": results}
     print(json.dumps(result, indent=1))
+    if args.out:
+        args.out.write_text(json.dumps(result, indent=1) + "\n")
     if not (args.quick or args.no_readme):
         report.write_section("env_throughput", markdown_table(result))
     return result

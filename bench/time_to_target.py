@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 from bench import report
+from jaxpursuit.metrics import mean_sd
 from jaxpursuit.runs.atomic import write_json_atomic
 
 RESULTS = Path(__file__).with_name("results")
@@ -54,6 +55,8 @@ VARIANTS = {  # name: (what it is, config overrides)
     "e64": ("as until-II-IV, 64 envs (a quarter of the updates per env step)",
             [*until(TARGETS), "train.num_envs=64"]),
     "crossq": ("CrossQ (agent=crossq); criteria as until-II-IV", [*until(TARGETS), "agent=crossq"]),
+    "e32-vi2m": ("as e32, VI's budget doubled to 2M env steps (VI's updates as many as with 16 envs)",
+                 [*until(TARGETS), "train.num_envs=32", "curriculum.stages.VI.env_steps=2000000"]),
 }
 QUICK = ["curriculum.stage_env_steps=16000", "eval.episodes=10", "train.learning_starts=1000"]
 
@@ -110,6 +113,11 @@ def aggregate(runs: list[dict]) -> dict:
             entry[name] = {"met": len(hits), "of": sum(name in r["targets"] for r in mine),
                            **{k: report.spread([h[k] for h in hits]) if hits else None
                               for k in ("minutes", "env_steps", "updates")}}
+        tables = [r["table4"] for r in mine if "table4" in r]
+        if tables and len(tables) == len(mine):  # runs through VI: Table 4's P1 (the final actor against A after V)
+            p1 = [t["episode_ratio"] for t in tables]
+            mean, sd = mean_sd(p1)
+            entry["table4_P1"] = {"mean": float(mean), "sd": float(sd), "per_seed": p1}
         out[variant] = entry
     return out
 
@@ -127,15 +135,19 @@ def markdown(out: dict, path: Path) -> str:
             f"one fresh process each, one after another; stored in `bench/results/{path.name}`. Minutes from the "
             "process's start to the end of the stage whose evaluation first met the target; median (min–max) "
             "over the seeds that met it.\n\n")
+    with_table4 = all("table4_P1" in e for e in out["summary"].values())
     rows = ["| variant | what | seeds | II met | minutes to II | IV met | minutes to IV | env steps to IV "
-            "| updates to IV | process minutes |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+            "| updates to IV | process minutes |" + (" Table 4 P1 (mean ± sd) |" if with_table4 else ""),
+            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|" + ("---:|" if with_table4 else "")]
     for variant, e in out["summary"].items():
         ii, iv = e["II"], e["IV"]
         seeds = ", ".join(map(str, e["seeds"]))
         rows.append(f"| {variant} | {VARIANTS[variant][0]} | {seeds} | {ii['met']}/{ii['of']} | "
                     f"{_cell(ii['minutes'], '.1f')} | "
                     f"{iv['met']}/{iv['of']} | {_cell(iv['minutes'], '.1f')} | {_cell(iv['env_steps'], '.3g')} | "
-                    f"{_cell(iv['updates'], '.3g')} | {_cell(e['process_min'], '.1f')} |")
+                    f"{_cell(iv['updates'], '.3g')} | {_cell(e['process_min'], '.1f')} |"
+                    + (f" {100 * e['table4_P1']['mean']:.1f}% ± {100 * e['table4_P1']['sd']:.1f}% |"
+                       if with_table4 else ""))
     return head + "\n".join(rows)
 
 

@@ -145,7 +145,9 @@ class LeagueConfig:  # every key has a default, so that older run configs load
     anchors: dict[str, float] = field(default_factory=_anchor_defaults)  # base weight per anchor; 0 = left out
 
 
-_STATIC_TYPES = {"max_obstacles": int, "n_rays": int, "max_steps": int, "obs_mode": str}
+_STATIC_TYPES = {"max_obstacles": int, "n_rays": int, "max_steps": int, "obs_mode": str, "near_obstacles": int}
+# Static options added after runs were saved, with the value a saved config without them loads with.
+_LATER_STATIC = {"near_obstacles": 0}
 
 
 def _param_type(name: str) -> Any:
@@ -161,7 +163,7 @@ _LATER_PARAMS = ("k_rel", "stall_cost", "stall_speed", "capture_time", "capture_
 # One schema field per static option and per EnvParams field; values come from configs/env.yaml.
 EnvConfig = dataclasses.make_dataclass(
     "EnvConfig",
-    [(n, t, field(default=MISSING)) for n, t in _STATIC_TYPES.items()]
+    [(n, t, field(default=_LATER_STATIC.get(n, MISSING))) for n, t in _STATIC_TYPES.items()]
     + [(n, _param_type(n), field(default=params_lib.DEFAULTS[n] if n in _LATER_PARAMS else MISSING))
        for n in params_lib.DEFAULTS],
 )

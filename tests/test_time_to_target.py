@@ -36,3 +36,16 @@ def test_the_spread_is_over_the_seeds_that_met_the_target():
                                     "max": pytest.approx(6.0)}
     assert out["II"]["minutes"]["median"] == pytest.approx(2.0)
     assert aggregate([read_run(summary(False, False), 425.0, "w", 0)])["w"]["IV"]["minutes"] is None
+
+
+def test_runs_through_vi_report_table_4_as_mean_and_sample_sd():
+    runs = []
+    for seed, p1 in enumerate((0.8, 0.9, 0.85)):
+        s = summary(True, True)
+        s["table4"] = {"eval": {"A": {"episode_ratio": p1, "time_ratio": p1}}}
+        runs.append(read_run(s, 425.0, "v", seed))
+    out = aggregate(runs)["v"]["table4_P1"]
+    assert out["mean"] == pytest.approx(0.85) and out["sd"] == pytest.approx(0.05)
+    assert out["per_seed"] == [0.8, 0.9, 0.85]
+    # a variant with a run that stopped before VI has no Table 4 entry
+    assert "table4_P1" not in aggregate(runs[:2] + [read_run(summary(True, True), 425.0, "v", 2)])["v"]

@@ -127,12 +127,27 @@ def _push(
     return push_x, push_y, scene.clearance(px, py, obstacles, params, sdf=d)
 
 
+def body_range(params: EnvParams) -> jax.Array:
+    """How far from B an obstacle can still count in `body_sense` (its collision check included)."""
+    return params.car_radius + 0.5 * params.b_avoid_dist
+
+
 def body_sense(px, py, obstacles: scene.Obstacles, params: EnvParams) -> tuple[jax.Array, jax.Array]:
     """B's clearance at its position (for the collision check) and the avoidance field there, (2,),
     from one pass over the obstacles. The env keeps the field in `EnvState.b_push` for B's next step,
     whose start is this position, so the avoidance layer needs no second pass at the car."""
-    push_x, push_y, clear = _push(px, py, obstacles, params, params.car_radius + 0.5 * params.b_avoid_dist)
+    push_x, push_y, clear = _push(px, py, obstacles, params, body_range(params))
     return clear, jnp.stack([push_x, push_y], axis=-1)
+
+
+def _ahead(car: CarState, params: EnvParams) -> jax.Array:
+    return params.car_radius + jnp.abs(car.v) * params.b_avoid_lookahead
+
+
+def reach(car: CarState, params: EnvParams) -> jax.Array:
+    """How far from B an obstacle can still count in `avoid`: its look-ahead point's distance plus
+    b_avoid_dist."""
+    return _ahead(car, params) + params.b_avoid_dist
 
 
 def avoid(
@@ -150,8 +165,8 @@ def avoid(
     Table 1 stage I 73% / 2%, III 93% / 7%, IV 97% / 12%, stage VI's scene 98% / 32%.
     """
     ux, uy = cos_phi, sin_phi
-    reach = params.car_radius + jnp.abs(car.v) * params.b_avoid_lookahead
-    qx, qy = car.x + reach * ux, car.y + reach * uy
+    ahead = _ahead(car, params)
+    qx, qy = car.x + ahead * ux, car.y + ahead * uy
     ahead_x, ahead_y, _ = _push(qx, qy, obstacles, params, params.b_avoid_dist)
     # Sensing at the car too catches what it is passing, which the look-ahead point has left behind.
     push_x, push_y = ahead_x + body_push[..., 0], ahead_y + body_push[..., 1]

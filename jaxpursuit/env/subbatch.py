@@ -1,0 +1,77 @@
+"""`fn(operand)` where a per-env predicate holds, computed for those envs alone under a vmap.
+
+Under `jax.vmap` a `lax.cond` with a batched predicate becomes a select that runs both branches for
+every env. The env has work that few envs need at any one step (a fresh broad-phase set, the full
+obstacle pass of a crowded scene), so `where_some` carries a batching rule that gathers the envs whose
+predicate holds into a sub-batch of a fixed size, runs `fn` on it and puts the results back in place.
+If more envs need it at once than the sub-batch holds, `fn` runs for all of them and a select keeps
+the right rows: the answer is the same either way, only the cost differs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+
+def _pick(mask: jax.Array, new: Any, old: Any) -> Any:
+    return jax.tree.map(lambda n, o: jnp.where(mask.reshape(mask.shape + (1,) * (o.ndim - mask.ndim)), n, o), new, old)
+
+
+def compact(pred: jax.Array, cap: int) -> tuple[jax.Array, jax.Array]:
+    """(idx, rank): idx (cap,) the indices of the first `cap` entries of the 1-d `pred` that hold, in
+    order (len(pred) where fewer hold), and rank each entry's count of true entries before it. A binary
+    search on the running count: on a CPU `jnp.nonzero(size=...)` costs about twice as much."""
+    count = jnp.cumsum(pred)
+    idx = jnp.searchsorted(count, jnp.arange(1, cap + 1, dtype=count.dtype), side="left")
+    return idx, count - 1
+
+
+def where_some(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand: Any, divisor: int = 8) -> Any:
+    """`fn(operand)` if `pred` else `default` (a pytree of `fn`'s output structure). Under vmap `fn`
+    runs on a gathered batch of ceil(envs / divisor) envs, skipped when no env needs it, and on all
+    envs in a step where more than that many do."""
+
+    @jax.custom_batching.custom_vmap
+    def run(pred, operand, default):
+        return jax.lax.cond(pred, fn, lambda _: default, operand)
+
+    @run.def_vmap
+    def run_batched(axis_size, in_batched, pred, operand, default):
+        p_b, o_b, d_b = in_batched
+        if not p_b:
+            pred = jnp.broadcast_to(pred, (axis_size,))
+        default = jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size, *x.shape)), default, d_b)
+        axes = jax.tree.map(lambda b: 0 if b else None, o_b)
+        def batched_fn(op, size):
+            return jax.vmap(fn, in_axes=(axes,), axis_size=size)(op)
+
+        cap = -(-axis_size // divisor)
+        idx, rank = compact(pred, cap)
+        count = rank[-1] + 1
+        src = jnp.minimum(idx, axis_size - 1)
+        sub = jax.tree.map(lambda x, b: x[src] if b else x, operand, o_b)
+
+        def some():
+            return batched_fn(sub, cap)
+
+        def none():
+            # with no env selected every slot below is -1, so these values are never read
+            return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(some))
+
+        done = jax.lax.cond(count > 0, some, none)
+        # Gather-and-select rather than scatter: a scatter into state carried by a scan makes XLA
+        # copy the whole array, the select passes over it once.
+        slot = jnp.where(pred & (rank < cap), rank, -1)
+        out = _pick(slot >= 0, jax.tree.map(lambda d: d[jnp.maximum(slot, 0)], done), default)
+
+        def overflow(out):
+            return _pick(pred & (rank >= cap), batched_fn(operand, axis_size), out)
+
+        out = jax.lax.cond(count > cap, overflow, lambda o: o, out)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return run(pred, operand, default)

@@ -1,0 +1,60 @@
+"""subbatch.where_some: fn where the predicate holds, else the default; the same under vmap whether no
+env, a few (the gathered sub-batch) or more than the sub-batch holds (the overflow pass) need it."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxpursuit.env.subbatch import where_some
+
+
+def fn(op):
+    x, scale = op
+    return {"y": x * scale + 1.0, "n": jnp.sum(x > 0.0)}
+
+
+def expected(pred, x, scale, default):
+    y = np.where(pred[:, None], np.asarray(x) * scale + 1.0, default["y"])
+    n = np.where(pred, np.sum(np.asarray(x) > 0.0, axis=-1), default["n"])
+    return y, n
+
+
+@pytest.mark.parametrize("n_true", [0, 1, 3, 4, 5, 32])
+def test_batched_equals_a_select(n_true):
+    # 32 envs, divisor 8: a sub-batch of 4, so 5 and 32 take the overflow pass
+    rng = np.random.default_rng(n_true)
+    x = jnp.asarray(rng.normal(size=(32, 3)), jnp.float32)
+    pred = np.zeros(32, bool)
+    pred[rng.choice(32, n_true, replace=False)] = True
+    default = {"y": jnp.full((32, 3), -7.0), "n": jnp.full((32,), -1, jnp.int32)}
+    scale = jnp.float32(2.0)  # unbatched operand leaf
+    out = jax.jit(jax.vmap(lambda p, x, d: where_some(p, fn, d, (x, scale)), in_axes=(0, 0, 0)))(
+        jnp.asarray(pred), x, default)
+    y, n = expected(pred, x, 2.0, {"y": -7.0, "n": -1})
+    np.testing.assert_array_equal(np.asarray(out["y"]), y)
+    np.testing.assert_array_equal(np.asarray(out["n"]), n)
+
+
+def test_unbatched_is_a_conditional_and_unbatched_default_broadcasts():
+    x = jnp.array([1.0, -2.0, 3.0])
+    default = {"y": jnp.zeros(3), "n": jnp.int32(0)}
+    assert float(jax.jit(lambda p: where_some(p, fn, default, (x, 1.0))["y"][0])(True)) == 2.0
+    assert float(jax.jit(lambda p: where_some(p, fn, default, (x, 1.0))["y"][0])(False)) == 0.0
+    # batched predicate, shared default and operand
+    pred = jnp.array([True, False, True, False])
+    out = jax.vmap(lambda p: where_some(p, fn, default, (x, 1.0)))(pred)
+    np.testing.assert_array_equal(np.asarray(out["n"]), [2, 0, 2, 0])
+
+
+def test_nested_vmap_over_seeds_and_envs():
+    rng = np.random.default_rng(1)
+    x = jnp.asarray(rng.normal(size=(3, 16, 2)), jnp.float32)
+    pred = jnp.asarray(rng.random((3, 16)) < 0.3)
+    default = {"y": jnp.zeros((3, 16, 2)), "n": jnp.zeros((3, 16), jnp.int32)}
+    inner = jax.vmap(lambda p, x, d: where_some(p, fn, d, (x, 3.0)))
+    out = jax.jit(jax.vmap(inner))(pred, x, default)
+    for s in range(3):
+        y, n = expected(np.asarray(pred[s]), x[s], 3.0, {"y": 0.0, "n": 0})
+        np.testing.assert_allclose(np.asarray(out["y"][s]), y, rtol=1e-6)
+        np.testing.assert_array_equal(np.asarray(out["n"][s]), n)
