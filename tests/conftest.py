@@ -40,11 +40,12 @@ def pytest_xdist_auto_num_workers(config):
 # xdist hands out whole files (--dist loadfile) in collection order (--no-loadscope-reorder), so the
 # slowest start first and the short ones fill in around them, instead of one slow file running alone at
 # the end. Only the order depends on these figures: a stale one costs time, never a result.
-FILE_SECONDS = {"test_curriculum.py": 200, "test_train.py": 200, "test_train_resilience.py": 145,
-                "test_parallel.py": 140, "test_loop.py": 100, "test_pursuit.py": 90, "test_notebooks.py": 80,
-                "test_experiment.py": 80, "test_sac.py": 60, "test_wrappers.py": 60, "test_train_learns.py": 55,
-                "test_checkpoint.py": 45, "test_config_fuzz.py": 45, "test_export.py": 45, "test_controllers.py": 45,
-                "test_policy.py": 40, "test_league.py": 35, "test_observation.py": 30}
+FILE_SECONDS = {"test_train_resilience.py": 215, "test_curriculum.py": 205, "test_train.py": 175,
+                "test_experiment.py": 160, "test_pursuit.py": 135, "test_parallel.py": 115, "test_loop.py": 70,
+                "test_train_learns.py": 70, "test_notebooks.py": 70, "test_sac.py": 55, "test_crossq.py": 55,
+                "test_config_fuzz.py": 50, "test_wrappers.py": 45, "test_checkpoint.py": 45, "test_export.py": 45,
+                "test_controllers.py": 45, "test_policy.py": 40, "test_league.py": 35, "test_observation.py": 30,
+                "test_broadphase.py": 25}
 
 
 def pytest_collection_modifyitems(config, items):

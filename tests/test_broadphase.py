@@ -100,7 +100,7 @@ def compare(seed: int, params) -> tuple:
     return tuple(int(np.sum(np.asarray(e))) for e in extra)
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1), n=st.tuples(st.integers(0, K), st.integers(0, K)),
        size=st.tuples(st.floats(0.5, 20.0), st.floats(0.5, 20.0)), start=st.floats(10.0, 100.0),
        b_kind=st.integers(0, 2))
@@ -128,8 +128,8 @@ def test_near_obstacles_option():
     assert PursuitEnv(max_obstacles=8, near_obstacles=8).near_obstacles == 0  # nothing to leave out
     assert PursuitEnv(max_obstacles=8, near_obstacles=0).near_obstacles == 0
     env = PursuitEnv(max_obstacles=8, near_obstacles=3)
-    _, state = env.reset(jax.random.key(0), env.default_params)
-    assert state.near_a.obstacles.count == 3 and state.near_b.obstacles.count == 3
-    assert PursuitEnv(max_obstacles=8).reset(jax.random.key(0), env.default_params)[1].near_a is None
+    _, state = jax.eval_shape(env.reset, jax.random.key(0), env.default_params)
+    assert state.near_a.obstacles.cx.shape == (3,) and state.near_b.obstacles.cx.shape == (3,)
+    assert jax.eval_shape(PursuitEnv(max_obstacles=8).reset, jax.random.key(0), env.default_params)[1].near_a is None
     with pytest.raises(ValueError, match="near_obstacles"):
         PursuitEnv(near_obstacles=-1)

@@ -76,6 +76,7 @@ def test_env_overrides_reach_env_and_params():
     (["stage=II..VII"], "stage"), (["stage=IV..II"], "stage"),
     (["stage=all", "train.total_env_steps=1000"], "train.total_env_steps"),
     (["env.max_steps=0"], "env.max_steps"), (["env.obs_mode=pixels"], "obs_mode"), (["noequals"], "noequals"),
+    (["env.near_obstacles=-1"], "env.near_obstacles"),
     # the league: sizes, weights, member names, the snapshot period, a Table 4 stage
     (["league.max_snapshots=0"], "league.max_snapshots"), (["league.max_snapshots=-2"], "league.max_snapshots"),
     (["league.snapshots=0"], "league.snapshots"), (["league.snapshots=9"], "league.snapshots"),  # max 8

@@ -145,11 +145,11 @@ def drive_into_wall(states, envs):
 
 
 @pytest.mark.parametrize("n,max_steps,crashes,truncate_all", [(8, 3, (1, 0, 3, 0), False),
-                                                                (96, 40, (2, 0, 5, 1), False),
-                                                                (96, 40, (0, 0, 0, 0), True)])
+                                                                (64, 40, (2, 0, 5, 1), False),
+                                                                (64, 40, (0, 0, 0, 0), True)])
 def test_vmapped_step_equals_loop_over_envs(n, max_steps, crashes, truncate_all):
-    """8 envs: a cap of 1 draw, so 3 crashes at once overflow into the full draw-and-select; 96 envs:
-    compacted draws (2 done, then 5 > the cap of 3, which overflows) and all envs truncating at once
+    """8 envs: a cap of 1 draw, so 3 crashes at once overflow into the full draw-and-select; 64 envs:
+    compacted draws (2 done, within the cap of 2, then 5, which overflows) and all envs truncating at once
     (every episode one step from the time limit; the same compiled env as the case before)."""
     env = small_env(max_steps=max_steps)
     params = env.make_params(n_obstacles_min=1, n_obstacles_max=K_SMALL, obstacle_size_min=3.0,
