@@ -348,63 +348,8 @@ class PursuitEnv:
         `step_transition`, for callers that step with `step_env` and reset apart.
 
         Under vmap a plain select would draw a new episode for every env at every step (costlier than
-        the step itself), so a custom batching rule draws episodes only for the envs that are done, a
-        batch of a 32nd of the envs at a time.
+        the step itself), so `subbatch.where_some` draws episodes only for the envs that are done, a
+        batch of a 32nd of the envs at a time (all of them in a step where more are done at once, e.g.
+        all envs truncating together), and skips the draw when none is.
         """
-        env = self
-
-        def pick(done, new, old):
-            return jax.tree.map(lambda n, o: jnp.where(done.reshape(done.shape + (1,) * (o.ndim - done.ndim)), n, o),
-                                new, old)
-
-        @jax.custom_batching.custom_vmap
-        def reset_where_done(done, key, state, obs, params):
-            return pick(done, env.reset(key, params), (obs, state))
-
-        @reset_where_done.def_vmap
-        def reset_where_done_batched(axis_size, in_batched, done, key, state, obs, params):
-            d_b, k_b, s_b, o_b, p_b = in_batched
-
-            def bcast(tree, flags):
-                return jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size, *x.shape)), tree, flags)
-
-            done, key, state, obs = bcast(done, d_b), bcast(key, k_b), bcast(state, s_b), bcast(obs, o_b)
-            p_axes = jax.tree.map(lambda b: 0 if b else None, p_b)
-            batched_reset = jax.vmap(env.reset_from_uniforms, in_axes=(0, p_axes))
-            n_u = env.n_reset_uniforms
-            uniforms = jax.vmap(lambda k: hashrng.uniforms(k, n_u))
-            out_flags = (jax.tree.map(lambda _: True, obs), jax.tree.map(lambda _: True, state))
-            # The first `cap` done envs get fresh episodes drawn for them alone and scattered in place;
-            # if more are done at once (e.g. all envs truncating together), a full draw-and-select
-            # covers the rest.
-            cap = -(-axis_size // 32)
-            idx, rank = subbatch.compact(done, cap)
-            count = rank[-1] + 1
-            src = jnp.minimum(idx, axis_size - 1)
-            p_sel = jax.tree.map(lambda x, b: x[src] if b else x, params, p_b)
-
-            def draw():
-                return batched_reset(uniforms(key[src]), p_sel)
-
-            def no_draw():
-                # with no env done every slot below is -1, so these values are never selected
-                return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(draw))
-
-            # A conditional both skips the draw when no env is done (most steps of a small batch) and
-            # makes XLA materialise the numbers once rather than fuse the hash into each consumer (it
-            # drops optimization_barrier).
-            obs_re, state_re = jax.lax.cond(count > 0, draw, no_draw)
-            # Gather-and-select rather than scatter: a scatter into the scan's carried state makes XLA
-            # copy every state array twice, the select passes over it once.
-            slot = jnp.where(done & (rank < cap), rank, -1)
-            fresh = (obs_re, state_re)
-            obs, state = pick(slot >= 0, jax.tree.map(lambda n: n[jnp.maximum(slot, 0)], fresh), (obs, state))
-
-            def overflow(carry):
-                rest = done & (rank >= cap)
-                return pick(rest, batched_reset(uniforms(key), params), carry)
-
-            obs, state = jax.lax.cond(count > cap, overflow, lambda c: c, (obs, state))
-            return (obs, state), out_flags
-
-        return reset_where_done(done, key, state, obs, params)
+        return subbatch.where_some(done, lambda op: self.reset(*op), (obs, state), (key, params), divisor=32)

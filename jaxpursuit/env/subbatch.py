@@ -62,6 +62,9 @@ def where_some(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand:
             # with no env selected every slot below is -1, so these values are never read
             return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(some))
 
+        # The conditional both skips `fn` when no env needs it and makes XLA materialise its results once
+        # rather than fuse their producers (a reset's hash of its key, say) into each consumer; XLA drops
+        # an optimization_barrier there.
         done = jax.lax.cond(count > 0, some, none)
         # Gather-and-select rather than scatter: a scatter into state carried by a scan makes XLA
         # copy the whole array, the select passes over it once.
