@@ -6,8 +6,8 @@
 
 The task is stage I of the curriculum (configs/curriculum.yaml) on our env, for every library:
 - ours: the fused `train_chunk` (env step, replay insert, sample, SAC update in one `lax.scan`);
-- rejax's SAC (pure JAX, its own fused `train`) on our env directly: it takes any gymnax-style env,
-  and `GymnaxAdapter` below only adds gymnax's space objects;
+- rejax's SAC (pure JAX, its own fused `train`) on our env as a gymnax `Environment`
+  (`jaxpursuit.wrappers.gymnax`, registered as "Pursuit-v0"), with no adapter;
 - sbx's SAC (JAX updates, SB3's Python loop) and, when installed, Stable-Baselines3's SAC (PyTorch),
   on our env through `PursuitGymEnv`, the Gymnasium wrapper.
 Same settings for all: one env, one gradient step per env step (replay ratio 1), batch 256, actor and
@@ -32,7 +32,6 @@ import jax.numpy as jnp
 
 from bench import report, sac_throughput
 from jaxpursuit import config
-from jaxpursuit.env import observation
 from jaxpursuit.experiment import Setup
 
 SETTINGS = ["stage=I", "train.num_envs=1", "train.updates_per_iter=1", "sac.batch_size=256",
@@ -51,39 +50,14 @@ def ours(s: Setup) -> tuple[Callable[[], int], float]:
     return (lambda: int(run()["updates"][0])), info["compile_s"]
 
 
-class GymnaxAdapter:
-    """Our env as gymnax's `Environment` interface: the same reset/step, plus gymnax space objects."""
-
-    def __init__(self, env: Any, params: Any) -> None:
-        from gymnax.environments import spaces
-
-        self.env, self.params = env, params
-        low, high = observation.bounds(env.obs_mode, env.n_rays, params)
-        self._obs = spaces.Box(jnp.asarray(low), jnp.asarray(high), low.shape, jnp.float32)
-        self._act = spaces.Box(-1.0, 1.0, (env.action_size,), jnp.float32)
-
-    @property
-    def default_params(self) -> Any:
-        return self.params
-
-    def reset(self, key: jax.Array, params: Any) -> Any:
-        return self.env.reset(key, params)
-
-    def step(self, key: jax.Array, state: Any, action: jax.Array, params: Any) -> Any:
-        return self.env.step(key, state, action, params)
-
-    def observation_space(self, params: Any) -> Any:
-        return self._obs
-
-    def action_space(self, params: Any) -> Any:
-        return self._act
-
-
 def rejax_case(s: Setup, steps: int, fill: int = 256) -> tuple[Callable[[], int], float]:
     """rejax's SAC on our env: `fill` random steps, then `steps` steps with one update each."""
     from rejax import SAC
 
-    algo = SAC.create(env=GymnaxAdapter(s.env, s.stages[0].env_params), num_envs=1, num_epochs=1,
+    from jaxpursuit.wrappers import gymnax as pursuit_gymnax
+
+    env, params = pursuit_gymnax.make(stage="I")
+    algo = SAC.create(env=env, env_params=params, num_envs=1, num_epochs=1,
                       batch_size=256, fill_buffer=fill, buffer_size=s.cfg.train.buffer_size,
                       hidden_layer_sizes=(256, 256), learning_rate=s.cfg.sac.lr, gamma=s.cfg.sac.gamma,
                       total_timesteps=fill + steps, eval_freq=fill + steps, skip_initial_evaluation=True)
@@ -187,7 +161,7 @@ def main(argv: list[str] | None = None) -> dict:
             r["ours_over"] = report.spread([a / b for a, b in zip(samples["ours"], samples[lib], strict=True)])
         libraries[lib] = r
     versions = {}
-    for name in ("rejax", "sbx-rl", "stable_baselines3", "torch"):
+    for name in ("rejax", "gymnax", "sbx-rl", "stable_baselines3", "torch"):
         try:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:  # a peer not installed has no version to report

@@ -27,6 +27,10 @@ train:
                              # envs and each SAC batch are split across them (num_envs and sac.batch_size must divide)
   debug_nans: false          # a non-finite loss, parameter or observation always stops the run naming the chunk
                              # and what; true also turns on jax_debug_nans to find the op that made it (slow)
+  log: [jsonl]               # where metrics go: metrics.jsonl always, plus tensorboard (runs/<name>/tb/, extra
+                             # ".[tensorboard]") and/or wandb (extra ".[wandb]"), e.g. train.log=[jsonl,tensorboard]
+  wandb_mode: auto           # auto: online when logged in to W&B, else offline (runs/<name>/wandb/); offline; online
+  wandb_project: jaxpursuit  # the W&B project
 
 dist:                  # several processes (hosts) in one run: each runs this command with its own process_id
   coordinator: null    # "host:port" of process 0 (needed when num_processes > 1)

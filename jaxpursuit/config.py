@@ -59,6 +59,10 @@ class TrainConfig:
     keep_checkpoints: int = MISSING
     devices: Any = 1  # "auto" or a count of local devices; a default, so that older run configs load
     debug_nans: bool = False  # jax_debug_nans: find where a NaN arises (slow); a default, as above
+    # where metrics go besides metrics.jsonl (jaxpursuit/runs/loggers.py); defaults, as above
+    log: list[str] = field(default_factory=lambda: ["jsonl"])
+    wandb_mode: str = "auto"
+    wandb_project: str = "jaxpursuit"
 
 
 @dataclass

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
 import signal
 import sys
 import threading
@@ -45,9 +46,10 @@ from jaxpursuit.experiment import PROGRAMS, CompileCounter, Setup, Stage
 from jaxpursuit.loop import RunnerState
 from jaxpursuit.metrics import figure, summarise_seeds
 from jaxpursuit.report import tables
-from jaxpursuit.runs import loading
+from jaxpursuit.runs import loading, loggers
 from jaxpursuit.runs.atomic import write_json_atomic, write_text_atomic
 from jaxpursuit.runs.checkpoint import Checkpointer
+from jaxpursuit.runs.loggers import RunLoggers
 from jaxpursuit.runs.metrics_log import MetricsLog
 
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
@@ -174,6 +176,7 @@ class Session:
         self.chunks_per_stage = [config.stage_chunks(s.env_steps, t) for s in self.setup.stages]
         self.updates_per_iter = self.setup.updates_per_iter()
         self.log = MetricsLog(run_dir / "metrics.jsonl")
+        self.loggers: RunLoggers | None = None  # train.log's TensorBoard and W&B, opened by `start`
         if self.mesh is None:
             self.shardings = None
             self.init = jax.jit(programs.init)
@@ -218,6 +221,7 @@ class Session:
                                              stage_ends=list(self.earlier.stage_ends))
             if self.primary:
                 self.log.truncate(self.state.chunk)
+                self.loggers = RunLoggers(self.cfg, self.run_dir, start_step=int(self.runner.env_steps[0]))
             print(f"resumed {self.run_dir} at chunk {self.state.chunk} ({int(self.runner.env_steps[0])} env steps)",
                   file=sys.stderr)
         else:
@@ -232,6 +236,8 @@ class Session:
             if self.primary:
                 write_text_atomic(self.run_dir / "config.yaml", config.to_yaml(self.cfg))
                 self.log.path.unlink(missing_ok=True)
+                shutil.rmtree(self.run_dir / "tb", ignore_errors=True)  # a fresh run's curves start empty
+                self.loggers = RunLoggers(self.cfg, self.run_dir)
         self.state.sessions = self.earlier.sessions + 1
         self.bar = tqdm(total=sum(self.chunks_per_stage) * self.steps_per_chunk,
                         initial=self.state.chunk * self.steps_per_chunk, unit="step", unit_scale=True,
@@ -269,6 +275,7 @@ class Session:
                    updates_per_s=seeds * rec["updates"] / seconds)
         if self.primary:
             self.log.append(rec)
+            self.loggers.chunk(rec)
         return rec
 
     def watchdog(self, rec: dict, stage: Stage) -> None:
@@ -332,6 +339,9 @@ class Session:
             write_json_atomic(self.run_dir / "results.json", self.state.stages)
             write_text_atomic(self.run_dir / "results.md", tables.results_markdown(self.state.stages))
             self.plot_curves()
+            self.loggers.evaluation(entry, f"eval/{stage.name}")
+            for name in ("learning_curve", "league"):
+                self.loggers.figure(f"curves/{name}", self.run_dir / "plots" / f"{name}.png", env_steps)
         self.state.stage_index += 1
         self.state.stage_chunks = 0
         self.save()
@@ -445,6 +455,8 @@ class Session:
             table4 = self.table4()
             if table4 is not None:
                 summary["table4"] = table4
+                if self.primary:
+                    self.loggers.evaluation(table4, "table4")
         if self.primary and state.stages and not stopped:
             write_json_atomic(self.run_dir / "eval.json", state.stages[-1]["eval"])
         if self.primary:
@@ -456,6 +468,7 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
     """Train as `cfg` says; returns the summary (also written to summary.json). `stop_after_chunks`
     ends the session early after that many chunks in total, as a kill would (used by tests)."""
     experiment.check_resources(cfg)  # devices, processes (joined first), memory: before anything is opened
+    loggers.check(cfg)  # train.log's packages and W&B login, likewise
     run_dir = Path(cfg.run.dir) / cfg.run.name
     ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
     stage_ckpt = None
@@ -476,6 +489,8 @@ def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = 
         signals.restore()
         if session is not None and session.bar is not None:
             session.bar.close()
+        if session is not None and session.loggers is not None:
+            session.loggers.close()
         if stage_ckpt is not None:
             stage_ckpt.close()
         ckpt.close()

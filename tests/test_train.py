@@ -37,6 +37,26 @@ def metric_lines(run_dir):
     return [{k: v for k, v in r.items() if k not in training.TIMING_KEYS} for r in lines]
 
 
+def tb_scalars(log_dir):
+    """{tag: [(step, value), ...]} as TensorBoard's own reader sees a run's event files."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(log_dir), size_guidance={"scalars": 0})
+    events.Reload()
+    return {tag: [(e.step, e.value) for e in events.Scalars(tag)] for tag in events.Tags()["scalars"]}
+
+
+def assert_logged(scalars, record, prefix, step):
+    """Every number of `record` (nested dicts and lists, its per-seed part aside) once, at `step`."""
+    from jaxpursuit.runs.loggers import scalars as numbers
+
+    expected = dict(numbers(record, prefix))
+    assert expected
+    for tag, value in expected.items():
+        at_step = [v for s, v in scalars[tag] if s == step]
+        assert at_step == [pytest.approx(value, rel=1e-6, abs=1e-6)], (tag, step, at_step)
+
+
 def final_state(cfg, run_dir):
     setup = Setup.create(cfg)
     restored = loading.restore(setup, Checkpointer(run_dir / "checkpoints"), None)
@@ -73,7 +93,7 @@ def test_run_writes_its_directory_and_compiles_once(full_run):
 
 def test_resumed_run_equals_uninterrupted_run(full_run, tmp_path):
     cfg_full, summary_full, dir_full = full_run
-    cfg = tiny(tmp_path, "run.name=cut")
+    cfg = tiny(tmp_path, "run.name=cut", "train.log=[jsonl,tensorboard]")
     cut = training.run(cfg, stop_after_chunks=3, progress=False)  # chunk 3 runs but only chunk 2 is checkpointed
     assert not cut["complete"] and Checkpointer(tmp_path / "cut" / "checkpoints").latest_step() == 2
     with open(tmp_path / "cut" / "metrics.jsonl", "a") as f:
@@ -83,6 +103,13 @@ def test_resumed_run_equals_uninterrupted_run(full_run, tmp_path):
     assert resumed["complete"] and resumed["env_steps"] == summary_full["env_steps"]
     assert resumed["updates"] == summary_full["updates"] and resumed["stages"] == summary_full["stages"]
     assert metric_lines(tmp_path / "cut") == metric_lines(dir_full)
+    # TensorBoard holds every scalar of every metrics line once, at its env step: chunk 3, logged before
+    # the stop and again after the resume, was dropped from the first session's events (purge_step).
+    scalars = tb_scalars(tmp_path / "cut" / "tb")
+    for rec in map(json.loads, (tmp_path / "cut" / "metrics.jsonl").read_text().splitlines()):
+        assert_logged(scalars, {k: v for k, v in rec.items() if k != "stage"}, "train", rec["env_steps"])
+    assert_logged(scalars, resumed["stages"][0]["eval"], "eval/I", 128)
+    assert len(scalars["train/mean_return"]) == 4
     a, meta_a = final_state(cfg_full, dir_full)
     b, meta_b = final_state(cfg, tmp_path / "cut")
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
@@ -123,7 +150,7 @@ def test_seeds_train_side_by_side_in_one_program(full_run, tmp_path):
     of mean and spread; seed 0 follows the one-seed run of seed 0, and seed 1 starts from the key of a
     one-seed run of seed 1 (the vmapped program is the same for every seed)."""
     _, summary_0, dir_0 = full_run
-    cfg = tiny(tmp_path, "seeds=2")
+    cfg = tiny(tmp_path, "seeds=2", "train.log=[tensorboard]")
     assert cfg.run.name == "stageI-seeds0-1"
     summary = training.run(cfg, progress=False)
     assert summary["compilations"]["train_chunk"] == 1 and summary["seeds"] == 2 and summary["env_steps"] == 128
@@ -146,6 +173,17 @@ def test_seeds_train_side_by_side_in_one_program(full_run, tmp_path):
     assert rec["per_seed"]["critic_loss"][0] != rec["per_seed"]["critic_loss"][1]
     record = evaluate.main([f"run={tmp_path / cfg.run.name}", "episodes=4"])
     assert record["per_seed"] == ev["per_seed"]
+    # TensorBoard: each seed its own run (tb/seed0, tb/seed1) with its own values, the means in tb/
+    tb = tmp_path / cfg.run.name / "tb"
+    raw = [json.loads(line) for line in (tmp_path / cfg.run.name / "metrics.jsonl").read_text().splitlines()]
+    for i in range(2):
+        scalars = tb_scalars(tb / f"seed{i}")
+        for rec in raw:
+            assert_logged(scalars, {k: v[i] for k, v in rec["per_seed"].items()}, "train", rec["env_steps"])
+        assert_logged(scalars, ev["per_seed"][i], "eval/I", 128)
+    means = tb_scalars(tb)
+    assert_logged(means, {k: v for k, v in raw[-1].items() if k not in ("stage", "per_seed")}, "train", 128)
+    assert_logged(means, ev, "eval/I", 128)  # the means and, under eval/I/spread, the sample sds
 
 
 def test_evaluation_takes_another_opponent_and_scene(full_run):

@@ -147,6 +147,7 @@ def test_b_reward_is_as_reward_seen_from_b():
 
 def test_core_package_never_imports_the_optional_libraries():
     code = ("import sys, jaxpursuit, jaxpursuit.train, jaxpursuit.evaluate, jaxpursuit.wrappers; "
-            "bad = [m for m in ('gymnasium', 'pettingzoo') if m in sys.modules]; assert not bad, bad")
+            "optional = ('gymnasium', 'pettingzoo', 'gymnax', 'jaxmarl', 'tensorboardX', 'wandb'); "
+            "bad = [m for m in optional if m in sys.modules]; assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
 

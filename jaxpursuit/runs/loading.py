@@ -31,7 +31,7 @@ CONFIG_FILE = policy_dir.CONFIG_FILE
 RESUMABLE_KEYS = ("resume", "run.dir", "run.name", "train.total_env_steps", "curriculum.stage_env_steps",
                   "train.checkpoint_every", "train.keep_checkpoints", "train.devices", "train.debug_nans",
                   "dist.coordinator", "dist.num_processes", "dist.process_id", "eval.episodes", "eval.seed",
-                  "eval.b_mix", "eval.scene")
+                  "eval.b_mix", "eval.scene", "train.log", "train.wandb_mode", "train.wandb_project")
 
 
 def resolve(run: str | Path) -> Path:

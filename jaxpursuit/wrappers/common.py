@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxpursuit.env import EnvParams, PursuitEnv, dynamics, observation, rewards, scene
+from jaxpursuit.env import params as params_lib
 from jaxpursuit.env.pursuit import EnvState
 
 RENDER_FPS = 10  # 1 / dt of the default params
@@ -46,6 +47,25 @@ def reward_b(env: PursuitEnv, state: EnvState, info: dict, params: EnvParams) ->
     capture_a, capture_b = (info[k].astype(jnp.float32) for k in ("capture_A", "capture_B"))
     return rewards.reward(info["I1_B"], i2_b, info["penalty"], info["collision_B"], params, info["I1_A"],
                           info["speed_B"], capture_b - capture_a).astype(jnp.float32)
+
+
+def stage_env(stage: str, b_given: bool = False) -> tuple[PursuitEnv, EnvParams]:
+    """The env and training params of curriculum stage `stage` with the default config. `b_given`: B's
+    actions come from outside (two players), so a stage whose B is a trained policy is fine too."""
+    from jaxpursuit import config  # the config layer only where a stage is asked for
+    from jaxpursuit.experiment import Setup
+
+    cfg = config.load(["stage=all"])  # a later stage alone would need the run it continues from
+    stages = {s.name: s for s in Setup.create(cfg).stages}
+    if stage not in stages:
+        raise ValueError(f"stage must be one of {list(stages)}, got {stage!r}")
+    params = stages[stage].env_params
+    if b_given:  # B's own kind never acts; a scripted one keeps the params valid on the plain env
+        params = params.replace(b_mix=jnp.asarray([1.0, 0.0, 0.0, 0.0], jnp.float32))
+    if float(params.b_mix[params_lib.B_POLICY]) > 0:
+        raise ValueError(f"stage: stage {stage}'s B is a trained policy; use PursuitGymnax.self_play(run) for it")
+    # the stage's values on the plain env: the training env's league pool plays no part with a scripted B
+    return config.make_env(cfg), params.replace(b_pool=jnp.ones((1,), jnp.float32), opponent_params=None)
 
 
 def policy_env(run: str | Path = "shipped", seed_index: int = 0) -> tuple[PursuitEnv, EnvParams, Any]:
