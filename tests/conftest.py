@@ -45,7 +45,7 @@ FILE_SECONDS = {"test_train_resilience.py": 215, "test_curriculum.py": 205, "tes
                 "test_train_learns.py": 70, "test_notebooks.py": 70, "test_sac.py": 55, "test_crossq.py": 55,
                 "test_config_fuzz.py": 50, "test_wrappers.py": 45, "test_checkpoint.py": 45, "test_export.py": 45,
                 "test_controllers.py": 45, "test_policy.py": 40, "test_league.py": 35, "test_observation.py": 30,
-                "test_broadphase.py": 25}
+                "test_broadphase.py": 25, "test_wrappers_gymnax.py": 60, "test_wrappers_jaxmarl.py": 25}
 
 
 def pytest_collection_modifyitems(config, items):

@@ -62,14 +62,17 @@ def test_stage_params_and_a_trained_b_refused():
         PursuitGymnax(stage="VII")
 
 
-def test_steps_as_pursuit_env_in_the_installed_convention():
-    env = PursuitGymnax(ENV, PARAMS)
+def test_steps_as_pursuit_env_under_gymnax_wrappers_jitted_and_vmapped():
+    """gymnax's LogWrapper over its FlattenObservationWrapper over the env, under jit(vmap): the steps of
+    `PursuitEnv.step_transition` in the installed gymnax's convention, and each returned episode return
+    the sum of that episode's rewards."""
+    env = LogWrapper(FlattenObservationWrapper(PursuitGymnax(ENV, PARAMS)))
     params = env.default_params
     keys = jax.random.split(jax.random.key(3), N)
-    obs, state = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    obs, state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
     ours = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
     theirs = jax.jit(jax.vmap(ENV.step_transition, in_axes=(0, 0, 0, None)))
-    ref_state, ended = state, 0
+    ref_state, running, finished = state.env_state, np.zeros(N), 0
     for t in range(STEPS):
         k = jax.random.split(jax.random.key(100 + t), N)
         action = jax.random.uniform(jax.random.key(t), (N, 2), minval=-1, maxval=1)
@@ -79,32 +82,21 @@ def test_steps_as_pursuit_env_in_the_installed_convention():
         r_obs, ref_state, r_reward, r_done, r_info, final_obs = theirs(k, ref_state, action, PARAMS)
         for a, b in ((obs, r_obs), (reward, r_reward), (done, r_done)):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        for a, b in zip(jax.tree.leaves(state.env_state), jax.tree.leaves(ref_state), strict=True):
+            np.testing.assert_array_equal(a, b)
         if SPLIT_DONE:  # gymnax 1.x: the time limit apart from terminated, the pre-reset obs in info
             np.testing.assert_array_equal(out[3], r_info["terminated"])
             np.testing.assert_array_equal(out[4], r_info["truncated"])
             np.testing.assert_array_equal(info["final_observation"], final_obs)
-        ended += int(done.sum())
-    assert ended >= N  # every env reached at least one auto-reset
-
-
-def test_gymnax_wrappers_under_jit_vmap_report_episode_returns():
-    env = LogWrapper(FlattenObservationWrapper(PursuitGymnax(ENV, PARAMS)))
-    params = env.default_params
-    obs, state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.random.split(jax.random.key(5), N), params)
-    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
-    running, finished = np.zeros(N), []
-    for t in range(STEPS):
-        action = jax.random.uniform(jax.random.key(t), (N, 2), minval=-1, maxval=1)
-        obs, state, reward, done, info = unpack(step(jax.random.split(jax.random.key(t), N), state, action, params))
         running += np.asarray(reward)
         done = np.asarray(done)
         np.testing.assert_array_equal(info["returned_episode"], done)
         for i in np.flatnonzero(done):
             assert float(info["returned_episode_returns"][i]) == pytest.approx(running[i], rel=1e-4, abs=1e-3)
             assert 1 <= int(info["returned_episode_lengths"][i]) <= ENV.max_steps
-            finished.append(running[i])
+            finished += 1
         running[done] = 0.0
-    assert obs.shape == (N, ENV.obs_size) and len(finished) >= N
+    assert obs.shape == (N, ENV.obs_size) and finished >= N  # every env reached at least one auto-reset
 
 
 def test_rejax_sac_trains_on_it_and_beats_random_actions():

@@ -47,7 +47,10 @@ def test_is_a_multi_agent_env_with_two_agents_and_spaces():
 
 
 def test_steps_equal_pursuit_env_with_b_given_and_b_sees_its_own_side():
-    env = PursuitMARL(ENV, PARAMS)
+    """Under JaxMARL's LogWrapper, jitted and vmapped: the steps of `PursuitEnv.step_transition` with B's
+    action given; B's observation and reward those of A in the mirrored state; each car's returned
+    episode return the sum of its rewards."""
+    env = LogWrapper(PursuitMARL(ENV, PARAMS))
     obs, state = jax.vmap(env.reset)(jax.random.split(jax.random.key(1), N))
     ours = jax.jit(jax.vmap(env.step))
 
@@ -60,13 +63,13 @@ def test_steps_equal_pursuit_env_with_b_given_and_b_sees_its_own_side():
         return obs_a, obs_b, next_state, reward_a, reward_b, done, info
 
     theirs = jax.jit(jax.vmap(reference))
-    ref_state, ended = state, 0
+    ref_state, running, ended = state.env_state, np.zeros((N, 2)), 0
     for t in range(STEPS):
         keys = jax.random.split(jax.random.key(50 + t), N)
         act = actions(t)
         obs, state, rewards, dones, infos = ours(keys, state, act)
         obs_a, obs_b, ref_state, reward_a, reward_b, done, info = theirs(keys, ref_state, act["A"], act["B"])
-        for x, y in zip(jax.tree.leaves(state), jax.tree.leaves(ref_state), strict=True):
+        for x, y in zip(jax.tree.leaves(state.env_state), jax.tree.leaves(ref_state), strict=True):
             np.testing.assert_array_equal(x, y)
         np.testing.assert_array_equal(obs["A"], obs_a)
         np.testing.assert_array_equal(rewards["A"], reward_a)
@@ -76,6 +79,12 @@ def test_steps_equal_pursuit_env_with_b_given_and_b_sees_its_own_side():
             np.testing.assert_array_equal(dones[k], done)
         np.testing.assert_array_equal(dones["__all__"], infos["terminated"][:, 0] | infos["truncated"][:, 1])
         np.testing.assert_array_equal(infos["collision"], np.stack([info["collision_A"], info["collision_B"]], 1))
+        running += np.stack([rewards["A"], rewards["B"]], 1)
+        done = np.asarray(done)
+        np.testing.assert_array_equal(infos["returned_episode"], np.stack([done, done], 1))
+        for i in np.flatnonzero(done):
+            np.testing.assert_allclose(infos["returned_episode_returns"][i], running[i], rtol=1e-4, atol=1e-3)
+        running[done] = 0.0
         ended += int(done.sum())
     assert ended >= N
 
@@ -94,23 +103,6 @@ def test_reset_state_is_where_an_ended_episode_goes():
     for x, y in zip(jax.tree.leaves(state), jax.tree.leaves(start), strict=True):
         np.testing.assert_array_equal(x, y)
     np.testing.assert_allclose(obs["A"], ENV.observe(start, PARAMS), rtol=1e-6, atol=1e-6)  # jitted vs eager
-
-
-def test_jaxmarls_log_wrapper_returns_each_cars_episode_return():
-    env = LogWrapper(PursuitMARL(ENV, PARAMS))
-    _, state = jax.vmap(env.reset)(jax.random.split(jax.random.key(4), N))
-    step = jax.jit(jax.vmap(env.step))
-    running, finished = np.zeros((N, 2)), 0
-    for t in range(STEPS):
-        _, state, rewards, dones, info = step(jax.random.split(jax.random.key(t), N), state, actions(t))
-        running += np.stack([rewards["A"], rewards["B"]], 1)
-        done = np.asarray(dones["__all__"])
-        np.testing.assert_array_equal(info["returned_episode"], np.stack([done, done], 1))
-        for i in np.flatnonzero(done):
-            np.testing.assert_allclose(info["returned_episode_returns"][i], running[i], rtol=1e-4, atol=1e-3)
-            finished += 1
-        running[done] = 0.0
-    assert finished >= N
 
 
 def test_missing_jaxmarl_names_the_extra(monkeypatch):
