@@ -62,6 +62,20 @@ settings.load_profile("suite")
 K_SMALL = 4
 
 
+def import_without(monkeypatch, module: str, package: str):
+    """Import `module` afresh as if `package` were not installed (every module of it blocked); returns
+    what the import raised. monkeypatch puts everything back after the test."""
+    import importlib
+    import sys
+
+    monkeypatch.delitem(sys.modules, module, raising=False)
+    for name in [m for m in sys.modules if m.split(".")[0] == package]:
+        monkeypatch.setitem(sys.modules, name, None)
+    with pytest.raises(ImportError) as raised:
+        importlib.import_module(module)
+    return raised.value
+
+
 @functools.cache
 def pool_env(env: PursuitEnv, agent, max_snapshots: int = 1) -> PursuitEnv:
     """`env` with the league's pool as its policy opponent, as `loop.make_train` needs."""

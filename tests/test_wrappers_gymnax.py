@@ -1,9 +1,6 @@
 """The gymnax env: a real gymnax `Environment` under gymnax's own wrappers, jitted and vmapped; the same
 steps as `PursuitEnv`; the installed gymnax's step convention and registry; rejax's SAC learning on it."""
 
-import importlib
-import sys
-
 import jax
 import numpy as np
 import pytest
@@ -16,6 +13,7 @@ from gymnax.wrappers.purerl import FlattenObservationWrapper, LogWrapper  # noqa
 from jaxpursuit.env import PursuitEnv  # noqa: E402
 from jaxpursuit.wrappers import gymnax as pursuit_gymnax  # noqa: E402
 from jaxpursuit.wrappers.gymnax import ENV_ID, SPLIT_DONE, PursuitGymnax, PursuitGymnaxParams  # noqa: E402
+from tests.conftest import import_without  # noqa: E402
 
 ENV = PursuitEnv(max_obstacles=4, n_rays=3, max_steps=25)
 PARAMS = ENV.make_params(n_obstacles_min=2, n_obstacles_max=4, b_mix=(0.3, 0.3, 0.4, 0.0))
@@ -119,11 +117,7 @@ def test_rejax_sac_trains_on_it_and_beats_random_actions():
 
 
 def test_missing_gymnax_names_the_extra(monkeypatch):
-    monkeypatch.delitem(sys.modules, "jaxpursuit.wrappers.gymnax")
-    for name in [m for m in sys.modules if m.split(".")[0] == "gymnax"]:
-        monkeypatch.setitem(sys.modules, name, None)
-    with pytest.raises(ImportError, match=r'pip install -e "\.\[gymnax\]"'):
-        importlib.import_module("jaxpursuit.wrappers.gymnax")
+    assert 'pip install -e ".[gymnax]"' in str(import_without(monkeypatch, "jaxpursuit.wrappers.gymnax", "gymnax"))
     with pytest.raises(ImportError, match=r"\[gymnax\]"):
         from jaxpursuit import wrappers
 

@@ -1,9 +1,6 @@
 """The JaxMARL env: a `MultiAgentEnv` whose steps equal `PursuitEnv`'s with B's action given, B's side
 equal to A's in the mirrored state, dones that follow terminated or truncated, and JaxMARL's LogWrapper."""
 
-import importlib
-import sys
-
 import jax
 import numpy as np
 import pytest
@@ -16,6 +13,7 @@ from jaxmarl.wrappers.baselines import LogWrapper  # noqa: E402
 
 from jaxpursuit.env import PursuitEnv  # noqa: E402
 from jaxpursuit.wrappers.jaxmarl import ENV_ID, PursuitMARL, make  # noqa: E402
+from tests.conftest import import_without  # noqa: E402
 
 ENV = PursuitEnv(max_obstacles=4, n_rays=3, max_steps=25)
 PARAMS = ENV.make_params(n_obstacles_min=2, n_obstacles_max=4)
@@ -106,8 +104,4 @@ def test_reset_state_is_where_an_ended_episode_goes():
 
 
 def test_missing_jaxmarl_names_the_extra(monkeypatch):
-    monkeypatch.delitem(sys.modules, "jaxpursuit.wrappers.jaxmarl")
-    for name in [m for m in sys.modules if m.split(".")[0] == "jaxmarl"]:
-        monkeypatch.setitem(sys.modules, name, None)
-    with pytest.raises(ImportError, match=r'pip install -e "\.\[marl\]"'):
-        importlib.import_module("jaxpursuit.wrappers.jaxmarl")
+    assert 'pip install -e ".[marl]"' in str(import_without(monkeypatch, "jaxpursuit.wrappers.jaxmarl", "jaxmarl"))
