@@ -49,7 +49,6 @@ from jaxpursuit.report import tables
 from jaxpursuit.runs import loading, loggers
 from jaxpursuit.runs.atomic import write_json_atomic, write_text_atomic
 from jaxpursuit.runs.checkpoint import Checkpointer
-from jaxpursuit.runs.loggers import RunLoggers
 from jaxpursuit.runs.metrics_log import MetricsLog
 
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
@@ -176,7 +175,7 @@ class Session:
         self.chunks_per_stage = [config.stage_chunks(s.env_steps, t) for s in self.setup.stages]
         self.updates_per_iter = self.setup.updates_per_iter()
         self.log = MetricsLog(run_dir / "metrics.jsonl")
-        self.loggers: RunLoggers | None = None  # train.log's TensorBoard and W&B, opened by `start`
+        self.loggers: loggers.RunLoggers | None = None  # train.log's TensorBoard and W&B, opened by `start`
         if self.mesh is None:
             self.shardings = None
             self.init = jax.jit(programs.init)
@@ -221,7 +220,7 @@ class Session:
                                              stage_ends=list(self.earlier.stage_ends))
             if self.primary:
                 self.log.truncate(self.state.chunk)
-                self.loggers = RunLoggers(self.cfg, self.run_dir, start_step=int(self.runner.env_steps[0]))
+                self.loggers = loggers.RunLoggers(self.cfg, self.run_dir, start_step=int(self.runner.env_steps[0]))
             print(f"resumed {self.run_dir} at chunk {self.state.chunk} ({int(self.runner.env_steps[0])} env steps)",
                   file=sys.stderr)
         else:
@@ -237,7 +236,7 @@ class Session:
                 write_text_atomic(self.run_dir / "config.yaml", config.to_yaml(self.cfg))
                 self.log.path.unlink(missing_ok=True)
                 shutil.rmtree(self.run_dir / "tb", ignore_errors=True)  # a fresh run's curves start empty
-                self.loggers = RunLoggers(self.cfg, self.run_dir)
+                self.loggers = loggers.RunLoggers(self.cfg, self.run_dir)
         self.state.sessions = self.earlier.sessions + 1
         self.bar = tqdm(total=sum(self.chunks_per_stage) * self.steps_per_chunk,
                         initial=self.state.chunk * self.steps_per_chunk, unit="step", unit_scale=True,

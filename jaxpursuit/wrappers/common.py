@@ -18,8 +18,14 @@ from jaxpursuit.env.pursuit import EnvState
 RENDER_FPS = 10  # 1 / dt of the default params
 
 
-def env_and_params(env: PursuitEnv | None, params: EnvParams | None) -> tuple[PursuitEnv, EnvParams]:
-    """`env` (default: `PursuitEnv()`) and its validated `params` (default: the env's defaults)."""
+def env_and_params(env: PursuitEnv | None, params: EnvParams | None, stage: str | None = None,
+                   b_given: bool = False) -> tuple[PursuitEnv, EnvParams]:
+    """`env` (default: `PursuitEnv()`) and its validated `params` (default: the env's defaults), or
+    curriculum stage `stage`'s (`stage_env`, which `b_given` is passed to) where one is named."""
+    if stage is not None:
+        if env is not None or params is not None:
+            raise ValueError("give stage or env/params, not both")
+        env, params = stage_env(stage, b_given)
     env = PursuitEnv() if env is None else env
     return env, env.validate(env.default_params if params is None else params)
 
@@ -47,6 +53,14 @@ def reward_b(env: PursuitEnv, state: EnvState, info: dict, params: EnvParams) ->
     capture_a, capture_b = (info[k].astype(jnp.float32) for k in ("capture_A", "capture_B"))
     return rewards.reward(info["I1_B"], i2_b, info["penalty"], info["collision_B"], params, info["I1_A"],
                           info["speed_B"], capture_b - capture_a).astype(jnp.float32)
+
+
+def step_both(env: PursuitEnv, state: EnvState, action_a: jax.Array, action_b: jax.Array,
+              params: EnvParams) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict]:
+    """One step of both cars (B's action given, no reset): (A's obs, state, A's reward, B's reward (25)
+    from its own side, done, info)."""
+    obs_a, state, reward_a, done, info = env.step_env(None, state, action_a, params, action_b)
+    return obs_a, state, reward_a, reward_b(env, state, info, params), done, info
 
 
 def stage_env(stage: str, b_given: bool = False) -> tuple[PursuitEnv, EnvParams]:

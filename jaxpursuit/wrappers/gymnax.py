@@ -68,11 +68,7 @@ class PursuitGymnax(environment.Environment):
     def __init__(self, env: PursuitEnv | None = None, params: EnvParams | None = None,
                  stage: str | None = None) -> None:
         super().__init__()
-        if stage is not None:
-            if env is not None or params is not None:
-                raise ValueError("PursuitGymnax: give stage or env/params, not both")
-            env, params = common.stage_env(stage)
-        self.env, params = common.env_and_params(env, params)
+        self.env, params = common.env_and_params(env, params, stage)
         self._params = with_max_steps(params, self.env.max_steps)
         low, high = common.box_bounds(self.env, params)
         self._obs_space = spaces.Box(jnp.asarray(low), jnp.asarray(high), low.shape, jnp.float32)

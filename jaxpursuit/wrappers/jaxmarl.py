@@ -52,11 +52,7 @@ class PursuitMARL(MultiAgentEnv):
     def __init__(self, env: PursuitEnv | None = None, params: EnvParams | None = None,
                  stage: str | None = None) -> None:
         super().__init__(num_agents=len(AGENTS))
-        if stage is not None:
-            if env is not None or params is not None:
-                raise ValueError("PursuitMARL: give stage or env/params, not both")
-            env, params = common.stage_env(stage, b_given=True)
-        self.env, self.params = common.env_and_params(env, params)
+        self.env, self.params = common.env_and_params(env, params, stage, b_given=True)
         self.agents = list(AGENTS)
         low, high = common.box_bounds(self.env, self.params)
         self.observation_spaces = {a: spaces.Box(jnp.asarray(low), jnp.asarray(high), low.shape, jnp.float32)
@@ -85,9 +81,9 @@ class PursuitMARL(MultiAgentEnv):
 
     def transition(self, state: EnvState, actions: dict[str, jax.Array]) -> tuple:
         """`step_env` with A's observation alone (B's is taken once, after any reset)."""
-        obs_a, state, reward_a, done, info = self.env.step_env(None, state, actions["A"], self.params, actions["B"])
-        rewards = {"A": reward_a, "B": common.reward_b(self.env, state, info, self.params)}
-        return obs_a, state, rewards, dict.fromkeys((*AGENTS, "__all__"), done), per_agent(info)
+        obs_a, state, reward_a, reward_b, done, info = common.step_both(self.env, state, actions["A"], actions["B"],
+                                                                        self.params)
+        return obs_a, state, {"A": reward_a, "B": reward_b}, dict.fromkeys((*AGENTS, "__all__"), done), per_agent(info)
 
     @partial(jax.jit, static_argnums=(0,))
     def step(self, key: jax.Array, state: EnvState, actions: dict[str, jax.Array],

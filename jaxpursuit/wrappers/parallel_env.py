@@ -25,8 +25,8 @@ def _compiled(env: PursuitEnv):
         return (obs, env.observe_b(state, params)), state
 
     def step(state, action_a, action_b, params):
-        obs, state, reward, _, info = env.step_env(None, state, action_a, params, action_b)
-        return (obs, env.observe_b(state, params)), state, (reward, common.reward_b(env, state, info, params)), info
+        obs, state, reward_a, reward_b, _, info = common.step_both(env, state, action_a, action_b, params)
+        return (obs, env.observe_b(state, params)), state, (reward_a, reward_b), info
 
     return jax.jit(reset), jax.jit(step)
 
