@@ -29,12 +29,13 @@ RUN = ["env.max_obstacles=2", "env.max_steps=20", "curriculum.stages.I.n_obstacl
 PROBE = """
 import hashlib, json, sys
 import jax, numpy as np
-from jaxpursuit import config, training
-from jaxpursuit.experiment import Setup
+from jaxpursuit import config
+from jaxpursuit.jobs import host_loop
+from jaxpursuit.experiment.setup import Setup
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import Checkpointer
 cfg = config.load(sys.argv[1:])
-training.run(cfg, progress=False)
+host_loop.run(cfg, progress=False)
 ckpt = Checkpointer(f"{cfg.run.dir}/{cfg.run.name}/checkpoints")
 runner = loading.restore(Setup.create(cfg), ckpt, None).runner
 ckpt.close()

@@ -20,7 +20,6 @@ a load that comes and goes on a shared machine falls on both alike.
 from __future__ import annotations
 
 import argparse
-import functools
 import importlib
 import json
 import statistics
@@ -42,8 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 GRID_ENVS = (1, 256, 4096, 16384)
 GRID_OBSTACLES = (0, 16)
 GRID_RAYS = (1, 16)
-# --scene: obstacle sizes and start square of the default env, or of Table 1's stage VI (obstacles of
-# 6-20 m, crowded enough that B's broad-phase set often falls back to the full pass)
+# --scene: obstacle sizes and start square of the default env, or of Table 1's stage VI (obstacles of 6-20 m)
 SCENES = {"default": {}, "VI": {"obstacle_size_min": 6.0, "obstacle_size_max": 20.0, "start_size": 80.0}}
 
 
@@ -148,12 +146,10 @@ def changed() -> list[str]:
 
 
 def compare(rev: str, sizes: list[tuple[int, int, int]], repeats: int, work: float,
-            scene: str = "default", near: tuple[int, ...] = ()) -> list[dict]:
-    """Env-steps/s of the working tree's env ("new"), REV's ("old") and the working tree's with each
-    broad-phase size in `near` ("near<M>") at each (envs, obstacles, rays), `repeats` timed runs of each,
-    alternating new, old, ..., new, old, ... after a warm-up of all."""
-    variants = {"new": PursuitEnv, "old": env_class_at(rev),
-                **{f"near{m}": functools.partial(PursuitEnv, near_obstacles=m) for m in near}}
+            scene: str = "default") -> list[dict]:
+    """Env-steps/s of the working tree's env ("new") and REV's ("old") at each (envs, obstacles, rays),
+    `repeats` timed runs of each, alternating new, old, ..., new, old, ... after a warm-up of both."""
+    variants = {"new": PursuitEnv, "old": env_class_at(rev)}
     rows = []
     for n, k, r in sizes:
         n_steps = n_jax_steps(n, work)
@@ -199,8 +195,6 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--against", metavar="REV", help="time the working tree's env against REV's (JAX only)")
     ap.add_argument("--sizes", default="4096:16:1,1:16:1", help="with --against: envs:obstacles:rays, comma separated")
     ap.add_argument("--scene", default="default", choices=list(SCENES), help="with --against: the obstacles' sizes")
-    ap.add_argument("--near", default="", help="with --against: also the working tree's env with these broad-phase "
-                                               "sizes (near_obstacles), comma separated")
     ap.add_argument("--out", type=Path, help="also write the JSON result to this file")
     args = ap.parse_args(argv)
     if args.against:
@@ -209,8 +203,7 @@ def main(argv: list[str] | None = None) -> dict:
                   "command": "python -m bench.env_throughput " + " ".join(sys.argv[1:] if argv is None else argv),
                   "against": git_rev(args.against), "working_tree": git_rev("HEAD"), "uncommitted": changed(),
                   "repeats": args.repeats, "work": args.work, "scene": args.scene, "machine": report.machine(),
-                  "results": compare(args.against, sizes, args.repeats, args.work, args.scene,
-                                     tuple(int(m) for m in args.near.split(",") if m))}
+                  "results": compare(args.against, sizes, args.repeats, args.work, args.scene)}
         print(json.dumps(result, indent=1))
         if args.out:
             args.out.write_text(json.dumps(result, indent=1) + "\n")

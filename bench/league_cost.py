@@ -25,9 +25,10 @@ import time
 import jax
 import jax.numpy as jnp
 
-from jaxpursuit import config, league
-from jaxpursuit.experiment import Setup
-from jaxpursuit.league import LEAGUE, LeagueParams
+from jaxpursuit import config
+from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.loop import league
+from jaxpursuit.loop.league import LEAGUE, LeagueParams
 from jaxpursuit.runs.atomic import write_json_atomic
 
 SETTINGS = ("scripted", "frozen", "league")

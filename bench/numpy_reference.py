@@ -5,8 +5,7 @@ states in tests/test_numpy_reference.py. Everything the JAX step does is here, v
 obstacles and rays with broadcasting (no Python loop over envs): both cars' bicycle dynamics, B's
 scripted maneuver and avoidance layer, A's lidar fan over circles, boxes and walls, collisions, the
 indices (6), (7), (24), the reward (25), the observation, and auto-reset of the envs that are done.
-It visits every obstacle in every pass: the JAX step's broad phase (jaxpursuit/env/broadphase.py) is
-exact, so the reference needs none to stay equal to it.
+It visits every obstacle in every pass, as the JAX step does.
 Arrays are float32 like the JAX env. Random draws use NumPy's generator, so resets follow the same
 distributions as the JAX env but not the same numbers.
 """

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 
 from bench import report, sac_throughput
 from jaxpursuit import config
-from jaxpursuit.experiment import Setup
+from jaxpursuit.experiment.setup import Setup
 
 SETTINGS = ["stage=I", "train.num_envs=1", "train.updates_per_iter=1", "sac.batch_size=256",
             "sac.hidden=[256,256]", "train.learning_starts=0"]

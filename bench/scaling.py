@@ -65,7 +65,7 @@ def update_sweeps(grid: dict, repeats: int) -> dict:
         out = []
         for x, overrides, batch in cases:
             t0 = time.perf_counter()
-            run, flops, n = sac_throughput.update_case(config.load(overrides), batch)
+            run, flops, n, _ = sac_throughput.update_case(config.load(overrides), batch)
             compile_s = time.perf_counter() - t0
             sac_throughput.seconds(run)  # warm
             rates = [n / sac_throughput.seconds(run) for _ in range(repeats)]
@@ -99,7 +99,7 @@ PANELS = [  # (key, title, x label, y label, log x)
 def plot(curves: dict, path: Path, title: str) -> None:
     from matplotlib.figure import Figure
 
-    from jaxpursuit.viz.figures import save
+    from jaxpursuit.report.figures import save
 
     fig = Figure(figsize=(15, 8.5), layout="constrained")
     axes = fig.subplots(2, 3).ravel()

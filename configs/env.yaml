@@ -8,7 +8,6 @@ static:
   n_rays: 9               # lidar rays per car: ray 0 is the paper's front ray along psi (the one I2 uses), 8 more fan out in front
   max_steps: 500          # episode length M (50 s at dt = 0.1)
   obs_mode: egocentric    # or "paper" for eq (22); see docs in jaxpursuit/env/observation.py
-  near_obstacles: 0       # broad phase: obstacles each car keeps for its collision checks and B's avoidance (0: all of them; exact either way, slower on a CPU: docs/environment.md)
 
 params:
   # Indices and reward, eqs (6)-(8), (24), (25).

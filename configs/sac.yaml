@@ -1,8 +1,8 @@
 # Soft Actor-Critic (the paper's section III.A, eqs (13)-(21), Algorithm 1). Override as sac.<key>=value.
 batch_size: 256        # m in Algorithm 1 line 15: transitions per gradient step
 hidden: [256, 256]     # hidden widths of the actor and of each critic
-lr: 1.0e-3             # Adam step of critics, actor and temperature (lambda_Q = lambda_pi = lambda); see README
-lr_per_seed: null      # with seeds=K, K step sizes: seed i trains with the i-th, all in one program (a sweep)
+lr: 1.0e-3             # Adam step of critics, actor and temperature (lambda_Q = lambda_pi = lambda); ours, not the
+                       # usual 3e-4 (an early stage I probe, not committed); compare with seeds=3 sweep.sac.lr=[...]
 gamma: 0.99            # discount
 tau: 0.005             # Polyak rate of the target networks (Algorithm 1 lines 19-20)
 target_entropy: null   # H-bar of eq (21); null = -|A| = -2 (a stage may set its own, Algorithm 1 line 7)

@@ -37,7 +37,7 @@ dist:                  # several processes (hosts) in one run: each runs this co
   num_processes: 1     # 1 = one process; N joins N processes with jax.distributed.initialize; "auto" = detect
   process_id: null     # this process's rank, 0 .. num_processes-1
 
-league:               # the opponent league of a league stage (curriculum.stages.<name>.league=true; jaxpursuit/league.py)
+league:               # the opponent league of a league stage (curriculum.stages.<name>.league=true; jaxpursuit/loop/league.py)
   max_snapshots: 8     # static: slots for frozen snapshots of A's actor in the pool (the shape; values change freely)
   snapshots: null      # slots in use, 1 .. max_snapshots; null = all
   snapshot_every: 200000  # env steps between snapshots of A in a league stage (at least one chunk)

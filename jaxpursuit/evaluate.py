@@ -21,8 +21,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from jaxpursuit import cli, crossplay, evaluation
-from jaxpursuit.config import ConfigError
+from jaxpursuit.config import ConfigError, arguments
+from jaxpursuit.jobs import crossplay, eval_record
 from jaxpursuit.report import tables
 from jaxpursuit.runs.checkpoint import CheckpointError
 
@@ -33,9 +33,9 @@ USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [c
 
 
 def parse(argv: Sequence[str] | None) -> dict[str, str]:
-    out = cli.parse(argv, ("run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out", "plots",
-                           "plot_episodes", "matrix", "extra", "league"), USAGE,
-                    ints=("episodes", "checkpoint", "seed"))
+    out = arguments.parse(argv, ("run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out",
+                                 "plots", "plot_episodes", "matrix", "extra", "league"), USAGE,
+                          ints=("episodes", "checkpoint", "seed"))
     for flag in ("matrix", "league"):
         if out.get(flag, "false") not in ("true", "false"):
             raise SystemExit(f"{flag}: true or false, got {out[flag]!r}")
@@ -87,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
                   f"{record['compilations']} compilation(s) (XLA's count); written to "
                   f"{record['out']}/matrix.{{json,md,png}}")
             return record
-        record = evaluation.evaluate_run(
+        record = eval_record.evaluate_run(
             args["run"], overrides, int(args["checkpoint"]) if "checkpoint" in args else None,
             args.get("opponent_run"), out, int(args.get("plot_episodes", 3)) if args.get("plots") == "true" else 0)
     except ConfigError as e:

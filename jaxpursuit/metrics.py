@@ -2,7 +2,7 @@
 
 `make_rollout(env, act, record)` builds a pure function that plays one episode per key in parallel (no
 auto-reset) with a deterministic policy for A, counting per episode; `make_evaluator` is its counts
-alone and `jaxpursuit.viz.record` its per-step trace. `summarise` turns the counts into the `eval` record:
+alone and `jaxpursuit.report.record` its per-step trace. `summarise` turns the counts into the `eval` record:
 
 - A.time_ratio = p1 and B.time_ratio = p3, eq (31): the share of an episode's steps with
   Delta I1 = I1_A - I1_B > 0 (resp. < 0), averaged over episodes; ties.time_ratio = p2. M is the

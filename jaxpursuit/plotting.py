@@ -9,14 +9,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from jaxpursuit import cli
+from jaxpursuit.config import arguments
 from jaxpursuit.report.curves import learning_curves
 
 USAGE = "usage: python -m jaxpursuit.plotting runs=RUN[,RUN...] out=FILE.png [labels=A,B] [x=episodes|env_steps]"
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
-    args = cli.parse(argv, ("runs", "out", "labels", "x"), USAGE, required=("runs", "out"))
+    args = arguments.parse(argv, ("runs", "out", "labels", "x"), USAGE, required=("runs", "out"))
     runs = [Path(r) for r in args["runs"].split(",")]
     for r in runs:
         if not (r / "metrics.jsonl").exists():

@@ -14,7 +14,8 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from jaxpursuit import cli, config
+from jaxpursuit import config
+from jaxpursuit.config import arguments
 from jaxpursuit.runs import loading, policy_dir
 
 USAGE = 'usage: python -m jaxpursuit.policy run=runs/<name> out=policies/<name> [checkpoint=<step>] [command="..."]'
@@ -34,7 +35,7 @@ def save(run_dir: Path, out: Path, step: int | None = None, command: str | None 
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
-    args = cli.parse(argv, ("run", "out", "checkpoint", "command"), USAGE, required=("run", "out"),
+    args = arguments.parse(argv, ("run", "out", "checkpoint", "command"), USAGE, required=("run", "out"),
                      ints=("checkpoint",))
     try:
         out = save(Path(args["run"]), Path(args["out"]), int(args["checkpoint"]) if "checkpoint" in args else None,

@@ -1,4 +1,4 @@
-"""The training CLI: `key=value` overrides -> config -> `jaxpursuit.training.run`.
+"""The training CLI: `key=value` overrides -> config -> `jaxpursuit.jobs.host_loop.run`.
 
     python -m jaxpursuit.train stage=all                       # the curriculum I -> VI (Table 1)
     python -m jaxpursuit.train stage=I train.num_envs=64 seed=3 run.name=demo env.k1=2.0
@@ -16,8 +16,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from jaxpursuit import training
 from jaxpursuit.config import ConfigError
+from jaxpursuit.jobs import host_loop
 from jaxpursuit.report import tables
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import CheckpointError
@@ -26,10 +26,10 @@ from jaxpursuit.runs.checkpoint import CheckpointError
 def main(argv: Sequence[str] | None = None) -> dict:
     try:
         cfg = loading.resume_config(sys.argv[1:] if argv is None else argv)
-        summary = training.run(cfg)
+        summary = host_loop.run(cfg)
     except ConfigError as e:  # also those found once the run directory is read (run.name taken, init_from)
         raise SystemExit(f"config error: {e}") from None
-    except training.Diverged as e:
+    except host_loop.Diverged as e:
         raise SystemExit(f"diverged: {e}") from None
     except CheckpointError as e:
         raise SystemExit(f"checkpoint error: {e}") from None

@@ -45,7 +45,7 @@ FILE_SECONDS = {"test_train_resilience.py": 215, "test_curriculum.py": 205, "tes
                 "test_train_learns.py": 70, "test_notebooks.py": 70, "test_sac.py": 55, "test_crossq.py": 55,
                 "test_config_fuzz.py": 50, "test_wrappers.py": 45, "test_checkpoint.py": 45, "test_export.py": 45,
                 "test_controllers.py": 45, "test_policy.py": 40, "test_league.py": 35, "test_observation.py": 30,
-                "test_broadphase.py": 25, "test_wrappers_gymnax.py": 60, "test_wrappers_jaxmarl.py": 25}
+                "test_wrappers_gymnax.py": 60, "test_wrappers_jaxmarl.py": 25}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -79,7 +79,7 @@ def import_without(monkeypatch, module: str, package: str):
 @functools.cache
 def pool_env(env: PursuitEnv, agent, max_snapshots: int = 1) -> PursuitEnv:
     """`env` with the league's pool as its policy opponent, as `loop.make_train` needs."""
-    from jaxpursuit import league
+    from jaxpursuit.loop import league
 
     template = jax.eval_shape(agent.init, jax.random.key(0)).actor_params
     return league.pool_env(env, agent.deterministic_action, template, max_snapshots)
@@ -120,7 +120,7 @@ def tree_allclose(a, b, atol=1e-6) -> bool:
 def checkpoint_leaves(cfg, run_dir) -> tuple[dict, list[np.ndarray]]:
     """A run's latest checkpoint: its meta, and the runner's and opponent's leaves as NumPy arrays (PRNG
     keys as their data), for bit-for-bit comparisons of runs."""
-    from jaxpursuit.experiment import Setup
+    from jaxpursuit.experiment.setup import Setup
     from jaxpursuit.runs import loading
     from jaxpursuit.runs.checkpoint import Checkpointer
 

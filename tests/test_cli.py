@@ -2,20 +2,21 @@
 
 import pytest
 
-from jaxpursuit import cli, evaluate, export, plotting, policy
+from jaxpursuit import evaluate, export, plotting, policy
+from jaxpursuit.config import arguments
 
 
 def test_parse_takes_known_keys_and_names_the_bad_one():
-    assert cli.parse(["run=a", "seed=3"], ("run", "seed"), "usage", required=("run",), ints=("seed",)) == {
+    assert arguments.parse(["run=a", "seed=3"], ("run", "seed"), "usage", required=("run",), ints=("seed",)) == {
         "run": "a", "seed": "3"}
     with pytest.raises(SystemExit, match="usage; bad argument 'colour=red'"):
-        cli.parse(["colour=red"], ("run",), "usage")
+        arguments.parse(["colour=red"], ("run",), "usage")
     with pytest.raises(SystemExit, match="bad argument 'run'"):
-        cli.parse(["run"], ("run",), "usage")
+        arguments.parse(["run"], ("run",), "usage")
     with pytest.raises(SystemExit, match="run and out are required"):
-        cli.parse([], ("run", "out"), "usage", required=("run", "out"))
+        arguments.parse([], ("run", "out"), "usage", required=("run", "out"))
     with pytest.raises(SystemExit, match="seed: a whole number, got 'x'"):
-        cli.parse(["seed=x"], ("seed",), "usage", ints=("seed",))
+        arguments.parse(["seed=x"], ("seed",), "usage", ints=("seed",))
 
 
 @pytest.mark.parametrize("main, argv, match", [

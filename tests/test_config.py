@@ -6,22 +6,24 @@ import jax
 import numpy as np
 import pytest
 from conftest import backend_compilations
+from omegaconf import OmegaConf
 
 from jaxpursuit import config
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import DEFAULTS
-from jaxpursuit.experiment import Setup
+from jaxpursuit.experiment import factories
+from jaxpursuit.experiment.setup import Setup
 
 
 def test_defaults_load_and_build():
     cfg = config.load()
     assert cfg.stage == "I" and cfg.run.name == "stageI-seed0" and cfg.run.dir == "runs"
     assert list(cfg.sac.hidden) == [256, 256] and cfg.sac.target_policy is False
-    env = config.make_env(cfg)
+    env = factories.make_env(cfg)
     assert env.max_obstacles == 20
-    params = config.make_env_params(cfg, env)
+    params = factories.make_env_params(cfg, env)
     assert float(params.k1) == pytest.approx(DEFAULTS["k1"])
-    assert float(config.make_hyper(cfg, env).target_entropy) == -2.0  # -|A|
+    assert float(factories.make_hyper(cfg, env).target_entropy) == -2.0  # -|A|
 
 
 @pytest.mark.parametrize("arg, path, value", [
@@ -38,7 +40,7 @@ def test_defaults_load_and_build():
 ])
 def test_documented_keys_override(arg, path, value):
     cfg = config.load([arg])
-    got = config.OmegaConf.select(cfg, path)
+    got = OmegaConf.select(cfg, path)
     assert (list(got) if isinstance(value, list) else got) == value
 
 
@@ -48,8 +50,8 @@ def test_run_name_follows_stage_and_seed():
 
 def test_env_overrides_reach_env_and_params():
     cfg = config.load(["env.max_obstacles=8", "env.n_rays=3", "env.d0=4.0", "env.b_speed_max=6"])
-    env = config.make_env(cfg)
-    params = config.make_env_params(cfg, env)
+    env = factories.make_env(cfg)
+    params = factories.make_env_params(cfg, env)
     assert (env.max_obstacles, env.n_rays) == (8, 3)
     assert float(params.d0) == 4.0 and float(params.b_speed_max) == 6.0
 
@@ -76,7 +78,7 @@ def test_env_overrides_reach_env_and_params():
     (["stage=II..VII"], "stage"), (["stage=IV..II"], "stage"),
     (["stage=all", "train.total_env_steps=1000"], "train.total_env_steps"),
     (["env.max_steps=0"], "env.max_steps"), (["env.obs_mode=pixels"], "obs_mode"), (["noequals"], "noequals"),
-    (["env.near_obstacles=-1"], "env.near_obstacles"),
+    (["env.n_rays=0"], "env.n_rays"),
     # the league: sizes, weights, member names, the snapshot period, a Table 4 stage
     (["league.max_snapshots=0"], "league.max_snapshots"), (["league.max_snapshots=-2"], "league.max_snapshots"),
     (["league.snapshots=0"], "league.snapshots"), (["league.snapshots=9"], "league.snapshots"),  # max 8
@@ -103,7 +105,7 @@ def test_base_config_round_trips_through_yaml(tmp_path):
     cfg = config.load(["train.num_envs=32", "sac.hidden=[32]", "run.name=x"])
     path = tmp_path / "config.yaml"
     path.write_text(config.to_yaml(cfg))
-    again = config.load(base=config.OmegaConf.load(path))
+    again = config.load(base=OmegaConf.load(path))
     assert again == cfg
 
 
@@ -116,7 +118,7 @@ def test_static_options_match_the_env_constructor():
 
 
 def test_stage_selection_and_specs():
-    from jaxpursuit import curriculum
+    from jaxpursuit.config import curriculum
 
     assert curriculum.select(config.load(["stage=all"])) == ["I", "II", "III", "IV", "V", "VI"]
     assert curriculum.select(config.load(["stage=II..IV", "curriculum.init_from=runs/x"])) == ["II", "III", "IV"]
@@ -135,15 +137,15 @@ def test_stage_selection_and_specs():
 def test_a_stage_can_be_added_by_config_alone():
     extra = {"curriculum": {"stages": {"VII": {"b_mix": [0, 0, 0, 1], "n_obstacles": [12, 17], "obstacle_size": [6, 20],
                                                "start_size": 80.0, "env_steps": 1000}}}}
-    base = config.OmegaConf.merge(config._defaults(config.CONFIG_DIR), extra)
+    base = OmegaConf.merge(config.defaults(), extra)
     cfg = config.load(["stage=VI..VII", "curriculum.init_from=runs/x"], base=base)
-    from jaxpursuit import curriculum
+    from jaxpursuit.config import curriculum
 
     assert [s.name for s in curriculum.specs(cfg)] == ["VI", "VII"] and curriculum.specs(cfg)[1].self_play
 
 
 def test_non_progressive_baseline_spends_the_whole_budget_in_the_last_scene():
-    from jaxpursuit import curriculum
+    from jaxpursuit.config import curriculum
 
     cfg = config.load(["stage=all", "curriculum.progressive=false"])
     (spec,) = curriculum.specs(cfg)
@@ -161,7 +163,7 @@ def test_non_progressive_baseline_spends_the_whole_budget_in_the_last_scene():
 
 
 def test_a_stage_may_set_its_own_collision_penalty():
-    from jaxpursuit import curriculum
+    from jaxpursuit.config import curriculum
 
     cfg = config.load(["stage=all", "curriculum.stages.III.collision_penalty=20"])
     penalties = [s.env_overrides.get("collision_penalty") for s in curriculum.specs(cfg)]
@@ -188,18 +190,22 @@ def test_a_stage_may_set_any_traced_env_value():
             config.load(["stage=all", f"curriculum.stages.V.env.{key}"])
 
 
-def test_lr_per_seed_gives_each_seed_its_step_size():
-    """seeds=3 sac.lr_per_seed=[...]: the runner's optimisers hold seed i's own step size; a list of
-    another length is refused naming the key."""
+def test_an_old_config_with_lr_per_seed_loads_as_the_step_size_sweep():
+    """sac.lr_per_seed, the older spelling of sweep.sac.lr, is gone from the schema: an override of it is
+    refused naming the key, and a saved config that has it loads (config.migration) as the sweep, whose
+    runner holds seed i's own step size."""
     from jaxpursuit.agents.sac import SAC
 
     small = ["env.max_obstacles=3", "train.num_envs=2", "train.buffer_size=64", "sac.batch_size=8",
-             "sac.hidden=[8]", "train.learning_starts=0"]
-    with pytest.raises(config.ConfigError, match="sac.lr_per_seed"):
-        config.load([*small, "seeds=2", "sac.lr_per_seed=[1e-3,1e-4,1e-5]"])
-    with pytest.raises(config.ConfigError, match="sac.lr_per_seed"):
-        config.load([*small, "seeds=2", "sac.lr_per_seed=[1e-3,0]"])
-    setup = Setup.create(config.load([*small, "seeds=3", "sac.lr_per_seed=[1e-3,3e-4,1e-4]"]))
+             "sac.hidden=[8]", "train.learning_starts=0", "seeds=3"]
+    with pytest.raises(config.ConfigError, match="^sac.lr_per_seed"):
+        config.load([*small, "sac.lr_per_seed=[1e-3,3e-4,1e-4]"])
+    saved = OmegaConf.to_container(config.load(small))
+    saved["sac"]["lr_per_seed"] = [1e-3, 3e-4, 1e-4]
+    del saved["sweep"]
+    cfg = config.load(base=saved)
+    assert config.sweep_values(cfg) == {"sac.lr": [1e-3, 3e-4, 1e-4]} and "lr_per_seed" not in cfg.sac
+    setup = Setup.create(cfg)
     runner = jax.jit(setup.programs().init)(setup.keys(), setup.stages[0].env_params)
     np.testing.assert_allclose(np.asarray(SAC.lr(runner.agent)), [1e-3, 3e-4, 1e-4], rtol=1e-6)
 

@@ -10,14 +10,15 @@ import pytest
 from conftest import backend_compilations
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from omegaconf import ListConfig
+from omegaconf import ListConfig, OmegaConf
 
-from jaxpursuit import config, train, training
-from jaxpursuit.experiment import Setup
+from jaxpursuit import config, train
+from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.jobs import host_loop
 from jaxpursuit.runs import loading
 
 DEFAULT = config.load([])
-FLAT = {k: config.OmegaConf.select(DEFAULT, k) for k in loading.flat_keys(DEFAULT)}
+FLAT = {k: OmegaConf.select(DEFAULT, k) for k in loading.flat_keys(DEFAULT)}
 NAMES = {part for k in FLAT for part in k.split(".")}
 STAGES = list(DEFAULT.curriculum.stages)
 SIZES = ["seeds", "train.num_envs", "train.buffer_size", "train.iters_per_chunk", "train.checkpoint_every",
@@ -85,7 +86,7 @@ def test_every_bad_config_is_one_line_naming_its_key_before_compiling(noise, bad
         message = str(err.value)
         assert "\n" not in message and any(k in message for k in keys), (overrides, message)
         # The CLI says the same in one line, and never starts the run.
-        with mock.patch.object(training, "run", side_effect=AssertionError("a bad config reached training.run")):
+        with mock.patch.object(host_loop, "run", side_effect=AssertionError("a bad config reached host_loop.run")):
             with pytest.raises(SystemExit) as cli:
                 train.main([*noise, *overrides])
         assert str(cli.value) == f"config error: {message}"

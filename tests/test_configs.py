@@ -63,3 +63,34 @@ def test_config_builds_a_working_env(config):
     assert p.attack_angle == pytest.approx(math.pi / 6)
     obs, _ = jax.jit(env.reset)(jax.random.key(0), p)
     assert obs.shape == (env.obs_size,) and np.all(np.isfinite(np.asarray(obs)))
+
+
+def test_the_yaml_is_the_one_source_of_the_run_config_defaults():
+    """The schema holds no values (every key is MISSING, but a stage's optional keys, whose absence the
+    curriculum defines), and the learners' constructor defaults equal configs/sac.yaml and crossq.yaml."""
+    import dataclasses
+
+    from omegaconf import MISSING
+
+    from jaxpursuit.agents.crossq import CrossQ
+    from jaxpursuit.agents.sac import SAC
+    from jaxpursuit.config import schema
+
+    optional = {"target_entropy", "collision_penalty", "reset_buffer", "env", "league", "until", "check_every"}
+    for cls in (schema.Config, schema.RunConfig, schema.TrainConfig, schema.DistConfig, schema.SACConfig,
+                schema.CrossQConfig, schema.CurriculumConfig, schema.EvalConfig, schema.LeagueConfig,
+                schema.EnvConfig, schema.StageConfig):
+        for f in dataclasses.fields(cls):
+            if cls is schema.StageConfig and f.name in optional:
+                continue
+            assert f.default is MISSING or f.default_factory is not dataclasses.MISSING, (cls.__name__, f.name)
+    root = CONFIG.parent
+    for cls, yaml_file in ((SAC, "sac.yaml"), (CrossQ, "crossq.yaml"), (CrossQ, "sac.yaml")):
+        with open(root / yaml_file) as f:
+            values = yaml.safe_load(f)
+        ctor = {n: p.default for n, p in inspect.signature(cls.__init__).parameters.items()
+                if p.default is not inspect.Parameter.empty}
+        shared = {n: ctor[n] for n in ctor if n in values}
+        assert shared, (cls.__name__, yaml_file)
+        assert {n: list(v) if isinstance(v, tuple) else v for n, v in shared.items()} == \
+            {n: values[n] for n in shared}, (cls.__name__, yaml_file)

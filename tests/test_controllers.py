@@ -10,7 +10,7 @@ import pytest
 from jaxpursuit import metrics
 from jaxpursuit.baselines import controllers as C
 from jaxpursuit.env import PursuitEnv
-from jaxpursuit.viz import record
+from jaxpursuit.report import record
 
 ENV = PursuitEnv(max_steps=200)
 CLUTTER = {"n_obstacles_min": 8, "n_obstacles_max": 15, "obstacle_size_min": 4.0, "obstacle_size_max": 8.0,

@@ -6,9 +6,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpursuit import config, training
+from jaxpursuit import config
 from jaxpursuit.agents.crossq import CrossQ
 from jaxpursuit.agents.sac import SACHyper
+from jaxpursuit.jobs import host_loop
 from tests.test_train import TINY, final_state
 
 OBS, ACT, B = 5, 2, 32
@@ -98,7 +99,7 @@ def test_a_fixed_batch_is_learnt(agent):
 
 def test_agent_crossq_trains_through_the_loop_compiles_once_and_restores(tmp_path):
     cfg = config.load([*TINY, f"run.dir={tmp_path}", "run.name=cq", "agent=crossq", "crossq.warmup=4"])
-    summary = training.run(cfg, progress=False)
+    summary = host_loop.run(cfg, progress=False)
     assert summary["complete"] and summary["compilations"]["train_chunk"] == 1
     assert summary["updates"] == 128 // 4 - 32 // 4 + 1
     assert "agent: crossq" in (tmp_path / "cq" / "config.yaml").read_text()

@@ -6,9 +6,13 @@ import json
 import jax
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 
-from jaxpursuit import config, curriculum, evaluate, metrics, policy, training
-from jaxpursuit.experiment import Setup
+from jaxpursuit import config, evaluate, metrics, policy
+from jaxpursuit.config import curriculum
+from jaxpursuit.experiment import factories
+from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.jobs import host_loop
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import Checkpointer
 from tests.conftest import checkpoint_leaves
@@ -23,7 +27,7 @@ TINY_ALL = ["stage=all", "env.max_obstacles=17", "env.max_steps=20", "train.num_
 def all_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
     cfg = config.load([*TINY_ALL, f"run.dir={root}", "run.name=all"])
-    return cfg, training.run(cfg, progress=False), root
+    return cfg, host_loop.run(cfg, progress=False), root
 
 
 def test_tiny_stage_all_compiles_once_and_hands_a_to_b(all_run):
@@ -64,9 +68,9 @@ def test_a_later_stage_continues_from_the_end_of_the_one_before(all_run, tmp_pat
     with pytest.raises(config.ConfigError, match="curriculum.init_from.*stage V"):
         config.load(base)
     with pytest.raises(config.ConfigError, match="no checkpoint of the end of stage V"):
-        training.run(config.load([*base, f"curriculum.init_from={tmp_path / 'nothing'}"]), progress=False)
+        host_loop.run(config.load([*base, f"curriculum.init_from={tmp_path / 'nothing'}"]), progress=False)
     cfg = config.load([*base, f"curriculum.init_from={root / 'all'}", "run.name=six"])
-    summary = training.run(cfg, progress=False)
+    summary = host_loop.run(cfg, progress=False)
     (stage,) = summary["stages"]
     assert stage["name"] == "VI" and stage["env_steps"] == 160 + 32  # counters continue from the end of V
     # It started from V's end state: its result equals the stage=all run's stage VI, bit for bit.
@@ -100,9 +104,9 @@ def test_a_policy_directory_holds_the_runs_actors_and_plots_are_written(all_run,
     assert tree_equal(from_policy, from_run)  # the same actors, opponent and checkpoint, bit for bit
     with pytest.raises(SystemExit, match="config error: checkpoint: .* is a policy directory"):
         evaluate.main([f"run={pol}", "checkpoint=3", f"out={tmp_path / 'x.json'}"])
-    other = config.OmegaConf.load(pol / "config.yaml")
+    other = OmegaConf.load(pol / "config.yaml")
     other.sac.hidden = [8, 8]  # another network than the one stored
-    config.OmegaConf.save(other, pol / "config.yaml")
+    OmegaConf.save(other, pol / "config.yaml")
     with pytest.raises(SystemExit, match="^config error: run: .* does not fit its config.yaml"):
         evaluate.main([f"run={pol}", f"out={tmp_path / 'x.json'}"])
 
@@ -123,7 +127,7 @@ def tree_equal(a, b) -> bool:
 def test_tiny_baseline_run_trains_the_last_scene_for_the_whole_budget(tmp_path):
     cfg = config.load([*TINY_ALL, f"run.dir={tmp_path}", "curriculum.progressive=false"])
     assert cfg.run.name == "stageall-baseline-seed0"
-    summary = training.run(cfg, progress=False)
+    summary = host_loop.run(cfg, progress=False)
     assert summary["complete"] and summary["compilations"]["train_chunk"] == 1
     (stage,) = summary["stages"]
     assert stage["name"] == "baseline" and stage["env_steps"] == 6 * 32
@@ -163,7 +167,7 @@ def test_cross_play_matrix_plays_every_pairing_in_one_program(all_run, tmp_path)
     setup = Setup.create(cfg)
     params = setup.stages[-1].eval_params
     pp, pn = (controllers.make(setup.env, params, k) for k in ("pure_pursuit", "proportional_navigation"))
-    env = config.make_env(cfg, opponent=(controllers.act, pp))
+    env = factories.make_env(cfg, opponent=(controllers.act, pp))
     direct = metrics.summarise(jax.jit(metrics.make_evaluator(env, controllers.act, 6))(
         pp, env.validate(params.replace(opponent_params=pn, b_mix=np.array([0, 0, 0, 1], np.float32))),
         jax.random.key(cfg.eval.seed)))
@@ -222,7 +226,7 @@ def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_wou
              "curriculum.stages.I.check_every=32", "curriculum.stages.II.until=[A.time_ratio >= 2,A.win_rate>=0]",
              "curriculum.stages.II.check_every=32"]
     until_cfg = config.load([*until, "run.name=until"])
-    fixed, early = (training.run(c, progress=False) for c in (fixed_cfg, until_cfg))
+    fixed, early = (host_loop.run(c, progress=False) for c in (fixed_cfg, until_cfg))
     assert [s["env_steps"] for s in early["stages"]] == [s["env_steps"] for s in fixed["stages"]] == [32, 128]
     assert [s["eval"] for s in early["stages"]] == [s["eval"] for s in fixed["stages"]]
     assert early["stages"][0]["until"] == {"criteria": ["A.time_ratio >= 0"], "met": True, "checks": 1,
@@ -239,8 +243,8 @@ def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_wou
     assert "- stage II (A.time_ratio >= 2; A.win_rate >= 0): ran its whole budget of 96 env steps" in results
 
     cut_cfg = config.load([*until, "run.name=cut", "train.checkpoint_every=1"])
-    assert not training.run(cut_cfg, stop_after_chunks=2, progress=False)["complete"]  # inside II, one check in
-    resumed = training.run(loading.resume_config([*until, "run.name=cut", "train.checkpoint_every=1", "resume=true"]),
+    assert not host_loop.run(cut_cfg, stop_after_chunks=2, progress=False)["complete"]  # inside II, one check in
+    resumed = host_loop.run(loading.resume_config([*until, "run.name=cut", "train.checkpoint_every=1", "resume=true"]),
                            progress=False)
     assert resumed["stages"] == early["stages"]
     ends = resumed["stage_ends"]  # stage I's end came through the checkpoint; II ended in the resumed session

@@ -25,6 +25,7 @@ import ast
 import json
 import math
 import re
+import shutil
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -287,18 +288,13 @@ def test_the_check_fails_when_a_number_of_the_readme_table_changes(old, new):
 
 
 def _table_script():
-    sys.path.insert(0, str(ROOT / "docs" / "results"))
-    sys.dont_write_bytecode, write = True, sys.dont_write_bytecode  # no __pycache__ inside the site's sources
-    try:
-        import table
-    finally:
-        sys.path.pop(0)
-        sys.dont_write_bytecode = write
-    return table
+    from jaxpursuit.report import paper_table
+
+    return paper_table
 
 
 def _generated_blocks(text: str) -> list[tuple[str, str]]:
-    """(the block as the page shows it, as docs/results/table.py prints it) for every table of the kinds
+    """(the block as the page shows it, as python -m jaxpursuit.report table prints it) for every table of the kinds
     the script makes: the stage table against the paper and a run's summary row."""
     table = _table_script()
     out = []
@@ -341,13 +337,26 @@ def test_the_results_copy_is_the_shipped_policy_s_record():
     assert copy["command"] == "python -m jaxpursuit.train stage=all"
 
 
+def build_site(root: Path, site: Path) -> subprocess.CompletedProcess:
+    """mkdocs build --strict of the site under `root`, without -q: -q would hide the warnings that
+    --strict turns into a failure."""
+    return subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(root / "mkdocs.yml"),
+                           "-d", str(site)], capture_output=True, text=True, cwd=root)
+
+
 def test_site_builds_strict(tmp_path):
     """mkdocs --strict: a broken link, a missing picture, an anchor that is not there or a page left out
-    of the nav fails."""
-    out = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-f", str(ROOT / "mkdocs.yml"),
-                          "-d", str(tmp_path / "site")], capture_output=True, text=True, cwd=ROOT)
+    of the nav fails. The same build of a copy with one anchor broken on purpose fails, naming it."""
+    out = build_site(ROOT, tmp_path / "site")
     assert out.returncode == 0, out.stderr[-4000:]
     assert (tmp_path / "site" / "index.html").exists()
+    broken = tmp_path / "broken"
+    shutil.copytree(ROOT / "docs", broken / "docs")
+    shutil.copy(ROOT / "mkdocs.yml", broken / "mkdocs.yml")
+    with open(broken / "docs" / "index.md", "a") as f:
+        f.write("\nSee [nowhere](results.md#no-such-anchor).\n")
+    out = build_site(broken, tmp_path / "broken-site")
+    assert out.returncode != 0 and "no-such-anchor" in out.stderr, out.stderr[-4000:]
 
 
 def _prose(text: str) -> str:

@@ -5,8 +5,11 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from jaxpursuit import config, experiment, training
-from jaxpursuit.experiment import CompileCounter, Setup, named
+from jaxpursuit import config
+from jaxpursuit.experiment import resources
+from jaxpursuit.experiment.compile_counter import CompileCounter, named
+from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.jobs import host_loop
 
 TINY_TWO = ["stage=I..II", "env.max_obstacles=17", "env.max_steps=20", "train.num_envs=4", "train.iters_per_chunk=8",
             "curriculum.stage_env_steps=32", "train.learning_starts=16", "train.buffer_size=256",
@@ -52,7 +55,7 @@ def test_a_stage_that_recompiles_the_chunk_shows_in_the_summary(tmp_path, monkey
         return setup
 
     monkeypatch.setattr(Setup, "create", staticmethod(retyped))
-    summary = training.run(config.load([*TINY_TWO, f"run.dir={tmp_path}", "run.name=retyped"]), progress=False)
+    summary = host_loop.run(config.load([*TINY_TWO, f"run.dir={tmp_path}", "run.name=retyped"]), progress=False)
     assert summary["compilations"]["train_chunk"] == 2 and summary["complete"]
     assert summary["compilations"]["runner_init"] == 1
     assert summary["compilations"]["evaluate_policy"] == 1  # both stages' evaluations share it
@@ -69,13 +72,13 @@ def test_loading_a_config_asks_nothing_of_the_machine(monkeypatch):
     assert cfg.train.devices == 4
     Setup.create(cfg).evaluator(2)  # and its setup builds without asking either
     with pytest.raises(AssertionError, match="joined a cluster"):
-        experiment.check_resources(cfg)  # training it would
+        resources.check_resources(cfg)  # training it would
 
 
 def test_a_refused_run_opens_nothing(tmp_path):
     cfg = config.load([f"run.dir={tmp_path}", "run.name=big", "train.buffer_size=2000000000"])
     with pytest.raises(config.ConfigError, match="train.buffer_size"):
-        training.run(cfg, progress=False)
+        host_loop.run(cfg, progress=False)
     assert not (tmp_path / "big").exists()
 
 
@@ -93,10 +96,10 @@ def test_loading_a_run_without_checkpoints_says_so_and_creates_nothing(tmp_path)
 
 def test_check_resources_refuses_what_the_machine_cannot_give():
     with pytest.raises(config.ConfigError, match="train.devices"):
-        experiment.check_resources(config.load([f"train.devices={jax.device_count() + 1}"]))
+        resources.check_resources(config.load([f"train.devices={jax.device_count() + 1}"]))
     with pytest.raises(config.ConfigError, match="train.buffer_size.*GiB of replay buffer"):
-        experiment.check_resources(config.load(["train.buffer_size=2000000000"]))
-    experiment.check_resources(config.load([]))  # the defaults fit
+        resources.check_resources(config.load(["train.buffer_size=2000000000"]))
+    resources.check_resources(config.load([]))  # the defaults fit
 
 
 def _sweep_run(tmp_path, name, gammas, updates):
@@ -105,7 +108,7 @@ def _sweep_run(tmp_path, name, gammas, updates):
     cfg = config.load([*TINY, f"run.dir={tmp_path}", f"run.name={name}", "seeds=2",
                        f"sweep.sac.gamma=[{gammas[0]},{gammas[1]}]", f"sweep.train.updates_per_iter=[{updates[0]},"
                        f"{updates[1]}]"])
-    return cfg, training.run(cfg, stop_after_chunks=2, progress=False)  # updates from chunk 2 on; its checkpoint
+    return cfg, host_loop.run(cfg, stop_after_chunks=2, progress=False)  # updates from chunk 2 on; its checkpoint
 
 
 def test_a_sweep_gives_each_seed_its_own_value_bit_for_bit(tmp_path):
@@ -143,8 +146,3 @@ def test_a_sweep_gives_each_seed_its_own_value_bit_for_bit(tmp_path):
 def test_a_bad_sweep_is_refused_naming_the_key(override, match):
     with pytest.raises(config.ConfigError, match=match):
         config.load(["seeds=2", override])
-
-
-def test_a_sweep_of_the_step_size_and_lr_per_seed_together_are_refused():
-    with pytest.raises(config.ConfigError, match=r"^sweep\.sac\.lr and sac\.lr_per_seed both"):
-        config.load(["seeds=2", "sweep.sac.lr=[1e-3,1e-4]", "sac.lr_per_seed=[1e-3,1e-4]"])

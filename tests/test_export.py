@@ -8,7 +8,8 @@ import jax
 import numpy as np
 import pytest
 
-from jaxpursuit import export, numpy_policy
+from jaxpursuit import export
+from jaxpursuit.agents import numpy_actor
 from jaxpursuit.runs import loading
 
 
@@ -25,14 +26,14 @@ def test_numpy_actor_matches_the_jax_actor_on_env_observations(shipped):
     keys = jax.random.split(jax.random.key(0), 256)
     obs, _ = jax.vmap(setup.env.reset, in_axes=(0, None))(keys, env_params)
     want = np.asarray(setup.agent.deterministic_action(actor, obs))
-    got = numpy_policy.load(path).act(np.asarray(obs))
+    got = numpy_actor.load(path).act(np.asarray(obs))
     assert got.dtype == np.float32 and got.shape == want.shape == (256, 2)
     np.testing.assert_allclose(got, want, atol=1e-5)
     assert np.std(want, axis=0).min() > 0.01  # the observations drive the actions: not a trivial match
 
 
 def test_numpy_policy_maps_to_physical_units_and_checks_the_obs_size(shipped):
-    pol = numpy_policy.load(shipped[0])
+    pol = numpy_actor.load(shipped[0])
     accel, steer = pol.physical(np.array([[-1.0, 1.0], [1.0, -1.0], [0.0, 0.0]]))
     env_params = shipped[2]
     np.testing.assert_allclose(accel, [env_params.a_min, env_params.a_max, 0.5 * (env_params.a_min + env_params.a_max)])

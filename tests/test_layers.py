@@ -13,17 +13,17 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 # Bottom to top (docs/architecture.md); a module belongs to the first layer with a prefix of its name.
 LAYERS = (
-    ("core", ("jaxpursuit.env", "jaxpursuit.agents", "jaxpursuit.baselines", "jaxpursuit.loop", "jaxpursuit.league",
-              "jaxpursuit.numpy_policy")),
+    ("core", ("jaxpursuit.env", "jaxpursuit.agents", "jaxpursuit.baselines", "jaxpursuit.loop")),
     ("metrics", ("jaxpursuit.metrics",)),
-    ("config", ("jaxpursuit.config", "jaxpursuit.curriculum", "jaxpursuit.parallel", "jaxpursuit.cli")),
-    ("experiment", ("jaxpursuit.experiment", "jaxpursuit.players")),
+    ("config", ("jaxpursuit.config",)),
+    ("experiment", ("jaxpursuit.experiment",)),
     ("runs", ("jaxpursuit.runs",)),
-    ("report", ("jaxpursuit.report", "jaxpursuit.viz")),
-    ("jobs", ("jaxpursuit.training", "jaxpursuit.evaluation", "jaxpursuit.crossplay", "jaxpursuit.wrappers")),
+    ("report", ("jaxpursuit.report",)),
+    ("jobs", ("jaxpursuit.jobs", "jaxpursuit.wrappers")),
     ("cli", ("jaxpursuit.train", "jaxpursuit.evaluate", "jaxpursuit.export", "jaxpursuit.policy",
-             "jaxpursuit.plotting")),
+             "jaxpursuit.plotting", "jaxpursuit.report.__main__")),
 )
+ROOT_MODULES = 8  # at most: the five CLIs, __init__ and two more (metrics.py)
 
 
 def modules(top: str = "jaxpursuit") -> dict[str, Path]:
@@ -39,10 +39,10 @@ ALL = {**PACKAGE, **BENCH}
 
 
 def layer(module: str) -> int | None:
-    for i, (_, prefixes) in enumerate(LAYERS):
-        if any(module == p or module.startswith(p + ".") for p in prefixes):
-            return i
-    return None
+    """The layer of the longest prefix of `module` in LAYERS (`jaxpursuit.report.__main__` is a CLI)."""
+    found = [(len(p), i) for i, (_, prefixes) in enumerate(LAYERS) for p in prefixes
+             if module == p or module.startswith(p + ".")]
+    return max(found)[1] if found else None
 
 
 def known(name: str) -> str | None:
@@ -91,6 +91,18 @@ GRAPH = {m: imports(m) for m in ALL}
 
 def test_every_package_module_has_a_layer():
     assert [m for m in PACKAGE if m != "jaxpursuit" and layer(m) is None] == []
+
+
+def test_the_folders_are_the_layers():
+    """The package root holds the CLIs and few more modules; every folder lies in one layer, so that a
+    module's path tells its layer."""
+    root = sorted(p.stem for p in (ROOT / "jaxpursuit").glob("*.py"))
+    assert len(root) <= ROOT_MODULES, root
+    assert set(root) - {"__init__"} <= {m.split(".")[1] for m in PACKAGE if m.count(".") == 1}
+    for folder in sorted(p for p in (ROOT / "jaxpursuit").iterdir() if (p / "__init__.py").exists()):
+        inside = {layer(m) for m in PACKAGE
+                  if m.startswith(f"jaxpursuit.{folder.name}.") and not m.endswith(".__main__")}
+        assert len(inside | {layer(f"jaxpursuit.{folder.name}")}) == 1, folder.name
 
 
 @pytest.mark.parametrize("module", sorted(PACKAGE))
@@ -144,7 +156,7 @@ def test_the_checker_sees_a_violation():
     """The checker itself can fail: a made-up module of the core importing the training job and using a
     private name of another module is caught on both counts."""
     probe = "jaxpursuit.env.probe"
-    targets, private = imports(probe, "from jaxpursuit import training\nfrom jaxpursuit.env import hashrng\n"
+    targets, private = imports(probe, "from jaxpursuit.jobs import host_loop\nfrom jaxpursuit.env import hashrng\n"
                                       "from jaxpursuit.metrics import _hidden\nhashrng._x\n")
-    assert "jaxpursuit.training" in targets and layer("jaxpursuit.training") > layer(probe)
+    assert "jaxpursuit.jobs.host_loop" in targets and layer("jaxpursuit.jobs.host_loop") > layer(probe)
     assert sorted(private) == ["from jaxpursuit.metrics import _hidden", "hashrng._x"]

@@ -7,11 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpursuit import league
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.env import EnvParams, PursuitEnv, hashrng, opponents
-from jaxpursuit.league import LEAGUE, N_ANCHORS, LeagueParams
-from jaxpursuit.loop import make_train, member_index
+from jaxpursuit.loop import league
+from jaxpursuit.loop.fused import make_train, member_index
+from jaxpursuit.loop.league import LEAGUE, N_ANCHORS, LeagueParams
 from tests.conftest import pool_env
 
 K = 3  # snapshot slots
@@ -178,7 +178,7 @@ def test_only_one_controller_drawn_means_every_episode_against_it(loop):
 
 def test_the_default_curriculum_s_league_stage_and_paper_observations():
     from jaxpursuit import config
-    from jaxpursuit.experiment import Setup
+    from jaxpursuit.experiment.setup import Setup
 
     for mode, controllers_in in (("egocentric", True), ("paper", False)):
         setup = Setup.create(config.load(["stage=all", f"env.obs_mode={mode}"]))

@@ -8,8 +8,8 @@ import pytest
 
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.env import PursuitEnv
-from jaxpursuit.league import LeagueParams
-from jaxpursuit.loop import make_train
+from jaxpursuit.loop.fused import make_train
+from jaxpursuit.loop.league import LeagueParams
 from tests.conftest import pool_env
 
 FIXED = LeagueParams.create()  # B as b_mix says

@@ -1,4 +1,4 @@
-"""Data parallel training (jaxpursuit/parallel.py): over the devices of several processes joined by
+"""Data parallel training (jaxpursuit/experiment/parallel.py): over the devices of several processes joined by
 jax.distributed (CPU, gloo; two devices per process), equal to the one-device run of the same config."""
 
 from __future__ import annotations
@@ -12,7 +12,9 @@ import sys
 import jax
 import pytest
 
-from jaxpursuit import config, experiment, training
+from jaxpursuit import config
+from jaxpursuit.experiment import resources
+from jaxpursuit.jobs import host_loop
 from tests.test_train import TINY, metric_lines
 
 COMPARED = ("episodes", "collisions_A", "mean_return", "critic_loss", "actor_loss", "alpha", "q_mean")
@@ -22,7 +24,7 @@ COMPARED = ("episodes", "collisions_A", "mean_return", "critic_loss", "actor_los
 def one_device(tmp_path_factory):
     """The metric lines of the tiny run on one device (4 chunks, checkpoints at chunks 2 and 4)."""
     root = tmp_path_factory.mktemp("runs")
-    training.run(config.load([*TINY, f"run.dir={root}", "run.name=one"]), progress=False)
+    host_loop.run(config.load([*TINY, f"run.dir={root}", "run.name=one"]), progress=False)
     return metric_lines(root / "one")
 
 
@@ -35,16 +37,19 @@ def assert_same_metrics(lines, reference):
 
 TWO_PROCESSES = """
 import json, sys
-from jaxpursuit import config, experiment, training
+from jaxpursuit import config
+from jaxpursuit.experiment import parallel, resources
+from jaxpursuit.jobs import host_loop
 tiny, run_dir, port, pid = json.loads(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4]
 args = [*tiny, "run.dir=" + run_dir, "run.name=mh", "train.devices=auto", "dist.coordinator=127.0.0.1:" + port,
         "dist.num_processes=2", "dist.process_id=" + pid]
 try:  # the machine's devices are asked when training starts, not when a config loads
-    experiment.check_resources(config.load([*args, "train.num_envs=6"], join=True))
+    resources.check_resources(config.load([*args, "train.num_envs=6"], join=parallel.initialize))
 except config.ConfigError as e:
     print(e)
-training.run(config.load(args, join=True), stop_after_chunks=3, progress=False)  # as if killed after 3 (saved at 2)
-print(json.dumps(training.run(config.load([*args, "resume=true"], join=True), progress=False)))
+# as if killed after 3 (saved at 2)
+host_loop.run(config.load(args, join=parallel.initialize), stop_after_chunks=3, progress=False)
+print(json.dumps(host_loop.run(config.load([*args, "resume=true"], join=parallel.initialize), progress=False)))
 """
 
 
@@ -86,4 +91,4 @@ def test_bad_dist_settings_are_refused_before_joining(extra, key):
 def test_more_devices_than_there_are_is_refused():
     too_many = config.load([*TINY, f"train.devices={jax.device_count() + 1}"])  # loads: no machine is asked
     with pytest.raises(config.ConfigError, match="train.devices"):
-        experiment.check_resources(too_many)
+        resources.check_resources(too_many)

@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 from conftest import backend_compilations
 
-from jaxpursuit import players
 from jaxpursuit.baselines import controllers
 from jaxpursuit.env import PursuitEnv
+from jaxpursuit.experiment import players
 
 
 def test_random_player_is_uniform_in_the_action_box_and_deterministic():

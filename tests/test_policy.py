@@ -35,13 +35,31 @@ def test_shipped_policy_beats_an_untrained_actor():
     assert trained["A"]["collision_rate"] <= 0.15
 
 
+# The record was made on another machine. Across CPUs float32 rounding differs (vector widths, FMA
+# contraction), and a rollout of up to 500 steps is chaotic, so an event (a crash, a capture, the sign of
+# Delta I1 at a step) can move by a step in a few episodes: on an AMD EPYC one episode of the 100 ended one
+# step earlier (mean_length 174.42 against 174.43; time ratio 2e-5 and return 4e-3 off). Every outcome
+# (P1, wins, draws, crashes, captures, standoffs) is counted exactly; the figures made of steps are held
+# to five such steps over the 100 episodes, far less than a changed actor or env moves them.
+STEP_TOL = {"mean_length": 0.05, "time_ratio": 5e-4, "mean_return": 0.05}
+
+
 def test_the_shipped_policy_still_plays_its_recorded_evaluation():
     """The actor as loaded now (its layers renamed since it was trained) gives the very stage VI record
-    stored beside it: the same 100 episodes, the same counts."""
+    stored beside it: the same 100 episodes, the same outcomes, and the step figures within STEP_TOL."""
     loaded = loading.load_actor("shipped")
     info = json.loads((policy_dir.SHIPPED / "policy.json").read_text())
     recorded = info["stages"][-1]["eval"]
     cfg = loaded.setup.cfg
     run = jax.jit(loaded.setup.evaluator(recorded["episodes"]))
     got = metrics.summarise_seeds(run(loaded.actor, loaded.opponent, loaded.env_params, jax.random.key(cfg.eval.seed)))
-    assert jax.tree.map(lambda a, b: abs(a - b) < 1e-6, got, recorded) == jax.tree.map(lambda _: True, recorded)
+    n = recorded["episodes"]
+
+    def same(path: str, want: float) -> bool:
+        value, tol = metrics.figure(got, path), STEP_TOL.get(path.rsplit(".", 1)[-1])
+        return abs(value - want) <= tol if tol is not None else round(value * n) == round(want * n)
+
+    figures = {f"{side}.{k}": v for side, row in recorded.items() if isinstance(row, dict) for k, v in row.items()}
+    figures.update({k: v for k, v in recorded.items() if not isinstance(v, dict) and k != "episodes"})
+    assert got["episodes"] == n and set(figures) == set(metrics.RECORD_FIGURES)
+    assert [p for p, want in figures.items() if not same(p, want)] == []

@@ -3,11 +3,12 @@ compile-once, vmap == loop."""
 
 import math
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import K_SMALL, jitted, small_env, tree_allclose
+from conftest import K_SMALL, backend_compilations, jitted, small_env, tree_allclose
 
 from jaxpursuit.env import CarState, EnvParams, PursuitEnv
 from jaxpursuit.env.scene import Obstacles
@@ -240,14 +241,10 @@ def test_step_transition_returns_pre_reset_observation():
 
 # ---------------------------------------------------------------- compile once
 def test_changing_param_values_never_recompiles():
+    """Stages' values, and a .replace re-cast by validate, reuse one program: chex counts its traces
+    (an error at a second one) and XLA's compile events its compilations."""
     env = small_env()
-    traces = []
-
-    def counted(key, state, action, params):
-        traces.append(1)
-        return env.step(key, state, action, params)
-
-    step = jax.jit(jax.vmap(counted, in_axes=(0, 0, 0, None)))
+    step = jax.jit(jax.vmap(chex.assert_max_traces(env.step, n=1), in_axes=(0, 0, 0, None)))
     _, _, _, vreset, _ = jitted(env)
     stages = [
         dict(n_obstacles_min=1, n_obstacles_max=3, obstacle_size_min=1.0, obstacle_size_max=4.0,
@@ -257,14 +254,15 @@ def test_changing_param_values_never_recompiles():
         dict(n_obstacles_min=4, n_obstacles_max=4, obstacle_size_min=6.0, obstacle_size_max=20.0, d0=3.0,
              collision_penalty=0.0, b_avoid=0.0),
     ]
-    for st in stages:
-        p = env.make_params(**st)
-        _, states = vreset(jax.random.split(jax.random.key(0), 4), p)
+    with backend_compilations() as compiles:
+        for st in stages:
+            p = env.make_params(**st)
+            _, states = vreset(jax.random.split(jax.random.key(0), 4), p)
+            step(jax.random.split(jax.random.key(1), 4), states, jnp.zeros((4, 2)), p)
+        # .replace with a Python float is re-cast by validate, keeping the signature.
+        p = env.validate(env.make_params().replace(d0=3.0, n_obstacles_max=2))
         step(jax.random.split(jax.random.key(1), 4), states, jnp.zeros((4, 2)), p)
-    # .replace with a Python float is re-cast by validate, keeping the signature.
-    p = env.validate(env.make_params().replace(d0=3.0, n_obstacles_max=2))
-    step(jax.random.split(jax.random.key(1), 4), states, jnp.zeros((4, 2)), p)
-    assert len(traces) == 1
+    assert [c for c in compiles if "step" in c] == ["jit(step)"]
 
 
 def linear_actor(params, obs):

@@ -8,9 +8,11 @@ import shutil
 import jax
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 
-from jaxpursuit import config, evaluate, train, training
-from jaxpursuit.experiment import Setup
+from jaxpursuit import config, evaluate, train
+from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.jobs import host_loop
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import Checkpointer
 from tests.test_checkpoint import flip_bits
@@ -29,12 +31,12 @@ def full_run(tmp_path_factory):
     """One uninterrupted run of 4 chunks (checkpoints at chunks 2 and 4)."""
     root = tmp_path_factory.mktemp("runs")
     cfg = config.load([*TINY, f"run.dir={root}", "run.name=full"])
-    return cfg, training.run(cfg, progress=False), root / "full"
+    return cfg, host_loop.run(cfg, progress=False), root / "full"
 
 
 def metric_lines(run_dir):
     lines = [json.loads(s) for s in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    return [{k: v for k, v in r.items() if k not in training.TIMING_KEYS} for r in lines]
+    return [{k: v for k, v in r.items() if k not in host_loop.TIMING_KEYS} for r in lines]
 
 
 def tb_scalars(log_dir):
@@ -84,7 +86,7 @@ def test_run_writes_its_directory_and_compiles_once(full_run):
     assert json.loads((run_dir / "eval.json").read_text()) == ev
     assert json.loads((run_dir / "results.json").read_text()) == summary["stages"]
     assert "| I | Car A |" in (run_dir / "results.md").read_text()
-    assert config.load(base=config.OmegaConf.load(run_dir / "config.yaml")) == cfg
+    assert config.load(base=OmegaConf.load(run_dir / "config.yaml")) == cfg
     lines = metric_lines(run_dir)
     assert [r["chunk"] for r in lines] == [1, 2, 3, 4] and lines[-1]["env_steps"] == 128
     assert all(np.isfinite(v) for r in lines for v in r.values() if isinstance(v, float))
@@ -94,11 +96,11 @@ def test_run_writes_its_directory_and_compiles_once(full_run):
 def test_resumed_run_equals_uninterrupted_run(full_run, tmp_path):
     cfg_full, summary_full, dir_full = full_run
     cfg = tiny(tmp_path, "run.name=cut", "train.log=[jsonl,tensorboard]")
-    cut = training.run(cfg, stop_after_chunks=3, progress=False)  # chunk 3 runs but only chunk 2 is checkpointed
+    cut = host_loop.run(cfg, stop_after_chunks=3, progress=False)  # chunk 3 runs but only chunk 2 is checkpointed
     assert not cut["complete"] and Checkpointer(tmp_path / "cut" / "checkpoints").latest_step() == 2
     with open(tmp_path / "cut" / "metrics.jsonl", "a") as f:
         f.write('{"chunk": 4, "half a li')  # as if killed mid-write
-    resumed = training.run(loading.resume_config([*TINY, f"run.dir={tmp_path}", "run.name=cut", "resume=true"]),
+    resumed = host_loop.run(loading.resume_config([*TINY, f"run.dir={tmp_path}", "run.name=cut", "resume=true"]),
                         progress=False)
     assert resumed["complete"] and resumed["env_steps"] == summary_full["env_steps"]
     assert resumed["updates"] == summary_full["updates"] and resumed["stages"] == summary_full["stages"]
@@ -122,7 +124,7 @@ def test_resumed_run_equals_uninterrupted_run(full_run, tmp_path):
 def test_existing_run_needs_resume_and_resume_keeps_the_config(full_run):
     cfg, _, run_dir = full_run
     with pytest.raises(config.ConfigError, match="run.name"):
-        training.run(cfg, progress=False)
+        host_loop.run(cfg, progress=False)
     with pytest.raises(SystemExit, match=r"^config error: run.name: \S+full already holds a run; pass resume=true"):
         train.main([*TINY, f"run.dir={run_dir.parent}", "run.name=full"])  # one line from the CLI, no traceback
     base = [*TINY, f"run.dir={run_dir.parent}", "run.name=full", "resume=true"]
@@ -152,7 +154,7 @@ def test_seeds_train_side_by_side_in_one_program(full_run, tmp_path):
     _, summary_0, dir_0 = full_run
     cfg = tiny(tmp_path, "seeds=2", "train.log=[tensorboard]")
     assert cfg.run.name == "stageI-seeds0-1"
-    summary = training.run(cfg, progress=False)
+    summary = host_loop.run(cfg, progress=False)
     assert summary["compilations"]["train_chunk"] == 1 and summary["seeds"] == 2 and summary["env_steps"] == 128
     ev = summary["stages"][0]["eval"]
     assert ev["seeds"] == 2 and len(ev["per_seed"]) == 2 and ev["episodes"] == 4
@@ -235,6 +237,6 @@ def test_resume_refuses_a_checkpoint_of_another_config_or_a_damaged_one_in_one_l
         assert {k: v for k, v in record.items() if k != "compilations"} == {
             k: v for k, v in intact.items() if k != "compilations"}
     shutil.rmtree(damaged / "checkpoints" / "4")  # as the message says: resumes from chunk 2
-    resumed = training.run(loading.resume_config([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"]),
+    resumed = host_loop.run(loading.resume_config([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"]),
                            progress=False)
     assert resumed["complete"] and resumed["env_steps"] == 128

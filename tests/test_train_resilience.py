@@ -18,8 +18,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpursuit import config, train, training
-from jaxpursuit.experiment import Setup
+from jaxpursuit import config, train
+from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.jobs import host_loop
 from jaxpursuit.runs.checkpoint import Checkpointer
 from tests.conftest import checkpoint_leaves
 from tests.test_train import TINY, metric_lines, tiny  # every line parsed: a torn line fails there
@@ -42,7 +43,7 @@ def args(root, name, *extra):
 def reference(tmp_path_factory):
     """The run uninterrupted, in this process: (summary, metrics lines, final runner state)."""
     root = tmp_path_factory.mktemp("ref")
-    summary = training.run(config.load(args(root, "ref")), progress=False)
+    summary = host_loop.run(config.load(args(root, "ref")), progress=False)
     return summary, metric_lines(root / "ref"), final_leaves(root, "ref")
 
 
@@ -72,12 +73,12 @@ def assert_same_run(summary, run_dir, root, name, reference):
 def test_same_config_and_seed_give_identical_metrics_and_parameters(reference, tmp_path):
     """Bit for bit on one machine and install: every metric of every chunk, the networks, optimiser
     states, alpha, buffer, env states and RNG keys of the final checkpoint."""
-    summary = training.run(config.load(args(tmp_path, "again")), progress=False)
+    summary = host_loop.run(config.load(args(tmp_path, "again")), progress=False)
     assert_same_run(summary, tmp_path / "again", tmp_path, "again", reference)
     last = metric_lines(tmp_path / "again")[-1]  # the league was at work: both slots full, replaced since
     assert last["league_valid"] == [1, 1] and sum(last["league_games"]) > 0
     assert abs(sum(last["league_weights"]) - 1.0) < 1e-5
-    training.run(config.load(args(tmp_path, "seed1", "seed=1", "train.total_env_steps=64")), progress=False)
+    host_loop.run(config.load(args(tmp_path, "seed1", "seed=1", "train.total_env_steps=64")), progress=False)
     assert metric_lines(tmp_path / "seed1")[-1] != reference[1][1]  # the seed matters: the test can fail
 
 
@@ -106,7 +107,7 @@ def test_killed_at_random_points_and_resumed_the_run_equals_an_uninterrupted_one
     for sig, progress in plan:
         start = lines_now(run_dir)
         proc = launch(tmp_path, "killed")
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 180  # a hang, not a speed: a loaded 2-core machine takes its time
         if progress is None:  # while it imports, builds and compiles
             time.sleep(rng.uniform(0.5, 3.0))
         else:
@@ -160,8 +161,8 @@ def test_a_non_finite_loss_stops_the_run_naming_the_chunk_and_keeps_the_last_goo
     cfg = tiny(tmp_path, "run.name=nan", "train.learning_starts=68")  # the first update comes in chunk 3
     expected = (r"chunk 3 \(stage I\): .*critic_loss.*agent state \(networks, targets, optimisers\) "
                 r"\(\d+ non-finite.*chunk 2, is intact")
-    with pytest.raises(training.Diverged, match=expected):
-        training.run(cfg, progress=False)
+    with pytest.raises(host_loop.Diverged, match=expected):
+        host_loop.run(cfg, progress=False)
     ckpt = Checkpointer(tmp_path / "nan" / "checkpoints")
     assert ckpt.latest_step() == 2
     ckpt.close()

@@ -12,7 +12,7 @@ from PIL import Image
 
 from jaxpursuit import metrics
 from jaxpursuit.env import PursuitEnv
-from jaxpursuit.viz import animation, draw, figures, record
+from jaxpursuit.report import animation, draw, figures, record
 
 PNG, GIF = b"\x89PNG\r\n\x1a\n", b"GIF89a"
 

@@ -90,7 +90,7 @@ class SACState:
 class SAC:
     """Static parts of the agent (network shapes, optimisers); the numbers live in `SACState`/`SACHyper`."""
 
-    def __init__(self, obs_size: int, action_dim: int, hidden: Sequence[int] = (256, 256), lr: float = 3e-4,
+    def __init__(self, obs_size: int, action_dim: int, hidden: Sequence[int] = (256, 256), lr: float = 1e-3,
                  grad_clip: float | None = None, init_alpha: float = 1.0, target_policy: bool = False) -> None:
         check_hyper(hidden=hidden, lr=lr, grad_clip=grad_clip, init_alpha=init_alpha)
         self.obs_size, self.action_dim = obs_size, action_dim
@@ -98,7 +98,7 @@ class SAC:
         self.critic = networks.TwinCritic(hidden=tuple(hidden))
         chain = [] if grad_clip is None else [optax.clip_by_global_norm(grad_clip)]
         # the step size lives in the optimiser state (a traced value), so that runs side by side in one
-        # program may each have their own (`with_lr`, sac.lr_per_seed)
+        # program may each have their own (`with_lr`, sweep.sac.lr)
         self.opt = optax.chain(*chain, optax.inject_hyperparams(optax.adam)(learning_rate=lr))
         self.init_alpha = init_alpha
         self.target_policy = target_policy

@@ -38,7 +38,3 @@ def sincos(x: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 def sin(x: jax.Array) -> jax.Array:
     return sincos(x)[0]
-
-
-def cos(x: jax.Array) -> jax.Array:
-    return sincos(x)[1]

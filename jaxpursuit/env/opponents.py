@@ -144,12 +144,6 @@ def _ahead(car: CarState, params: EnvParams) -> jax.Array:
     return params.car_radius + jnp.abs(car.v) * params.b_avoid_lookahead
 
 
-def reach(car: CarState, params: EnvParams) -> jax.Array:
-    """How far from B an obstacle can still count in `avoid`: its look-ahead point's distance plus
-    b_avoid_dist."""
-    return _ahead(car, params) + params.b_avoid_dist
-
-
 def avoid(
     accel: jax.Array, steer: jax.Array, car: CarState, cos_phi: jax.Array, sin_phi: jax.Array,
     obstacles: scene.Obstacles, params: EnvParams, body_push: jax.Array,

@@ -13,9 +13,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxpursuit.env import broadphase, dynamics, fastmath, hashrng, observation, opponents, rewards, scene, subbatch
+from jaxpursuit.env import dynamics, fastmath, hashrng, observation, opponents, rewards, scene, subbatch
 from jaxpursuit.env import params as params_lib
-from jaxpursuit.env.broadphase import Nearby
 from jaxpursuit.env.dynamics import CarState
 from jaxpursuit.env.params import B_POLICY, EnvParams
 from jaxpursuit.env.scene import Obstacles
@@ -38,11 +37,8 @@ class EnvState:
     # int32 steps in a row that A (B) has held the other in its attack sector within attack_dist.
     held_a: jax.Array
     held_b: jax.Array
-    # Each car's broad-phase set (see jaxpursuit.env.broadphase); None where the env keeps none.
-    near_a: Nearby | None = None
-    near_b: Nearby | None = None
-    # b_push, near_a and near_b are derived from the cars and obstacles: after editing either by hand,
-    # recompute them with `env.refresh(state, params)`.
+    # b_push is derived from car B and the obstacles: after editing either by hand, recompute it with
+    # `env.refresh(state, params)`.
 
 
 class PursuitEnv:
@@ -59,10 +55,6 @@ class PursuitEnv:
         pool_size: members of a pool opponent (an opponent league): an episode whose B is the policy
             draws its member from ``EnvParams.b_pool`` at reset, and B plays
             ``apply(params, obs, member)``; 1 (default) is one policy, ``apply(params, obs)``.
-        near_obstacles: M, the obstacles each car keeps in its broad-phase set, so that the collision
-            checks and B's avoidance visit M instead of max_obstacles (exact: see
-            `jaxpursuit.env.broadphase`); 0 (default), or M >= max_obstacles, visits all of them. The
-            lidar always visits all. On a CPU the set's upkeep costs more than it saves (docs/environment.md).
     """
 
     action_size = 2
@@ -76,11 +68,9 @@ class PursuitEnv:
         opponent_apply: OpponentApply | None = None,
         opponent_params: Any = None,
         pool_size: int = 1,
-        near_obstacles: int = 0,
     ) -> None:
         for name, value, least in (("max_obstacles", max_obstacles, 0), ("n_rays", n_rays, 1),
-                                   ("max_steps", max_steps, 1), ("pool_size", pool_size, 1),
-                                   ("near_obstacles", near_obstacles, 0)):
+                                   ("max_steps", max_steps, 1), ("pool_size", pool_size, 1)):
             if not isinstance(value, int) or isinstance(value, bool) or value < least:
                 raise ValueError(f"PursuitEnv.{name} must be an int >= {least}, got {value!r}")
         self.obs_size = observation.obs_size(obs_mode, n_rays)
@@ -93,7 +83,6 @@ class PursuitEnv:
         self.opponent_apply = opponent_apply
         self._opponent_template = opponent_params
         self.pool_size = pool_size
-        self.near_obstacles = near_obstacles if 0 < near_obstacles < max_obstacles else 0
 
     # ------------------------------------------------------------------ params
     @property
@@ -138,7 +127,6 @@ class PursuitEnv:
             held_a=jnp.zeros((), jnp.int32),
             held_b=jnp.zeros((), jnp.int32),
         )
-        state = self._select_near(state)
         return self.observe(state, params), state
 
     def step_env(
@@ -170,20 +158,7 @@ class PursuitEnv:
         car_a, ca, sa, car_b, cb, sb = jax.lax.optimization_barrier((car_a, ca, sa, car_b, cb, sb))
         obstacles = state.obstacles
         lidar_a = scene.cast_lidar(car_a.x, car_a.y, ca, sa, self.n_rays, obstacles, params)
-        near_a, near_b = state.near_a, state.near_b
-        if self.near_obstacles:
-            # B's set must also serve its next step's avoidance (`_opponent_controls`), whose reach is longer.
-            near_a = broadphase.maintain(near_a, obstacles, car_a.x, car_a.y, params.car_radius)
-            near_b = broadphase.maintain(near_b, obstacles, car_b.x, car_b.y, opponents.reach(car_b, params))
-            sensed = self._sense(car_a, car_b, near_a.obstacles, near_b.obstacles, params)
-            # A crowded scene (more than M obstacles within reach) takes the full pass, for those envs alone.
-            crowded = ~(broadphase.covers(near_a, car_a.x, car_a.y, params.car_radius)
-                        & broadphase.covers(near_b, car_b.x, car_b.y, opponents.body_range(params)))
-            sensed = subbatch.where_some(crowded, lambda op: self._sense(op[0], op[1], op[2], op[2], op[3]),
-                                         sensed, (car_a, car_b, obstacles, params))
-        else:
-            sensed = self._sense(car_a, car_b, obstacles, obstacles, params)
-        collision_a, collision_b, b_push = sensed
+        collision_a, collision_b, b_push = self._sense(car_a, car_b, obstacles, params)
 
         pa, pb = (car_a.x, car_a.y, ca, sa), (car_b.x, car_b.y, cb, sb)
         i1_a = rewards.attack_index(*pa, *pb, params)
@@ -222,8 +197,7 @@ class PursuitEnv:
             "terminated": terminated,
             "truncated": truncated,
         }
-        new_state = state.replace(car_a=car_a, car_b=car_b, time=time, b_push=b_push, held_a=held_a, held_b=held_b,
-                                  near_a=near_a, near_b=near_b)
+        new_state = state.replace(car_a=car_a, car_b=car_b, time=time, b_push=b_push, held_a=held_a, held_b=held_b)
         return obs, new_state, reward.astype(jnp.float32), terminated | truncated, info
 
     def step(
@@ -256,13 +230,7 @@ class PursuitEnv:
     def refresh(self, state: EnvState, params: EnvParams) -> EnvState:
         """`state` with its derived fields recomputed from the cars and obstacles (after hand edits)."""
         b_push = opponents.body_sense(state.car_b.x, state.car_b.y, state.obstacles, params)[1]
-        return self._select_near(state.replace(b_push=b_push))
-
-    def _select_near(self, state: EnvState) -> EnvState:
-        if not self.near_obstacles:
-            return state
-        a, b, o, m = state.car_a, state.car_b, state.obstacles, self.near_obstacles
-        return state.replace(near_a=broadphase.select(o, a.x, a.y, m), near_b=broadphase.select(o, b.x, b.y, m))
+        return state.replace(b_push=b_push)
 
     # ------------------------------------------------------------------ views
     def lidar(self, state: EnvState, params: EnvParams, car: str = "A") -> jax.Array:
@@ -287,12 +255,11 @@ class PursuitEnv:
         return observation.observe(self.obs_mode, me, u_me, other, u_other, lidar, params)
 
     @staticmethod
-    def _sense(car_a: CarState, car_b: CarState, obstacles_a: Obstacles, obstacles_b: Obstacles,
+    def _sense(car_a: CarState, car_b: CarState, obstacles: Obstacles,
                params: EnvParams) -> tuple[jax.Array, jax.Array, jax.Array]:
-        """Both cars' collisions and B's avoidance field at its position (opponents.body_sense), each car
-        against its own obstacle set (all of them, or its broad-phase set)."""
-        collision_a = scene.clearance(car_a.x, car_a.y, obstacles_a, params) <= params.car_radius
-        clear_b, b_push = opponents.body_sense(car_b.x, car_b.y, obstacles_b, params)
+        """Both cars' collisions and B's avoidance field at its position (opponents.body_sense)."""
+        collision_a = scene.clearance(car_a.x, car_a.y, obstacles, params) <= params.car_radius
+        clear_b, b_push = opponents.body_sense(car_b.x, car_b.y, obstacles, params)
         return collision_a, clear_b <= params.car_radius, b_push
 
     @staticmethod
@@ -309,7 +276,7 @@ class PursuitEnv:
         t = state.time.astype(jnp.float32) * params.dt
         accel, steer = opponents.scripted_controls(state.opponent, car, t, params)
         sin_phi, cos_phi = fastmath.sincos(car.phi)
-        accel, steer = self._avoid(accel, steer, state, cos_phi, sin_phi, params)
+        accel, steer = opponents.avoid(accel, steer, car, cos_phi, sin_phi, state.obstacles, params, state.b_push)
         if self.opponent_apply is None:
             return accel, steer
 
@@ -324,21 +291,6 @@ class PursuitEnv:
         pa, ps = jax.lax.cond(params.b_mix[B_POLICY] > 0, policy, lambda _: (accel, steer), None)
         use = state.opponent.kind == B_POLICY
         return jnp.where(use, pa, accel), jnp.where(use, ps, steer)
-
-    def _avoid(self, accel: jax.Array, steer: jax.Array, state: EnvState, cos_phi: jax.Array, sin_phi: jax.Array,
-               params: EnvParams) -> tuple[jax.Array, jax.Array]:
-        """opponents.avoid over B's broad-phase set, or over all obstacles where that does not cover it."""
-        def blend(op):
-            return opponents.avoid(*op)
-
-        car = state.car_b
-        if not self.near_obstacles:
-            return blend((accel, steer, car, cos_phi, sin_phi, state.obstacles, params, state.b_push))
-        near = state.near_b
-        out = blend((accel, steer, car, cos_phi, sin_phi, near.obstacles, params, state.b_push))
-        crowded = ~broadphase.covers(near, car.x, car.y, opponents.reach(car, params))
-        return subbatch.where_some(crowded, blend, out, (accel, steer, car, cos_phi, sin_phi, state.obstacles, params,
-                                                         state.b_push))
 
     # ------------------------------------------------------------------ auto-reset
     def auto_reset(

@@ -1,8 +1,8 @@
 """`fn(operand)` where a per-env predicate holds, computed for those envs alone under a vmap.
 
 Under `jax.vmap` a `lax.cond` with a batched predicate becomes a select that runs both branches for
-every env. The env has work that few envs need at any one step (a fresh broad-phase set, the full
-obstacle pass of a crowded scene), so `where_some` carries a batching rule that gathers the envs whose
+every env. The env has work that few envs need at any one step (a fresh episode for the envs that
+ended: the auto-reset), so `where_some` carries a batching rule that gathers the envs whose
 predicate holds into a sub-batch of a fixed size, runs `fn` on it and puts the results back in place.
 If more envs need it at once than the sub-batch holds, `fn` runs for all of them and a select keeps
 the right rows: the answer is the same either way, only the cost differs.

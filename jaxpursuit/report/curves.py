@@ -16,8 +16,8 @@ import numpy as np
 from matplotlib.figure import Figure  # not pyplot: no global backend or figure state, so headless anywhere
 
 from jaxpursuit.metrics import mean_sd
+from jaxpursuit.report.figures import save
 from jaxpursuit.runs.metrics_log import MetricsLog
-from jaxpursuit.viz.figures import save
 
 X_AXES = ("episodes", "env_steps")
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from jaxpursuit.viz.figures import save
+from jaxpursuit.report.figures import save
 
 
 def heatmap(record: dict, out: Path) -> Path:

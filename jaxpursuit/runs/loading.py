@@ -18,10 +18,12 @@ import jax.numpy as jnp
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from jaxpursuit import config, curriculum, parallel
+from jaxpursuit import config
+from jaxpursuit.config import curriculum
 from jaxpursuit.env.params import EnvParams
-from jaxpursuit.experiment import Setup
-from jaxpursuit.loop import RunnerState
+from jaxpursuit.experiment import parallel
+from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.loop.fused import RunnerState
 from jaxpursuit.runs import policy_dir
 from jaxpursuit.runs.checkpoint import Checkpointer, CheckpointError
 
@@ -55,12 +57,12 @@ def resume_config(argv: Sequence[str]) -> DictConfig:
     """The config of `python -m jaxpursuit.train ARGV`: the defaults with the overrides, or for
     resume=true of an existing run its saved config, where the command line may change only
     RESUMABLE_KEYS. A multi-process config joins its processes (config.load's `join`)."""
-    cfg = config.load(argv, join=True)
+    cfg = config.load(argv, join=parallel.initialize)
     saved = Path(cfg.run.dir) / cfg.run.name / CONFIG_FILE
     if not cfg.resume or not saved.exists():
         return cfg
     old = OmegaConf.load(saved)
-    resumed = config.load(argv, base=old.copy(), join=True)
+    resumed = config.load(argv, base=old.copy(), join=parallel.initialize)
     for key in flat_keys(resumed):
         if key not in RESUMABLE_KEYS and OmegaConf.select(resumed, key) != OmegaConf.select(old, key):
             raise config.ConfigError(f"{key}: cannot change on resume (run has {OmegaConf.select(old, key)!r}, "

@@ -20,7 +20,7 @@ from jaxpursuit.config import ConfigError
 from jaxpursuit.runs.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
 
 POLICY_FILE, INFO_FILE, CONFIG_FILE = "policy.msgpack", "policy.json", "config.yaml"
-SHIPPED = Path(__file__).resolve().parents[1] / "policies" / "stageall-seed0"
+SHIPPED = Path(__file__).resolve().parent / "shipped" / "stageall-seed0"
 
 
 def is_policy_dir(path: Path | str) -> bool:

@@ -67,7 +67,8 @@ def stage_env(stage: str, b_given: bool = False) -> tuple[PursuitEnv, EnvParams]
     """The env and training params of curriculum stage `stage` with the default config. `b_given`: B's
     actions come from outside (two players), so a stage whose B is a trained policy is fine too."""
     from jaxpursuit import config  # the config layer only where a stage is asked for
-    from jaxpursuit.experiment import Setup
+    from jaxpursuit.experiment import factories
+    from jaxpursuit.experiment.setup import Setup
 
     cfg = config.load(["stage=all"])  # a later stage alone would need the run it continues from
     stages = {s.name: s for s in Setup.create(cfg).stages}
@@ -79,7 +80,7 @@ def stage_env(stage: str, b_given: bool = False) -> tuple[PursuitEnv, EnvParams]
     if float(params.b_mix[params_lib.B_POLICY]) > 0:
         raise ValueError(f"stage: stage {stage}'s B is a trained policy; use PursuitGymnax.self_play(run) for it")
     # the stage's values on the plain env: the training env's league pool plays no part with a scripted B
-    return config.make_env(cfg), params.replace(b_pool=jnp.ones((1,), jnp.float32), opponent_params=None)
+    return factories.make_env(cfg), params.replace(b_pool=jnp.ones((1,), jnp.float32), opponent_params=None)
 
 
 def policy_env(run: str | Path = "shipped", seed_index: int = 0) -> tuple[PursuitEnv, EnvParams, Any]:

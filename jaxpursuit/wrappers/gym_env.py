@@ -63,7 +63,7 @@ class PursuitGymEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode is None or self._state is None:
             return None
-        from jaxpursuit.viz.render import rgb_array
+        from jaxpursuit.report.render import rgb_array
 
         return rgb_array(self.env, self._state, self.params, self.render_size)
 

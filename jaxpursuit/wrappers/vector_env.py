@@ -150,7 +150,7 @@ class PursuitVectorEnv(gym.vector.VectorEnv):
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None or self._state is None:
             return None
-        from jaxpursuit.viz.render import rgb_array
+        from jaxpursuit.report.render import rgb_array
 
         state = jax.device_get(self._state)
         return tuple(rgb_array(self.env, jax.tree.map(lambda x, i=i: x[i], state), self.params, self.render_size)

@@ -10,9 +10,8 @@ from typing import Any
 import jax
 
 from jaxpursuit.env import EnvParams
-from jaxpursuit.experiment import Setup
-from jaxpursuit.report import curves
-from jaxpursuit.viz import animation, figures, record
+from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.report import animation, curves, figures, record
 
 
 def episode_figures(setup: Setup, env_params: EnvParams, actor_params: Any, opponent: Any, key: jax.Array,

@@ -1,7 +1,7 @@
 """A trained actor in plain NumPy, for deployment where JAX is absent (this module imports only NumPy).
 
-    from jaxpursuit import numpy_policy
-    policy = numpy_policy.load("policy.npz")      # written by python -m jaxpursuit.export
+    from jaxpursuit.agents import numpy_actor
+    policy = numpy_actor.load("policy.npz")      # written by python -m jaxpursuit.export
     action = policy.act(obs)                      # (..., obs_size) -> (..., 2) in [-1, 1]: tanh of the mean
     accel, steer = policy.physical(action)        # m/s^2 and rad, as the env maps them
 

@@ -3,7 +3,7 @@
     python -m jaxpursuit.train stage=I..V run.name=base                              # once
     python -m jaxpursuit.train stage=VI curriculum.init_from=runs/base run.name=<name> <overrides>
     python -m jaxpursuit.evaluate run=runs/<name> league=true                        # for each variant
-    python docs/results/variants.py OUT.json name=RUN_DIR ...                         # this file
+    python -m jaxpursuit.report variants OUT.json name=RUN_DIR ...                    # this file
 
 For each variant: its stage VI's settings (read from its saved config.yaml; `vi_env` is the stage's own
 env values whole), its end-of-VI evaluation (the final actor against A after V, VI's 100 episodes) and its
@@ -11,10 +11,11 @@ final actor against each classical controller as A and as B (its league/league.j
 """
 
 import json
-import sys
 from pathlib import Path
 
 import yaml
+
+from jaxpursuit.runs.atomic import write_json_atomic
 
 
 def vi_settings(run: Path) -> dict:
@@ -50,21 +51,15 @@ def markdown(result: dict) -> str:
     return "\n".join(lines)
 
 
-def main(out: Path, runs: dict[str, Path]) -> dict:
+def collect(out: Path, runs: dict[str, Path]) -> dict:
     variants = []
     for name, run in runs.items():
         summary = json.loads((run / "summary.json").read_text())
         league = json.loads((run / "league" / "league.json").read_text())
         variants.append({"variant": name, **vi_settings(run), "vi_eval": summary["stages"][-1]["eval"],
                          "versus_controllers": league["verdict"]})
-    result = {"command": "python docs/results/variants.py " + str(out) + " " +
+    result = {"command": "python -m jaxpursuit.report variants " + str(out) + " " +
               " ".join(f"{k}={v}" for k, v in runs.items()), "variants": variants}
-    out.write_text(json.dumps(result, indent=1) + "\n")
+    write_json_atomic(out, result)
     return result
 
-
-if __name__ == "__main__":
-    if len(sys.argv) < 3:
-        raise SystemExit("usage: python docs/results/variants.py OUT.json name=RUN_DIR ...")
-    pairs = dict(a.split("=", 1) for a in sys.argv[2:])
-    print(markdown(main(Path(sys.argv[1]), {k: Path(v) for k, v in pairs.items()})))

@@ -24,11 +24,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxpursuit import curriculum, evaluation, players
 from jaxpursuit.baselines import controllers
-from jaxpursuit.config import ConfigError
-from jaxpursuit.experiment import Setup
-from jaxpursuit.players import ACTOR, CONTROLLER, CONTROLLER_LABELS, RANDOM, Player
+from jaxpursuit.config import ConfigError, curriculum
+from jaxpursuit.experiment import players
+from jaxpursuit.experiment.players import ACTOR, CONTROLLER, CONTROLLER_LABELS, RANDOM, Player
+from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.jobs import eval_record
 from jaxpursuit.report import matrix, tables
 from jaxpursuit.runs import loading, policy_dir
 from jaxpursuit.runs.atomic import write_json_atomic, write_text_atomic
@@ -115,7 +116,7 @@ def league_verdict(run: str, overrides: Sequence[str], out: Path | None) -> dict
                               jax.random.key(cfg.eval.seed))
     record.update(run=str(run_dir), checkpoint=loaded.step, seed=cfg.eval.seed, final=final,
                   verdict=players.verdict(record, final))
-    out = evaluation.results_dir(run_dir) / "league" if out is None else Path(out)
+    out = eval_record.results_dir(run_dir) / "league" if out is None else Path(out)
     record["out"] = str(out)
     write_json_atomic(out / "league.json", record)
     write_text_atomic(out / "league.md", tables.verdict_markdown(record))
@@ -133,7 +134,7 @@ def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: P
                               jax.random.key(cfg.eval.seed))
     record.update(run=str(run_dir), extra=[str(d) for d in extra], seed=cfg.eval.seed, final=final)
     record["final_vs_classical"] = players.verdict(record, final)
-    out = evaluation.results_dir(run_dir) / "matrix" if out is None else Path(out)
+    out = eval_record.results_dir(run_dir) / "matrix" if out is None else Path(out)
     record["out"] = str(out)
     write_json_atomic(out / "matrix.json", record)
     write_text_atomic(out / "matrix.md", tables.matrix_markdown(record))

@@ -1,6 +1,6 @@
 """Several runs of one config (one per seed) as one result: each figure's mean, sample sd (ddof=1), per-seed values.
 
-    python docs/results/seeds.py OUT_DIR runs/stageall-seed0 runs/stageall-seed1 runs/stageall-seed2
+    python -m jaxpursuit.report seeds OUT_DIR runs/stageall-seed0 runs/stageall-seed1 runs/stageall-seed2
 
 Reads each run's summary.json (its stage records and `table4`) and, where `python -m jaxpursuit.evaluate
 run=RUN_DIR league=true` has written it, league/league.json (the final actor against each classical
@@ -8,16 +8,16 @@ controller, as A and as B). Writes OUT_DIR/seeds.json: for every stage and for e
 runs' records combined by `jaxpursuit.metrics.mean_sd` (each number {mean, sd, per_seed}), `table4` in the
 layout of a several-seed record (means, "spread" the sds), and each run's wall time and
 compilations; OUT_DIR/results.json, the stage records in the layout of a several-seed run's (each figure
-the mean, "spread" its sample sd), which `python docs/results/table.py` prints as "mean ± sd"; and copies
+the mean, "spread" its sample sd), which `python -m jaxpursuit.report table` prints as "mean ± sd"; and copies
 each run's summary.json and league.json into OUT_DIR/<run name>/.
 """
 
 import json
 import shutil
-import sys
 from pathlib import Path
 
 from jaxpursuit.metrics import mean_sd
+from jaxpursuit.runs.atomic import write_json_atomic
 
 
 def combine(records: list[dict]) -> dict:
@@ -42,13 +42,13 @@ def record_of(records: list[dict]) -> dict:
             "spread": tree(records, 1), "per_seed": records}
 
 
-def main(out: Path, runs: list[Path]) -> dict:
+def combine_runs(out: Path, runs: list[Path]) -> dict:
     summaries = [json.loads((r / "summary.json").read_text()) for r in runs]
     leagues = [json.loads((r / "league" / "league.json").read_text()) if (r / "league" / "league.json").exists()
                else None for r in runs]
     names = [s["name"] for s in summaries[0]["stages"]]
     result = {
-        "command": f"python docs/results/seeds.py {out} {' '.join(map(str, runs))}",
+        "command": f"python -m jaxpursuit.report seeds {out} {' '.join(map(str, runs))}",
         "runs": [str(r) for r in runs], "seeds": len(runs),
         "stages": [{"name": n, "eval": combine([next(s for s in sm["stages"] if s["name"] == n)["eval"]
                                                 for sm in summaries])} for n in names],
@@ -67,15 +67,10 @@ def main(out: Path, runs: list[Path]) -> dict:
         shutil.copy(run / "summary.json", out / run.name / "summary.json")
         if lg is not None:
             shutil.copy(run / "league" / "league.json", out / run.name / "league.json")
-    (out / "seeds.json").write_text(json.dumps(result, indent=1) + "\n")
+    write_json_atomic(out / "seeds.json", result)
     stages = [{"name": n, "env_steps": next(s for s in summaries[0]["stages"] if s["name"] == n)["env_steps"],
                "eval": record_of([next(s for s in sm["stages"] if s["name"] == n)["eval"] for sm in summaries])}
               for n in names]
-    (out / "results.json").write_text(json.dumps(stages, indent=1) + "\n")
+    write_json_atomic(out / "results.json", stages)
     return result
 
-
-if __name__ == "__main__":
-    if len(sys.argv) < 3:
-        raise SystemExit("usage: python docs/results/seeds.py OUT_DIR RUN_DIR...")
-    print(json.dumps(main(Path(sys.argv[1]), [Path(p) for p in sys.argv[2:]]), indent=1)[:4000])

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 
 from jaxpursuit import metrics
 from jaxpursuit.config import ConfigError
-from jaxpursuit.experiment import CompileCounter
+from jaxpursuit.experiment.compile_counter import CompileCounter
 from jaxpursuit.runs import loading, policy_dir
 from jaxpursuit.runs.atomic import write_json_atomic
 
@@ -58,7 +58,7 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
     out = results_dir(run_dir) / "eval.json" if out is None else Path(out)
     write_json_atomic(out, record)
     if plot_episodes:
-        from jaxpursuit.viz.run_figures import episode_figures  # matplotlib only when asked
+        from jaxpursuit.report.run_figures import episode_figures  # matplotlib only when asked
 
         record["plots"] = [str(p) for p in episode_figures(
             loaded.setup, env_params, actor, opponent, jax.random.key(cfg.eval.seed), cfg.eval.episodes, plot_dir,

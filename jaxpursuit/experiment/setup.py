@@ -6,15 +6,12 @@ gives the three programs of a run, each under its own name so that `CompileCount
 compilations of each from `jax.monitoring`'s events: `runner_init`, `train_chunk`, `evaluate_policy`.
 `check_resources(cfg)` asks the machine for what the config needs (devices, processes, memory); training
 calls it first (before it opens the run directory), while loading a saved config for evaluation never
-does; `Setup.mesh` and `config.load(..., join=True)` are the only other calls that ask.
+does; `Setup.mesh` and `config.load(..., join=parallel.initialize)` are the only other calls that ask.
 """
 
 from __future__ import annotations
 
-import collections
 import functools
-import os
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -24,65 +21,17 @@ import jax.numpy as jnp
 import numpy as np
 from omegaconf import DictConfig
 
-from jaxpursuit import config, curriculum, league, metrics, parallel
+from jaxpursuit import config, metrics
 from jaxpursuit.agents.sac import SAC, SACHyper
+from jaxpursuit.config import curriculum
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
-from jaxpursuit.league import LeagueParams
-from jaxpursuit.loop import RunnerState, make_train, over_seeds
-
-PROGRAMS = ("runner_init", "train_chunk", "evaluate_policy")  # the names XLA's compile events carry
-_BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
-_COMPILE_EVENTS = (_BACKEND_COMPILE, "/jax/core/compile/jaxpr_trace_duration",
-                   "/jax/core/compile/jaxpr_to_mlir_module_duration")
-
-
-class CompileCounter:
-    """XLA's compilations of each named program while active, from `jax.monitoring`'s own events (a
-    compile served by the persistent compilation cache still builds an executable, and counts).
-
-        with CompileCounter() as counter:
-            ...
-        counter.counts["train_chunk"], counter.seconds["train_chunk"]
-    """
-
-    def __init__(self, names: tuple[str, ...] = PROGRAMS, others: bool = False) -> None:
-        self.names, self.others = names, others  # others: count every other program too, by its own name
-        self.thread: int | None = None  # the events of the thread that entered it (jax's listeners are global)
-        self.counts: collections.Counter[str] = collections.Counter()
-        self.seconds: collections.Counter[str] = collections.Counter()
-
-    def _listen(self, event: str, duration: float, **kwargs: Any) -> None:
-        if event not in _COMPILE_EVENTS or threading.get_ident() != self.thread:
-            return
-        name = str(kwargs.get("fun_name", ""))
-        name = name[4:-1] if name.startswith("jit(") and name.endswith(")") else name
-        if name in self.names or self.others:
-            self.seconds[name] += duration  # tracing, lowering and compiling
-            if event == _BACKEND_COMPILE:
-                self.counts[name] += 1
-
-    def total_seconds(self) -> float:
-        return float(sum(self.seconds.values()))
-
-    def __enter__(self) -> CompileCounter:
-        self.thread = threading.get_ident()
-        jax.monitoring.register_event_duration_secs_listener(self._listen)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        jax.monitoring.unregister_event_duration_listener(self._listen)
-
-
-def named(fn: Callable, name: str) -> Callable:
-    """`fn` under `name`: the name jit gives the program, and so its compile events."""
-
-    @functools.wraps(fn)
-    def program(*args: Any) -> Any:
-        return fn(*args)
-
-    program.__name__ = program.__qualname__ = name
-    return program
+from jaxpursuit.experiment import factories, parallel
+from jaxpursuit.experiment.compile_counter import PROGRAMS, named
+from jaxpursuit.experiment.resources import device_count
+from jaxpursuit.loop import league
+from jaxpursuit.loop.fused import RunnerState, make_train, over_seeds
+from jaxpursuit.loop.league import LeagueParams
 
 
 @dataclass
@@ -142,18 +91,18 @@ class Setup:
 
     @classmethod
     def create(cls, cfg: DictConfig) -> Setup:
-        agent = config.make_agent(cfg, config.make_env(cfg))
+        agent = factories.make_agent(cfg, factories.make_env(cfg))
         # Every run's env can take a policy B, so that any stage sequence shares one compiled chunk; a
         # stage without self-play skips the network (its b_mix gives the policy no weight), so its slot
         # holds zeros of the actor's shapes (from eval_shape: an eager init compiles dozens of tiny ops,
         # seconds at every start of a process).
         shapes = jax.eval_shape(agent.init, jax.random.key(0)).actor_params
         template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
-        env = config.make_env(cfg, opponent=(agent.deterministic_action, template))
+        env = factories.make_env(cfg, opponent=(agent.deterministic_action, template))
         train_env = league.pool_env(env, agent.deterministic_action, template, cfg.league.max_snapshots)
-        stages = [Stage(spec=s, env_params=config.make_env_params(cfg, train_env, **s.env_overrides),
-                        eval_params=config.make_env_params(cfg, env, **s.eval_overrides),
-                        hyper=swept_hyper(cfg, config.make_hyper(cfg, env, s.target_entropy)),
+        stages = [Stage(spec=s, env_params=factories.make_env_params(cfg, train_env, **s.env_overrides),
+                        eval_params=factories.make_env_params(cfg, env, **s.eval_overrides),
+                        hyper=swept_hyper(cfg, factories.make_hyper(cfg, env, s.target_entropy)),
                         league=league_params(cfg, s))
                   for s in curriculum.specs(cfg)]
         return cls(cfg=cfg, env=env, train_env=train_env, agent=agent, stages=stages)
@@ -207,7 +156,7 @@ class Setup:
                                  iters_per_chunk=t.iters_per_chunk, max_snapshots=self.cfg.league.max_snapshots,
                                  shard_batch=None if mesh is None else parallel.batch_constraint(mesh))
         init_seeds = over_seeds(init, self.seeds, (0, None))
-        lrs = self.sweep.get("sac.lr", None if s.lr_per_seed is None else list(s.lr_per_seed))
+        lrs = self.sweep.get("sac.lr")
         if lrs is not None:  # each seed its own step size, held in its optimiser states
             lrs = jnp.asarray(lrs, jnp.float32)
             plain = init_seeds
@@ -273,37 +222,3 @@ def league_params(cfg: DictConfig, spec: curriculum.StageSpec) -> LeagueParams:
         snapshot_every=lg.snapshot_every if spec.league else 0,
         snapshots=lg.max_snapshots if lg.snapshots is None else lg.snapshots,
         base=[float(lg.anchors.get(name, 0.0)) if name in readable else 0.0 for name in league.ANCHORS])
-
-
-def device_count(cfg: DictConfig) -> int:
-    """How many devices train.devices asks for ("auto": all of them, over every process of a
-    multi-process run); refused naming the key. Joins the processes of `dist` first (once)."""
-    parallel.initialize(cfg.dist)
-    value, available = cfg.train.devices, jax.device_count()
-    if value == "auto":
-        return available
-    config.need(1 <= value <= available, "train.devices",
-                f"must be 'auto' or a whole number from 1 to the {available} device(s)", value)
-    config.need(jax.process_count() == 1 or value == available, "train.devices",
-                f"must be 'auto' or all {available} devices of the {jax.process_count()} processes", value)
-    return value
-
-
-def check_resources(cfg: DictConfig) -> None:
-    """What the config asks of this machine, checked before anything compiles (ConfigError naming the
-    key): the devices and processes of train.devices and dist, and on CPU the replay buffer's memory."""
-    n_dev = device_count(cfg)
-    t, s = cfg.train, cfg.sac
-    config.need(t.num_envs % n_dev == 0, "train.num_envs", f"must be a multiple of train.devices={n_dev} (each "
-                "device steps its share of the envs)", t.num_envs)
-    config.need(s.batch_size % n_dev == 0, "sac.batch_size", f"must be a multiple of train.devices={n_dev} (each "
-                "device takes its share of the batch)", s.batch_size)
-    if jax.default_backend() != "cpu":  # an accelerator's own out-of-memory error names the allocation
-        return
-    env = config.make_env(cfg)
-    per_transition = 4 * (2 * env.obs_size + env.action_size + 2)  # obs, next_obs, action, reward, terminated
-    need = cfg.seeds * t.buffer_size * per_transition
-    have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    config.need(need < have, "train.buffer_size", f"needs {need / 2**30:.1f} GiB of replay buffer (seeds x "
-                f"buffer_size x {per_transition} B), more than this machine's {have / 2**30:.1f} GiB of memory",
-                t.buffer_size)

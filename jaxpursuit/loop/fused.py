@@ -5,7 +5,7 @@ state (agent, replay buffer, batched envs, the opponent league, RNG, counters) a
 env_params, league_params, hyper, updates_per_iter)` runs `iters_per_chunk` iterations - act in every
 env, `env.step_transition` with auto-reset, add the batch to the buffer, then `updates_per_iter` SAC
 updates - and returns the new runner state and metrics reduced on device. B is drawn per episode from
-the league (`jaxpursuit.league`): the chunk sets the env's b_mix, b_pool and pool from the league's
+the league (`jaxpursuit.loop.league`): the chunk sets the env's b_mix, b_pool and pool from the league's
 weights as it starts (and takes the stage's snapshot of A first where `league_params` asks), counts
 every finished episode against its member, and at its end takes a league stage's periodic snapshot
 and recomputes the weights. `updates_per_iter` and every value in `env_params`, `league_params` and
@@ -16,16 +16,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import chex
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxpursuit import league
 from jaxpursuit.agents import replay
 from jaxpursuit.agents.sac import SAC, SACHyper, SACState, check_hyper
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import B_POLICY, EnvParams
-from jaxpursuit.league import LeagueParams, LeagueState
+from jaxpursuit.loop import league
+from jaxpursuit.loop.league import LeagueParams, LeagueState
 
 # What `SAC.update` reports; train_chunk averages each over the chunk's updates.
 UPDATE_METRICS = ("critic_loss", "q_mean", "actor_loss", "entropy", "alpha_loss", "alpha")
@@ -98,6 +99,10 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
         action = jnp.where(runner.env_steps < learning_starts, random_action, policy_action)
         obs, env_state, reward, done, info, final_obs = vstep(jax.random.split(k_env, num_envs), runner.env_state,
                                                               action, env_params)
+        # shape contracts, checked once at trace time (no cost in the compiled chunk)
+        chex.assert_shape([action], (num_envs, env.action_size))
+        chex.assert_shape([obs, final_obs, runner.obs], (num_envs, env.obs_size))
+        chex.assert_shape([reward, done, info["terminated"]], (num_envs,))
         transition = {"obs": runner.obs, "action": action, "reward": reward, "next_obs": final_obs,
                       "terminated": info["terminated"]}
         buffer = replay.add(runner.buffer, transition)

@@ -1,25 +1,25 @@
 """Print a run's per-stage evaluation against the paper's Tables 2-4 as a markdown table.
 
-    python docs/results/table.py docs/results/stageall-seed0.json
-    python docs/results/table.py docs/results/<run>/results.json   # a several-seed run: "mean ± sd"
-    python docs/results/table.py docs/results/<run>/summary.json   # wall time, steps, XLA's compilations
-    python docs/results/table.py docs/results/<run>/summary.json table4   # the paper's Table 4 comparison
+    python -m jaxpursuit.report table docs/results/stageall-seed0.json
+    python -m jaxpursuit.report table docs/results/<run>/results.json   # a several-seed run: "mean ± sd"
+    python -m jaxpursuit.report table docs/results/<run>/summary.json   # wall time, steps, XLA's compilations
+    python -m jaxpursuit.report table docs/results/<run>/summary.json table4   # the paper's Table 4 comparison
 
 The input is a run's `results.json` (a list of stage records) or a policy directory's `policy.json`
 (`{"stages": [...]}`); the paper's figures and the targets come from docs/results/targets.json, and B's
 kind per stage from the run's config.yaml beside the file (else configs/curriculum.yaml). The
 table starts with its `<!-- results: ... -->` line, so that tests/test_docs.py checks every number
 and every verdict in it against those two files. Paste it where it belongs; nothing is rewritten.
+Paths in that line are relative to the working directory: run it from the repository's root.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-PAPER = Path(__file__).with_name("targets.json")
+ROOT = Path.cwd()  # the result lines name files from the repository's root, where the command runs
+PAPER = ROOT / "docs" / "results" / "targets.json"
 
 
 def pct(x: float) -> str:
@@ -152,9 +152,3 @@ def generate(path: Path, header: str | None = None) -> str:
         return table4_table(path)
     return summary_table(path) if path.name == "summary.json" else table(path)
 
-
-if __name__ == "__main__":
-    if len(sys.argv) > 2 and sys.argv[2] == "table4":
-        print(table4_table(Path(sys.argv[1])))
-    else:
-        print(generate(Path(sys.argv[1])))

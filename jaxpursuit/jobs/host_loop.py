@@ -39,11 +39,15 @@ import numpy as np
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from jaxpursuit import config, curriculum, experiment, league, parallel
+from jaxpursuit import config
 from jaxpursuit.agents.sac import SAC
-from jaxpursuit.evaluation import POLICY_B
-from jaxpursuit.experiment import PROGRAMS, CompileCounter, Setup, Stage
-from jaxpursuit.loop import RunnerState
+from jaxpursuit.config import curriculum
+from jaxpursuit.experiment import parallel, resources
+from jaxpursuit.experiment.compile_counter import PROGRAMS, CompileCounter
+from jaxpursuit.experiment.setup import Setup, Stage
+from jaxpursuit.jobs.eval_record import POLICY_B
+from jaxpursuit.loop import league
+from jaxpursuit.loop.fused import RunnerState
 from jaxpursuit.metrics import figure, summarise_seeds
 from jaxpursuit.report import tables
 from jaxpursuit.runs import loading, loggers
@@ -466,7 +470,7 @@ class Session:
 def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = True) -> dict:
     """Train as `cfg` says; returns the summary (also written to summary.json). `stop_after_chunks`
     ends the session early after that many chunks in total, as a kill would (used by tests)."""
-    experiment.check_resources(cfg)  # devices, processes (joined first), memory: before anything is opened
+    resources.check_resources(cfg)  # devices, processes (joined first), memory: before anything is opened
     loggers.check(cfg)  # train.log's packages and W&B login, likewise
     run_dir = Path(cfg.run.dir) / cfg.run.name
     ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure  # not pyplot: no global backend or figure state, headless anywhere
 
+from jaxpursuit.report import draw
+from jaxpursuit.report.record import Episode
 from jaxpursuit.runs.atomic import replacing
-from jaxpursuit.viz import draw
-from jaxpursuit.viz.record import Episode
 
 
 def save(fig: Figure, out: Path | str) -> Path:

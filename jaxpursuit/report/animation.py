@@ -18,10 +18,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from PIL import Image
 
+from jaxpursuit.report import draw
+from jaxpursuit.report.figures import frame, outcome
+from jaxpursuit.report.record import Episode
 from jaxpursuit.runs.atomic import replacing
-from jaxpursuit.viz import draw
-from jaxpursuit.viz.figures import frame, outcome
-from jaxpursuit.viz.record import Episode
 
 WRITERS = (".gif", ".mp4")
 

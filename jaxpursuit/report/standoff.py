@@ -1,28 +1,27 @@
 """Why the self-play stage ends in standoffs: what A earns while both cars stand, against what it earns moving.
 
-    python docs/results/standoff.py RUN OUT.json     # RUN: a run or policy directory (its last stage's evaluation)
+    python -m jaxpursuit.report standoff RUN OUT.json     # RUN: a run or policy directory (its last stage's evaluation)
 
 Plays the run's own end-of-run evaluation episodes (`eval.seed`, its last stage's scene and B) recorded whole
-(`jaxpursuit.viz.record`), and splits them as the evaluation record's `standoff_rate` does: a standoff is an
+(`jaxpursuit.report.record`), and splits them as the evaluation record's `standoff_rate` does: a standoff is an
 episode whose last 10 s both cars spent under 0.5 m/s. For the standoffs' last 10 s it gives A's mean reward
 per step (25) and its parts k1 I1_A, k2 I2_A (0 at standstill: I2 = -|v| / (d + d0)), B's attack index I1_B,
 the distance between the cars and the share of steps A holds B in its attack sector; for the other episodes
 the same over the whole episode, and how many of them A ended by a collision.
 """
 
-import json
-import sys
 from pathlib import Path
 
 import jax
 import numpy as np
 
 from jaxpursuit.metrics import STANDOFF_SPEED, STANDOFF_TIME
+from jaxpursuit.report import record
 from jaxpursuit.runs import loading
-from jaxpursuit.viz import record
+from jaxpursuit.runs.atomic import write_json_atomic
 
 
-def main(run: str, out: Path) -> dict:
+def standoff_record(run: str, out: Path) -> dict:
     loaded = loading.load_actor(run)
     setup, cfg = loaded.setup, loaded.setup.cfg
     first = jax.tree.map(lambda x: x[0], (loaded.actor, loaded.opponent))
@@ -59,16 +58,10 @@ def main(run: str, out: Path) -> dict:
 
     stand = [e for e in episodes if standing(e)]
     moving = [e for e in episodes if not standing(e)]
-    result = {"command": f"python docs/results/standoff.py {run} {out}", "run": str(loading.resolve(run)),
+    result = {"command": f"python -m jaxpursuit.report standoff {run} {out}", "run": str(loading.resolve(run)),
               "stage": setup.stages[-1].name, "episodes": len(episodes), "standoffs": len(stand),
               "reward": {k: p[k] for k in ("k1", "k2", "k_rel", "stall_cost")},
               "standoff_last_10s": summary(stand, last), "other_episodes": summary(moving, 0)}
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    write_json_atomic(out, result)
     return result
 
-
-if __name__ == "__main__":
-    if len(sys.argv) != 3:
-        raise SystemExit("usage: python docs/results/standoff.py RUN OUT.json")
-    main(sys.argv[1], Path(sys.argv[2]))

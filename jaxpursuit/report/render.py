@@ -10,8 +10,8 @@ from matplotlib.figure import Figure
 
 from jaxpursuit.env import EnvParams, PursuitEnv, dynamics, scene
 from jaxpursuit.env.pursuit import EnvState
-from jaxpursuit.viz import draw
-from jaxpursuit.viz.record import used_obstacles
+from jaxpursuit.report import draw
+from jaxpursuit.report.record import used_obstacles
 
 
 def rgb_array(env: PursuitEnv, state: EnvState, params: EnvParams, size: int = 400) -> np.ndarray:

@@ -1,0 +1,51 @@
+"""The results CLI: tables and summaries of committed or fresh runs, for the docs' result pages.
+
+    python -m jaxpursuit.report table FILE [table4]         # a run's stages against Tables 2-4 (or Table 4)
+    python -m jaxpursuit.report seeds OUT_DIR RUN_DIR...     # several runs (one per seed) as one result
+    python -m jaxpursuit.report standoff RUN OUT.json        # why the last stage's episodes end in standoffs
+    python -m jaxpursuit.report variants OUT.json NAME=RUN_DIR ...   # stage VI trained several ways
+
+Run from the repository's root: the tables' result lines name files from there.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from jaxpursuit.report import paper_table, seed_summary, variants
+
+USAGE = __doc__.split("\n\n")[1].strip("\n")
+
+
+def main(argv: Sequence[str] | None = None) -> object:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help"):
+        print(__doc__)
+        return None
+    command, rest = args[0], args[1:]
+    if command == "table" and len(rest) in (1, 2) and rest[1:] in ([], ["table4"]):
+        text = paper_table.table4_table(Path(rest[0])) if rest[1:] else paper_table.generate(Path(rest[0]))
+        print(text)
+        return text
+    if command == "seeds" and len(rest) >= 2:
+        result = seed_summary.combine_runs(Path(rest[0]), [Path(p) for p in rest[1:]])
+    elif command == "standoff" and len(rest) == 2:
+        from jaxpursuit.report import standoff  # JAX and the run's actor only here
+
+        result = standoff.standoff_record(rest[0], Path(rest[1]))
+    elif command == "variants" and len(rest) >= 2 and all("=" in a for a in rest[1:]):
+        runs = dict(a.split("=", 1) for a in rest[1:])
+        result = variants.collect(Path(rest[0]), {k: Path(v) for k, v in runs.items()})
+        print(variants.markdown(result))
+        return result
+    else:
+        raise SystemExit(f"usage:\n{USAGE}\nbad arguments: {' '.join(args)!r}")
+    print(json.dumps(result, indent=1)[:4000])
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,88 @@
+"""python -m jaxpursuit.report: each command on committed results gives what is committed (the seed
+summary rebuilt from its runs' copies, the stage tables), the standoff analysis agrees with the shipped
+policy's own record, and bad arguments stop with the usage."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from jaxpursuit.report import __main__ as report_cli
+from jaxpursuit.report import paper_table
+
+ROOT = Path(__file__).resolve().parents[1]
+SEEDS = ROOT / "docs" / "results" / "stageall-seeds0-2-capture"
+
+
+def runs_from_copies(tmp_path: Path) -> list[Path]:
+    """Run directories rebuilt from the copies a seed summary keeps of each run (summary, league)."""
+    runs = []
+    for copy in sorted(SEEDS.glob("stageall-seed*")):
+        run = tmp_path / "runs" / copy.name
+        (run / "league").mkdir(parents=True)
+        shutil.copy(copy / "summary.json", run / "summary.json")
+        shutil.copy(copy / "league.json", run / "league" / "league.json")
+        runs.append(run)
+    return runs
+
+
+def test_seeds_rebuilds_the_committed_seed_summary(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)  # as documented: from the repository's root
+    out = tmp_path / "out"
+    report_cli.main(["seeds", str(out), *map(str, runs_from_copies(tmp_path))])
+    assert json.loads((out / "results.json").read_text()) == json.loads((SEEDS / "results.json").read_text())
+    got, committed = json.loads((out / "seeds.json").read_text()), json.loads((SEEDS / "seeds.json").read_text())
+    assert {k: v for k, v in got.items() if k not in ("command", "runs")} == \
+        {k: v for k, v in committed.items() if k not in ("command", "runs")}
+    assert got["command"].startswith("python -m jaxpursuit.report seeds ")
+    assert sorted(p.name for p in out.iterdir()) == ["results.json", "seeds.json", *(r.name for r in
+                                                                                    sorted(SEEDS.glob("stageall-seed*")))]
+
+
+def test_table_prints_the_stage_table_and_table4(capsys, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    text = report_cli.main(["table", "docs/results/stageall-seed0.json"])
+    assert text == paper_table.generate(ROOT / "docs/results/stageall-seed0.json")
+    assert text.startswith("<!-- results: docs/results/stageall-seed0.json docs/results/targets.json -->")
+    assert text.splitlines()[1] == paper_table.STAGE_HEADER and capsys.readouterr().out.strip() == text
+    four = report_cli.main(["table", "docs/results/stageall-seeds0-2-capture/stageall-seed0/summary.json", "table4"])
+    assert four.splitlines()[1] == paper_table.TABLE4_HEADER
+
+
+def test_variants_collects_each_runs_stage_vi(tmp_path):
+    run = ROOT / "docs" / "results" / "stageall-seed0-capture"
+    out = tmp_path / "variants.json"
+    result = report_cli.main(["variants", str(out), f"default={run}"])
+    (variant,) = result["variants"]
+    summary, league = (json.loads((run / f).read_text()) for f in ("summary.json", "league/league.json"))
+    assert variant["variant"] == "default" and variant["vi_eval"] == summary["stages"][-1]["eval"]
+    assert variant["versus_controllers"] == league["verdict"] and variant["vi_env"]["capture_reward"] == 100.0
+    assert json.loads(out.read_text()) == result
+
+
+def test_standoff_agrees_with_the_shipped_policys_record(tmp_path):
+    """The episodes recorded whole and split by the standoff rule give the counts of the evaluation
+    record stored with the policy (an independent path: metrics' counters)."""
+    from jaxpursuit.runs import policy_dir
+
+    out = tmp_path / "standoff.json"
+    result = report_cli.main(["standoff", "shipped", str(out)])
+    recorded = json.loads((policy_dir.SHIPPED / "policy.json").read_text())["stages"][-1]["eval"]
+    n = recorded["episodes"]
+    assert result["episodes"] == n and result["standoffs"] == round(recorded["standoff_rate"] * n)
+    collided = sum(g["A_collided"] for g in (result["standoff_last_10s"], result["other_episodes"]) if g)
+    assert collided == round(recorded["A"]["collision_rate"] * n)
+    assert json.loads(out.read_text()) == result
+
+
+@pytest.mark.parametrize("argv", [["tables", "x"], ["table"], ["seeds", "out"], ["variants", "out", "noequals"]])
+def test_bad_arguments_stop_with_the_usage(argv):
+    with pytest.raises(SystemExit, match="usage:"):
+        report_cli.main(argv)
+
+
+def test_help_lists_every_command(capsys):
+    report_cli.main(["--help"])
+    out = capsys.readouterr().out
+    assert all(f"jaxpursuit.report {c} " in out for c in ("table", "seeds", "standoff", "variants"))
