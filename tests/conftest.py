@@ -36,21 +36,25 @@ def pytest_xdist_auto_num_workers(config):
     return (os.cpu_count() or 1) + 1
 
 
-# Seconds each slow test file took in a whole-suite run on 2 cores (pytest --durations=0, summed per file).
-# xdist hands out whole files (--dist loadfile) in collection order (--no-loadscope-reorder), so the
-# slowest start first and the short ones fill in around them, instead of one slow file running alone at
-# the end. Only the order depends on these figures: a stale one costs time, never a result.
-FILE_SECONDS = {"test_train_resilience.py": 215, "test_curriculum.py": 205, "test_train.py": 175,
-                "test_experiment.py": 160, "test_pursuit.py": 135, "test_parallel.py": 115, "test_loop.py": 70,
-                "test_train_learns.py": 70, "test_notebooks.py": 70, "test_sac.py": 55, "test_crossq.py": 55,
-                "test_config_fuzz.py": 50, "test_wrappers.py": 45, "test_checkpoint.py": 45, "test_export.py": 45,
-                "test_controllers.py": 45, "test_policy.py": 40, "test_league.py": 35, "test_observation.py": 30,
-                "test_wrappers_gymnax.py": 60, "test_wrappers_jaxmarl.py": 25}
+# Seconds each slow test file took in a whole-suite run on 2 cores (pytest --durations=50, summed per file).
+# xdist hands out whole files (--dist loadfile) in collection order (--no-loadscope-reorder), one to each
+# worker and then a next one each, so the slowest start first and the short ones fill in around them,
+# instead of one slow file running alone at the end. test_train.py goes first: its first run compiles the
+# TINY_SHAPE programs, which the other files of that shape (queued behind files with programs of their
+# own) then load from the compilation cache instead of compiling them alongside it. Only the order
+# depends on these figures: a stale one costs time, never a result.
+FIRST = ("test_train.py", "test_wrappers_gymnax.py", "test_pursuit.py")
+FILE_SECONDS = {"test_curriculum.py": 360, "test_train_resilience.py": 280, "test_train.py": 270,
+                "test_parallel.py": 230, "test_wrappers_gymnax.py": 165, "test_pursuit.py": 160, "test_loop.py": 135,
+                "test_experiment.py": 135, "test_train_learns.py": 100, "test_notebooks.py": 100,
+                "test_config_fuzz.py": 85, "test_sac.py": 70, "test_crossq.py": 70, "test_checkpoint.py": 50,
+                "test_observation.py": 40, "test_policy.py": 40, "test_league.py": 35, "test_export.py": 35,
+                "test_wrappers_jaxmarl.py": 30, "test_wrappers.py": 25, "test_report_cli.py": 20}
 
 
 def pytest_collection_modifyitems(config, items):
-    """The slowest files first (a stable sort: tests keep their order within a file)."""
-    items.sort(key=lambda item: -FILE_SECONDS.get(item.path.name, 0))
+    """FIRST, then the slowest files first (a stable sort: tests keep their order within a file)."""
+    items.sort(key=lambda item: (item.path.name not in FIRST, -FILE_SECONDS.get(item.path.name, 0)))
 
 
 # The suite replays the same examples on every run, so a green CI stays green on the same code; a
@@ -60,6 +64,12 @@ settings.register_profile("explore", derandomize=False)
 settings.load_profile("suite")
 
 K_SMALL = 4
+# The one tiny training shape of the suite's runs (each test adds what it needs: stages, budgets, names):
+# runs of the same static config build the same programs, so the session's compilation cache compiles
+# them once for every test, worker, subprocess and notebook kernel (Table 1 needs up to 17 obstacles).
+TINY_SHAPE = ["env.max_obstacles=17", "env.max_steps=20", "train.num_envs=4", "train.iters_per_chunk=8",
+              "train.learning_starts=16", "train.buffer_size=256", "sac.batch_size=16", "sac.hidden=[16,16]",
+              "eval.episodes=4"]
 
 
 def import_without(monkeypatch, module: str, package: str):

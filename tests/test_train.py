@@ -15,11 +15,11 @@ from jaxpursuit.experiment.setup import Setup
 from jaxpursuit.jobs import host_loop
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import Checkpointer
+from tests.conftest import TINY_SHAPE
 from tests.test_checkpoint import flip_bits
 
-TINY = ["env.max_obstacles=2", "env.max_steps=20", "curriculum.stages.I.n_obstacles=[1,2]", "train.num_envs=4",
-        "train.iters_per_chunk=8", "train.total_env_steps=128", "train.learning_starts=32", "train.buffer_size=512",
-        "train.checkpoint_every=2", "sac.batch_size=16", "sac.hidden=[16,16]", "eval.episodes=4"]
+TINY = [*TINY_SHAPE, "curriculum.stages.I.n_obstacles=[1,2]", "train.total_env_steps=128", "train.checkpoint_every=2"]
+LEARNING_STARTS = 16  # TINY_SHAPE's
 
 
 def tiny(tmp_path, *extra):
@@ -69,7 +69,7 @@ def final_state(cfg, run_dir):
 def test_run_writes_its_directory_and_compiles_once(full_run):
     cfg, summary, run_dir = full_run
     assert summary["compilations"]["train_chunk"] == 1 and summary["complete"]
-    assert summary["env_steps"] == 128 and summary["updates"] == 128 // 4 - 32 // 4 + 1
+    assert summary["env_steps"] == 128 and summary["updates"] == 128 // 4 - LEARNING_STARTS // 4 + 1
     for k in ("compile_s", "wall_time_s", "env_steps_per_s", "updates_per_s"):
         assert summary[k] > 0
     assert json.loads((run_dir / "summary.json").read_text()) == summary
@@ -196,7 +196,7 @@ def test_evaluation_takes_another_opponent_and_scene(full_run):
     with pytest.raises(config.ConfigError, match="eval.b_mix"):
         config.load([*wide, "eval.b_mix=[0,0,1]"])
     with pytest.raises(config.ConfigError, match="eval.*n_obstacles_max must be <= max_obstacles=2"):
-        config.load([*TINY, "eval.scene=IV"])  # IV's up to 15 obstacles do not fit 2 slots
+        config.load([*TINY, "env.max_obstacles=2", "eval.scene=IV"])  # IV's up to 15 obstacles do not fit 2 slots
     setup = Setup.create(config.load([*wide, "eval.scene=IV", "eval.b_mix=[0,0,1,0]"]))
     p = setup.stages[0].eval_params
     assert (int(p.n_obstacles_min), int(p.n_obstacles_max)) == (8, 15) and float(p.start_size) == 60.0

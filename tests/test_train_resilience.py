@@ -22,17 +22,15 @@ from jaxpursuit import config, train
 from jaxpursuit.experiment.setup import Setup
 from jaxpursuit.jobs import host_loop
 from jaxpursuit.runs.checkpoint import Checkpointer
-from tests.conftest import checkpoint_leaves
+from tests.conftest import TINY_SHAPE, checkpoint_leaves
 from tests.test_train import TINY, metric_lines, tiny  # every line parsed: a torn line fails there
 
 CHUNKS, EVERY = 16, 4
-RUN = ["env.max_obstacles=2", "env.max_steps=20", "curriculum.stages.I.n_obstacles=[1,2]", "train.num_envs=4",
-       "train.iters_per_chunk=8", f"train.total_env_steps={4 * 8 * CHUNKS}", "train.learning_starts=32",
-       "train.buffer_size=512", f"train.checkpoint_every={EVERY}", "sac.batch_size=16", "sac.hidden=[16,16]",
-       "eval.episodes=4",
-       # a league stage whose pool of 2 slots takes a snapshot every 2 chunks: its counters, weights and
-       # snapshots change in every chunk, and slots are replaced, so a resume must restore all of them
-       "curriculum.stages.I.league=true", "league.max_snapshots=2", "league.snapshot_every=64"]
+RUN = [*TINY_SHAPE, "curriculum.stages.I.n_obstacles=[1,2]", f"train.total_env_steps={4 * 8 * CHUNKS}",
+       f"train.checkpoint_every={EVERY}",
+       # a league stage whose pool uses 2 of its slots and takes a snapshot every 2 chunks: its counters,
+       # weights and snapshots change in every chunk, and slots are replaced, so a resume must restore all
+       "curriculum.stages.I.league=true", "league.snapshots=2", "league.snapshot_every=64"]
 
 
 def args(root, name, *extra):
@@ -76,7 +74,7 @@ def test_same_config_and_seed_give_identical_metrics_and_parameters(reference, t
     summary = host_loop.run(config.load(args(tmp_path, "again")), progress=False)
     assert_same_run(summary, tmp_path / "again", tmp_path, "again", reference)
     last = metric_lines(tmp_path / "again")[-1]  # the league was at work: both slots full, replaced since
-    assert last["league_valid"] == [1, 1] and sum(last["league_games"]) > 0
+    assert last["league_valid"][:2] == [1, 1] and not any(last["league_valid"][2:]) and sum(last["league_games"]) > 0
     assert abs(sum(last["league_weights"]) - 1.0) < 1e-5
     host_loop.run(config.load(args(tmp_path, "seed1", "seed=1", "train.total_env_steps=64")), progress=False)
     assert metric_lines(tmp_path / "seed1")[-1] != reference[1][1]  # the seed matters: the test can fail
