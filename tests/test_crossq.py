@@ -10,7 +10,7 @@ from jaxpursuit import config
 from jaxpursuit.agents.crossq import CrossQ
 from jaxpursuit.agents.sac import SACHyper
 from jaxpursuit.jobs import host_loop
-from tests.test_train import TINY, final_state
+from tests.test_train import LEARNING_STARTS, TINY, final_state
 
 OBS, ACT, B = 5, 2, 32
 
@@ -101,7 +101,7 @@ def test_agent_crossq_trains_through_the_loop_compiles_once_and_restores(tmp_pat
     cfg = config.load([*TINY, f"run.dir={tmp_path}", "run.name=cq", "agent=crossq", "crossq.warmup=4"])
     summary = host_loop.run(cfg, progress=False)
     assert summary["complete"] and summary["compilations"]["train_chunk"] == 1
-    assert summary["updates"] == 128 // 4 - 32 // 4 + 1
+    assert summary["updates"] == 128 // 4 - LEARNING_STARTS // 4 + 1
     assert "agent: crossq" in (tmp_path / "cq" / "config.yaml").read_text()
     runner, _ = final_state(cfg, tmp_path / "cq")  # the checkpoint holds the critics' statistics
     steps = runner.agent.critic_params["batch_stats"]["critics"]["input_norm"]["steps"]

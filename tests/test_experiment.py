@@ -132,7 +132,10 @@ def test_a_sweep_gives_each_seed_its_own_value_bit_for_bit(tmp_path):
             np.testing.assert_array_equal(a[seed], b[seed])
     # and the values did act: seed 1 took two updates per iteration where seed 0 took one
     runner, _ = final_state(cfg, tmp_path / "mixed")
-    assert np.asarray(runner.agent.updates).tolist() == [9, 18]
+    from tests.test_train import LEARNING_STARTS
+
+    first = LEARNING_STARTS // 4  # the iteration (of 4 envs) whose env steps reach learning_starts
+    assert np.asarray(runner.agent.updates).tolist() == [2 * 8 - first + 1, 2 * (2 * 8 - first + 1)]
 
 
 @pytest.mark.parametrize("override,match", [

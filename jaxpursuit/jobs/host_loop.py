@@ -23,19 +23,14 @@ per program: a stage change that recompiled the chunk would show as a second `tr
 from __future__ import annotations
 
 import dataclasses
-import math
 import shutil
-import signal
 import sys
-import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from omegaconf import DictConfig
 from tqdm import tqdm
 
@@ -45,7 +40,10 @@ from jaxpursuit.config import curriculum
 from jaxpursuit.experiment import parallel, resources
 from jaxpursuit.experiment.compile_counter import PROGRAMS, CompileCounter
 from jaxpursuit.experiment.setup import Setup, Stage
+from jaxpursuit.jobs.chunk_metrics import TIMING_KEYS, Diverged, chunk_record, nonfinite
 from jaxpursuit.jobs.eval_record import POLICY_B
+from jaxpursuit.jobs.loop_state import LoopState
+from jaxpursuit.jobs.stop_signals import StopSignals
 from jaxpursuit.loop import league
 from jaxpursuit.loop.fused import RunnerState
 from jaxpursuit.metrics import figure, summarise_seeds
@@ -55,111 +53,8 @@ from jaxpursuit.runs.atomic import write_json_atomic, write_text_atomic
 from jaxpursuit.runs.checkpoint import Checkpointer
 from jaxpursuit.runs.metrics_log import MetricsLog
 
-TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
-COUNT_KEYS = ("env_steps", "updates", "episodes", "collisions_A", "collisions_B", "nonfinite_params", "nonfinite_obs")
+__all__ = ["TIMING_KEYS", "Diverged", "LoopState", "Session", "run"]
 OTHER = "other"  # compilations of anything but the named programs (small eager ops on the host side)
-
-
-class Diverged(RuntimeError):
-    """Training produced a non-finite loss, parameter or observation; the message names the chunk and what."""
-
-
-class StopSignals:
-    """Once installed (in the main thread), SIGINT and SIGTERM ask the run to stop at the next chunk
-    boundary instead of killing it; the first one puts the previous handlers back, so a second one acts
-    at once (Ctrl-C twice: KeyboardInterrupt, leaving the last complete checkpoint)."""
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self) -> None:
-        self.received: str | None = None
-        self.previous: dict = {}
-
-    def install(self) -> None:
-        if threading.current_thread() is threading.main_thread():  # elsewhere Python refuses handlers
-            self.previous = {s: signal.signal(s, self.handle) for s in self.SIGNALS}
-
-    def restore(self) -> None:
-        for s, handler in self.previous.items():
-            signal.signal(s, handler)
-        self.previous = {}
-
-    def handle(self, signum: int, frame: object) -> None:
-        self.received = signal.Signals(signum).name
-        self.restore()
-        print(f"\n{self.received}: saving a checkpoint after this chunk, then stopping (again: stop at once)",
-              file=sys.stderr)
-
-    def requested(self) -> bool:
-        """Whether to stop now; over several processes, whether any of them was signalled (all agree,
-        so that none waits in a collective for the others)."""
-        asked = self.received is not None
-        if jax.process_count() > 1:
-            from jax.experimental import multihost_utils
-
-            asked = bool(np.any(multihost_utils.process_allgather(np.int32(asked))))
-        return asked
-
-
-@dataclass
-class LoopState:
-    """Where the host loop stands, saved in every checkpoint's meta and restored on resume. In a
-    checkpoint, timings and compilations are totals over every session so far; during a session
-    `Session.totals()` adds the running session's to them."""
-
-    chunk: int = 0  # chunks trained, over all stages
-    stage_index: int = 0
-    stage_chunks: int = 0  # chunks trained in the current stage
-    stages: list[dict] = field(default_factory=list)  # the finished stages' records
-    sessions: int = 0  # processes that trained this run (1 + resumes)
-    train_s: float = 0.0
-    compile_s: float = 0.0
-    wall_s: float = 0.0
-    compilations: dict[str, int] = field(default_factory=dict)  # XLA's, per program
-    # when each finished stage ended: wall seconds since the run began (over all sessions), env steps and
-    # updates; kept apart from the stage records, which a resumed run must reproduce exactly
-    stage_ends: list[dict] = field(default_factory=list)
-    start_env_steps: int = 0  # the counters a curriculum.init_from run starts at (not its throughput)
-    start_updates: int = 0
-
-    @classmethod
-    def from_meta(cls, meta: dict) -> LoopState:
-        known = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in meta.items() if k in known})
-
-
-def nonfinite(rec: dict) -> list[str]:
-    """What in a metrics line is not finite: losses and other means by name; parameters (the whole agent
-    state: networks, targets, optimisers, alpha) and transitions (everything the chunk put into the replay
-    buffer) by their count of non-finite entries, summed over seeds."""
-    bad = [k for k, v in rec.items() if isinstance(v, float) and not math.isfinite(v) and k not in TIMING_KEYS]
-    for key, what in (("nonfinite_params", "agent state (networks, targets, optimisers)"),
-                      ("nonfinite_obs", "transitions")):
-        total = sum(rec["per_seed"][key]) if "per_seed" in rec else rec[key]
-        if total:
-            bad.append(f"{what} ({int(total)} non-finite entries)")
-    return bad
-
-
-def chunk_record(m: dict, chunk: int, stage: str) -> dict:
-    """A metrics.jsonl line from the chunk's per-seed metrics: the values of one seed, or for several
-    their mean and, under "per_seed", each seed's. The league's figures are lists, one entry per member."""
-    rec = {"chunk": chunk, "stage": stage}
-    seeds = len(m["env_steps"])
-
-    def value(x: np.ndarray, count: bool) -> Any:
-        if x.ndim:
-            return x.astype(int if count else float).tolist()
-        return int(x) if count else float(x)
-
-    m = {k: np.asarray(v) for k, v in m.items()}
-    counts = {k: k in COUNT_KEYS or v.dtype.kind in "biu" for k, v in m.items()}
-    for k, v in m.items():
-        one = k == "env_steps" or seeds == 1  # env_steps is the same for all seeds
-        rec[k] = value(v[0], counts[k]) if one else value(v.mean(axis=0), False)
-    if seeds > 1:
-        rec["per_seed"] = {k: [value(x, counts[k]) for x in v] for k, v in m.items() if k != "env_steps"}
-    return rec
 
 
 class Session:
