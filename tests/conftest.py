@@ -45,7 +45,7 @@ def pytest_xdist_auto_num_workers(config):
 # depends on these figures: a stale one costs time, never a result.
 FIRST = ("test_train.py", "test_wrappers_gymnax.py", "test_pursuit.py")
 FILE_SECONDS = {"test_curriculum.py": 360, "test_train_resilience.py": 280, "test_train.py": 270,
-                "test_parallel.py": 230, "test_wrappers_gymnax.py": 165, "test_pursuit.py": 160, "test_loop.py": 135,
+                "test_parallel.py": 230, "test_wrappers_gymnax.py": 165, "test_pursuit.py": 160, "test_fused.py": 135,
                 "test_experiment.py": 135, "test_train_learns.py": 100, "test_notebooks.py": 100,
                 "test_config_fuzz.py": 85, "test_sac.py": 70, "test_crossq.py": 70, "test_checkpoint.py": 50,
                 "test_observation.py": 40, "test_policy.py": 40, "test_league.py": 35, "test_export.py": 35,

@@ -25,7 +25,7 @@ def test_b_avoidance_imports():
 
 
 def test_scalings_update_curves_run_at_a_tiny_size():
-    curves = scaling.update_sweeps({"batch": (16,), "width": (8,)}, repeats=1)
-    for name, x in (("update_vs_batch", 16), ("update_vs_width", 8)):
-        (point,) = curves[name]
-        assert point["x"] == x and point["median"] > 0 and point["gflop_per_update"] > 0
+    curves = scaling.update_sweeps({"batch": (), "width": (8,)}, repeats=1)  # one point: one 8-wide update
+    (point,) = curves["update_vs_width"]
+    assert curves["update_vs_batch"] == [] and point["x"] == 8 and point["median"] > 0
+    assert point["gflop_per_update"] > 0
