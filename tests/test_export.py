@@ -32,7 +32,7 @@ def test_numpy_actor_matches_the_jax_actor_on_env_observations(shipped):
     assert np.std(want, axis=0).min() > 0.01  # the observations drive the actions: not a trivial match
 
 
-def test_numpy_policy_maps_to_physical_units_and_checks_the_obs_size(shipped):
+def test_numpy_actor_maps_to_physical_units_and_checks_the_obs_size(shipped):
     pol = numpy_actor.load(shipped[0])
     accel, steer = pol.physical(np.array([[-1.0, 1.0], [1.0, -1.0], [0.0, 0.0]]))
     env_params = shipped[2]
@@ -45,8 +45,8 @@ def test_numpy_policy_maps_to_physical_units_and_checks_the_obs_size(shipped):
         export.main(["run=shipped", f"out={shipped[0].parent / 'x.npz'}", "seed=4"])
 
 
-def test_numpy_policy_runs_without_jax(shipped):
-    code = ("import sys, numpy as np; from jaxpursuit import numpy_policy as m; "
+def test_numpy_actor_runs_without_jax(shipped):
+    code = ("import sys, numpy as np; from jaxpursuit.agents import numpy_actor as m; "
             f"p = m.load({str(shipped[0])!r}); a = p.act(np.zeros((4, p.obs_size))); "
             "assert a.shape == (4, 2); assert 'jax' not in sys.modules, 'jax was imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
