@@ -5,6 +5,8 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import subprocess
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -28,6 +30,36 @@ def pytest_configure(config):
     os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache)
     jax.config.update("jax_compilation_cache_dir", str(cache))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.3)
+    if not hasattr(config, "workerinput"):
+        config.stash[CHECKOUT] = checkout_state()
+
+
+ROOT = Path(__file__).resolve().parents[1]
+CHECKOUT = pytest.StashKey[str | None]()
+
+
+def checkout_state() -> str | None:
+    """The checkout's changed and untracked files, as git reports them (None outside a git checkout)."""
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out.stdout if out.returncode == 0 else None
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """The suite leaves the checkout as it found it: a test (or a command it runs) that writes into the
+    repository, outside the files git ignores, fails the session, naming what changed."""
+    config = session.config
+    if hasattr(config, "workerinput") or CHECKOUT not in config.stash or config.stash[CHECKOUT] is None:
+        return
+    before, after = set(config.stash[CHECKOUT].splitlines()), set((checkout_state() or "").splitlines())
+    if before != after:
+        changed = sorted(after - before) + [f"(gone) {line}" for line in sorted(before - after)]
+        print("\nthe suite changed the checkout:\n  " + "\n  ".join(changed))
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
 
 def pytest_xdist_auto_num_workers(config):
     """`-n auto`: one worker more than cores (at most 4, --maxprocesses): much of the suite waits on
