@@ -18,8 +18,18 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-ROOT = Path.cwd()  # the result lines name files from the repository's root, where the command runs
-PAPER = ROOT / "docs" / "results" / "targets.json"
+from jaxpursuit.config import CONFIG_DIR
+
+
+def root() -> Path:
+    """Where the result lines' paths start: the working directory when the table is made (the commands
+    run from the repository's root), not when this module was imported."""
+    return Path.cwd()
+
+
+def targets_file() -> Path:
+    """The paper's figures and the targets (docs/results/targets.json)."""
+    return root() / "docs" / "results" / "targets.json"
 
 
 def pct(x: float) -> str:
@@ -76,13 +86,13 @@ def table(results: Path) -> str:
     data = json.loads(results.read_text())
     stages = data["stages"] if isinstance(data, dict) else data
     by_name = {s["name"]: s for s in stages}
-    paper = {s["name"]: s for s in json.loads(PAPER.read_text())["stages"]}
+    paper = {s["name"]: s for s in json.loads(targets_file().read_text())["stages"]}
     import yaml  # PyYAML, which OmegaConf and mkdocs depend on
 
     saved = results.parent / "config.yaml"  # the run's own curriculum where its config is committed beside it
     curriculum = (yaml.safe_load(saved.read_text())["curriculum"]["stages"] if saved.exists() else
-                  yaml.safe_load((ROOT / "configs" / "curriculum.yaml").read_text())["stages"])
-    rows = [f"<!-- results: {results.resolve().relative_to(ROOT)} {PAPER.relative_to(ROOT)} -->",
+                  yaml.safe_load((CONFIG_DIR / "curriculum.yaml").read_text())["stages"])
+    rows = [f"<!-- results: {results.resolve().relative_to(root())} {targets_file().relative_to(root())} -->",
             STAGE_HEADER, "|---|---|---:|---:|---:|---:|---:|---:|---|---|---|"]
     previous = None
     for s in stages:
@@ -113,7 +123,7 @@ def summary_table(summary: Path) -> str:
     XLA compiled each program (its compile events, over every session of the run)."""
     s = json.loads(summary.read_text())
     c = s["compilations"]
-    return "\n".join([f"<!-- results: {summary.resolve().relative_to(ROOT)} -->", SUMMARY_HEADER,
+    return "\n".join([f"<!-- results: {summary.resolve().relative_to(root())} -->", SUMMARY_HEADER,
                       "|---:|---:|---:|---:|---:|---:|---:|",
                       f"| {s['wall_time_s']:.0f} | {s['env_steps']} | {s['updates']} | {c['runner_init']} | "
                       f"{c['train_chunk']} | {c['evaluate_policy']} | {c.get('other', 0)} |"])
@@ -133,11 +143,11 @@ def table4_table(summary: Path) -> str:
             "standoff_rate": rec["standoff_rate"]["mean"],
             "spread": {car: {k: v["sd"] for k, v in rec[car].items()} for car in ("A", "B", "ties")}
             | {"standoff_rate": rec["standoff_rate"]["sd"]}}
-    paper = next(s for s in json.loads(PAPER.read_text())["stages"] if s["name"] == "table4")
+    paper = next(s for s in json.loads(targets_file().read_text())["stages"] if s["name"] == "table4")
     targets = paper["targets"]
     stage = {"eval": rec}
     verdict = "met" if all(met(t, stage, {}) for t in targets) else "**not met**"
-    return "\n".join([f"<!-- results: {summary.resolve().relative_to(ROOT)} {PAPER.relative_to(ROOT)} -->",
+    return "\n".join([f"<!-- results: {summary.resolve().relative_to(root())} {targets_file().relative_to(root())} -->",
                       TABLE4_HEADER, "|---|---:|---:|---:|---:|---:|---:|---|---|---|",
                       f"| table4 | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
                       f"{cell(rec, 'A', 'win_rate')} | {cell(rec, 'A', 'collision_rate')} | "
