@@ -4,9 +4,10 @@ No I/O. `Setup.create(cfg)` builds the env (static options), one `Stage` per cur
 `EnvParams` and `SACHyper` values, so that every stage shares the programs), and the agent; `programs()`
 gives the three programs of a run, each under its own name so that `CompileCounter` can count XLA's
 compilations of each from `jax.monitoring`'s events: `runner_init`, `train_chunk`, `evaluate_policy`.
-`check_resources(cfg)` asks the machine for what the config needs (devices, processes, memory); training
-calls it first (before it opens the run directory), while loading a saved config for evaluation never
-does; `Setup.mesh` and `config.load(..., join=parallel.initialize)` are the only other calls that ask.
+`experiment.resources.check_resources(cfg)` asks the machine for what the config needs (devices,
+processes, memory); training calls it first (before it opens the run directory), while loading a saved
+config for evaluation never does; `Setup.mesh` and `config.load(..., join=parallel.initialize)` are the
+only other calls that ask.
 """
 
 from __future__ import annotations
