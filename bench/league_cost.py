@@ -53,7 +53,7 @@ def full_pool(runner, actor, k: int):
 
 def env_case(setup: Setup, num_envs: int, n_steps: int):
     """setting -> a timed function running n_steps of num_envs training envs (B as the setting says)."""
-    env, k = setup.train_env, setup.cfg.league.max_snapshots
+    env, k = setup.train_env, setup.max_snapshots
     base = setup.stages[-1].env_params
     actor = setup.agent.init(jax.random.key(0)).actor_params
     state = league.init(actor, k)
@@ -94,11 +94,11 @@ def env_case(setup: Setup, num_envs: int, n_steps: int):
 
 def chunk_case(setup: Setup):
     """setting -> a timed function running one training chunk (learning from the first iteration)."""
-    cfg, k = setup.cfg, setup.cfg.league.max_snapshots
+    t, k = setup.train, setup.max_snapshots
     programs = setup.programs()
     chunk = jax.jit(programs.chunk)
     stage = setup.stages[-1]
-    hyper, upi = stage.hyper, jnp.int32(cfg.train.updates_per_iter)
+    hyper, upi = stage.hyper, jnp.int32(t.updates_per_iter)
     runner = jax.jit(programs.init)(setup.keys(), stage.env_params)
     runner, _ = chunk(runner, stage.env_params, stage.league, hyper, upi)  # compile; fill the buffer
     runner = runner.replace(league=full_pool(runner, runner.agent.actor_params, k))
@@ -114,7 +114,7 @@ def chunk_case(setup: Setup):
 
         timed()
         cases[setting] = timed
-    return cases, cfg.train.num_envs * cfg.train.iters_per_chunk
+    return cases, t.num_envs * t.iters_per_chunk
 
 
 def measure(cases: dict, steps: int, repeats: int) -> dict:

@@ -39,18 +39,18 @@ SETTINGS = ["stage=I", "train.num_envs=1", "train.updates_per_iter=1", "sac.batc
 TARGETS = {"rejax": 1.25, "sbx": 1.2}  # ours / peer, gradient updates per second
 
 
-def setup(steps: int) -> Setup:
-    return Setup.create(config.load([*SETTINGS, f"train.iters_per_chunk={steps}"]))
+def run_config(steps: int) -> config.Config:
+    return config.load([*SETTINGS, f"train.iters_per_chunk={steps}"])
 
 
-def ours(s: Setup) -> tuple[Callable[[], int], float]:
+def ours(cfg: config.Config) -> tuple[Callable[[], int], float]:
     """(run one timed round -> updates, compile seconds): our fused chunk of `iters_per_chunk` steps,
     warmed past a batch (`sac_throughput.fused_case`)."""
-    run, info = sac_throughput.fused_case(s.cfg)
+    run, info = sac_throughput.fused_case(cfg)
     return (lambda: int(run()["updates"][0])), info["compile_s"]
 
 
-def rejax_case(s: Setup, steps: int, fill: int = 256) -> tuple[Callable[[], int], float]:
+def rejax_case(cfg: config.Config, steps: int, fill: int = 256) -> tuple[Callable[[], int], float]:
     """rejax's SAC on our env: `fill` random steps, then `steps` steps with one update each."""
     from rejax import SAC
 
@@ -58,8 +58,8 @@ def rejax_case(s: Setup, steps: int, fill: int = 256) -> tuple[Callable[[], int]
 
     env, params = pursuit_gymnax.make(stage="I")
     algo = SAC.create(env=env, env_params=params, num_envs=1, num_epochs=1,
-                      batch_size=256, fill_buffer=fill, buffer_size=s.cfg.train.buffer_size,
-                      hidden_layer_sizes=(256, 256), learning_rate=s.cfg.sac.lr, gamma=s.cfg.sac.gamma,
+                      batch_size=256, fill_buffer=fill, buffer_size=cfg.train.buffer_size,
+                      hidden_layer_sizes=(256, 256), learning_rate=cfg.sac.lr, gamma=cfg.sac.gamma,
                       total_timesteps=fill + steps, eval_freq=fill + steps, skip_initial_evaluation=True)
     algo = algo.replace(eval_callback=lambda algo, ts, rng: jnp.zeros(()))  # no evaluation episodes
     t0 = time.perf_counter()
@@ -77,7 +77,7 @@ def rejax_case(s: Setup, steps: int, fill: int = 256) -> tuple[Callable[[], int]
     return run, compile_s
 
 
-def sb3_case(lib: str, s: Setup, steps: int, learning_starts: int = 256) -> tuple[Callable[[], int], float]:
+def sb3_case(lib: str, cfg: config.Config, steps: int, learning_starts: int = 256) -> tuple[Callable[[], int], float]:
     """sbx's or Stable-Baselines3's SAC on `PursuitGymEnv`: SB3's loop, one update per env step."""
     if lib == "sbx":
         from sbx import SAC
@@ -88,9 +88,10 @@ def sb3_case(lib: str, s: Setup, steps: int, learning_starts: int = 256) -> tupl
         torch.set_num_threads(os.cpu_count() or 1)  # as many threads as JAX uses
     from jaxpursuit.wrappers import PursuitGymEnv
 
+    s = Setup.create(cfg)
     model = SAC("MlpPolicy", PursuitGymEnv(s.env, s.stages[0].env_params), learning_starts=learning_starts,
-                batch_size=256, train_freq=1, gradient_steps=1, buffer_size=s.cfg.train.buffer_size,
-                learning_rate=s.cfg.sac.lr, gamma=s.cfg.sac.gamma, seed=0, verbose=0, device="cpu",
+                batch_size=256, train_freq=1, gradient_steps=1, buffer_size=cfg.train.buffer_size,
+                learning_rate=cfg.sac.lr, gamma=cfg.sac.gamma, seed=0, verbose=0, device="cpu",
                 policy_kwargs={"net_arch": [256, 256]})
     t0 = time.perf_counter()
     model.learn(total_timesteps=learning_starts + 50)  # fills past learning_starts, compiles the update
@@ -139,10 +140,10 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
     args = ap.parse_args(argv)
     steps, rounds = (300, 1) if args.quick else (args.steps, args.rounds)
-    s = setup(steps)
-    cases: dict[str, tuple[Callable[[], int], float]] = {"ours": ours(s)}
-    builders = {"rejax": lambda: rejax_case(s, steps), "sbx": lambda: sb3_case("sbx", s, steps),
-                "sb3": lambda: sb3_case("sb3", s, steps)}
+    cfg = run_config(steps)
+    cases: dict[str, tuple[Callable[[], int], float]] = {"ours": ours(cfg)}
+    builders = {"rejax": lambda: rejax_case(cfg, steps), "sbx": lambda: sb3_case("sbx", cfg, steps),
+                "sb3": lambda: sb3_case("sb3", cfg, steps)}
     libraries: dict[str, dict] = {}
     for lib, build in builders.items():
         if available(lib):

@@ -101,7 +101,7 @@ def update_case(cfg, batch_size: int, n_updates: int = 50):
     """(run, flops per update): `n_updates` SAC updates on a fixed batch in one jitted scan."""
     setup = Setup.create(cfg)
     agent, env = setup.agent, setup.env
-    hyper = factories.make_hyper(cfg, env)
+    hyper = factories.make_hyper(cfg.sac, env)
     k = jax.random.split(jax.random.key(1), 4)
     batch = {"obs": jax.random.normal(k[0], (batch_size, env.obs_size)),
              "action": jax.random.uniform(k[1], (batch_size, 2), minval=-1, maxval=1),
@@ -130,7 +130,7 @@ def fused_case(cfg):
     programs = setup.programs()
     init, train_chunk = programs.init, programs.chunk
     params = setup.stages[0].env_params
-    hyper = factories.make_hyper(cfg, setup.env)
+    hyper = factories.make_hyper(cfg.sac, setup.env)
     upi = jnp.int32(cfg.train.updates_per_iter)
     opponent = setup.stages[0].league  # B as the stage's b_mix says
     runner = [jax.jit(init)(setup.keys(), params)]  # a leading seed axis of one

@@ -26,7 +26,7 @@ def save(run_dir: Path, out: Path, step: int | None = None, command: str | None 
     with the run's config and where they came from (run, checkpoint, command, the stage records)."""
     run_dir = Path(run_dir)
     loaded = loading.load_actor(run_dir, step)
-    cfg = loaded.setup.cfg
+    cfg = loaded.config
     summary = run_dir / "summary.json"
     stages = json.loads(summary.read_text())["stages"] if summary.exists() else None
     info = {"run": str(run_dir), "checkpoint": loaded.step, "command": command,

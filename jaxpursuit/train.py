@@ -16,16 +16,17 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from jaxpursuit import config
 from jaxpursuit.config import ConfigError
+from jaxpursuit.experiment import parallel
 from jaxpursuit.jobs import host_loop
 from jaxpursuit.report import tables
-from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import CheckpointError
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
     try:
-        cfg = loading.resume_config(sys.argv[1:] if argv is None else argv)
+        cfg = config.training_config(sys.argv[1:] if argv is None else argv, join=parallel.initialize)
         summary = host_loop.run(cfg)
     except ConfigError as e:  # also those found once the run directory is read (run.name taken, init_from)
         raise SystemExit(f"config error: {e}") from None

@@ -19,11 +19,11 @@ def test_defaults_load_and_build():
     cfg = config.load()
     assert cfg.stage == "I" and cfg.run.name == "stageI-seed0" and cfg.run.dir == "runs"
     assert list(cfg.sac.hidden) == [256, 256] and cfg.sac.target_policy is False
-    env = factories.make_env(cfg)
+    env = factories.make_env(cfg.env)
     assert env.max_obstacles == 20
-    params = factories.make_env_params(cfg, env)
+    params = factories.make_env_params(cfg.env, env)
     assert float(params.k1) == pytest.approx(DEFAULTS["k1"])
-    assert float(factories.make_hyper(cfg, env).target_entropy) == -2.0  # -|A|
+    assert float(factories.make_hyper(cfg.sac, env).target_entropy) == -2.0  # -|A|
 
 
 @pytest.mark.parametrize("arg, path, value", [
@@ -40,8 +40,8 @@ def test_defaults_load_and_build():
 ])
 def test_documented_keys_override(arg, path, value):
     cfg = config.load([arg])
-    got = OmegaConf.select(cfg, path)
-    assert (list(got) if isinstance(value, list) else got) == value
+    got = config.flat(cfg)[path]
+    assert got == value
 
 
 def test_run_name_follows_stage_and_seed():
@@ -50,8 +50,8 @@ def test_run_name_follows_stage_and_seed():
 
 def test_env_overrides_reach_env_and_params():
     cfg = config.load(["env.max_obstacles=8", "env.n_rays=3", "env.d0=4.0", "env.b_speed_max=6"])
-    env = factories.make_env(cfg)
-    params = factories.make_env_params(cfg, env)
+    env = factories.make_env(cfg.env)
+    params = factories.make_env_params(cfg.env, env)
     assert (env.max_obstacles, env.n_rays) == (8, 3)
     assert float(params.d0) == 4.0 and float(params.b_speed_max) == 6.0
 
@@ -105,7 +105,7 @@ def test_base_config_round_trips_through_yaml(tmp_path):
     cfg = config.load(["train.num_envs=32", "sac.hidden=[32]", "run.name=x"])
     path = tmp_path / "config.yaml"
     path.write_text(config.to_yaml(cfg))
-    again = config.load(base=OmegaConf.load(path))
+    again = config.load(base=path)
     assert again == cfg
 
 
@@ -113,18 +113,19 @@ def test_static_options_match_the_env_constructor():
     sig = set(inspect.signature(PursuitEnv.__init__).parameters) - {"self", "opponent_apply", "opponent_params",
                                                                     "pool_size"}
     cfg = config.load()
-    assert set(config.static_env_options(cfg)) == sig
-    assert set(config.env_param_values(cfg)) == set(DEFAULTS)
+    assert set(config.static_env_options(cfg.env)) == sig
+    assert set(config.env_param_values(cfg.env)) == set(DEFAULTS)
 
 
 def test_stage_selection_and_specs():
     from jaxpursuit.config import curriculum
 
-    assert curriculum.select(config.load(["stage=all"])) == ["I", "II", "III", "IV", "V", "VI"]
-    assert curriculum.select(config.load(["stage=II..IV", "curriculum.init_from=runs/x"])) == ["II", "III", "IV"]
+    cfg = config.load(["stage=all"])
+    assert curriculum.select(cfg.stage, cfg.curriculum) == ["I", "II", "III", "IV", "V", "VI"]
+    assert curriculum.select("II..IV", cfg.curriculum) == ["II", "III", "IV"]
     cfg = config.load(["stage=IV..VI", "curriculum.stage_env_steps=1000", "train.learning_starts=0",
                        "curriculum.init_from=runs/x"])
-    assert curriculum.previous_stage(cfg) == "III"
+    assert curriculum.previous_stage(cfg.stage, cfg.curriculum) == "III"
     specs = curriculum.specs(cfg)
     assert [s.env_steps for s in specs] == [1000] * 3 and [s.self_play for s in specs] == [False, True, True]
     assert specs[0].env_overrides == {"b_mix": (0.0, 0.0, 1.0, 0.0), "n_obstacles_min": 8, "n_obstacles_max": 15,
@@ -200,11 +201,11 @@ def test_an_old_config_with_lr_per_seed_loads_as_the_step_size_sweep():
              "sac.hidden=[8]", "train.learning_starts=0", "seeds=3"]
     with pytest.raises(config.ConfigError, match="^sac.lr_per_seed"):
         config.load([*small, "sac.lr_per_seed=[1e-3,3e-4,1e-4]"])
-    saved = OmegaConf.to_container(config.load(small))
+    saved = config.as_dict(config.load(small))
     saved["sac"]["lr_per_seed"] = [1e-3, 3e-4, 1e-4]
     del saved["sweep"]
     cfg = config.load(base=saved)
-    assert config.sweep_values(cfg) == {"sac.lr": [1e-3, 3e-4, 1e-4]} and "lr_per_seed" not in cfg.sac
+    assert config.sweep_values(cfg.sweep) == {"sac.lr": [1e-3, 3e-4, 1e-4]} and not hasattr(cfg.sac, "lr_per_seed")
     setup = Setup.create(cfg)
     runner = jax.jit(setup.programs().init)(setup.keys(), setup.stages[0].env_params)
     np.testing.assert_allclose(np.asarray(SAC.lr(runner.agent)), [1e-3, 3e-4, 1e-4], rtol=1e-6)
@@ -220,3 +221,16 @@ def test_config_and_sac_refuse_the_same_hyperparameters_in_the_same_words(key, v
     with pytest.raises(config.ConfigError) as from_config:
         config.load([f"sac.{key}={value}"])
     assert str(from_config.value) == str(from_sac.value)
+
+
+def test_the_loaded_config_is_frozen_all_the_way_down():
+    """config.load gives one typed, immutable config: no layer can change what another reads."""
+    import dataclasses
+
+    cfg = config.load(["stage=all"])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.train.num_envs = 3  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        cfg.curriculum.stages["VI"] = cfg.curriculum.stages["I"]  # type: ignore[index]
+    assert cfg.sac.hidden == (256, 256) and isinstance(cfg.curriculum.stages["VI"].b_mix, tuple)
+    assert config.as_dict(cfg)["sac"]["hidden"] == [256, 256]  # plain data again for YAML and W&B

@@ -10,15 +10,13 @@ import pytest
 from conftest import backend_compilations
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from omegaconf import ListConfig, OmegaConf
 
 from jaxpursuit import config, train
 from jaxpursuit.experiment.setup import Setup
 from jaxpursuit.jobs import host_loop
-from jaxpursuit.runs import loading
 
 DEFAULT = config.load([])
-FLAT = {k: OmegaConf.select(DEFAULT, k) for k in loading.flat_keys(DEFAULT)}
+FLAT = config.flat(DEFAULT)
 NAMES = {part for k in FLAT for part in k.split(".")}
 STAGES = list(DEFAULT.curriculum.stages)
 SIZES = ["seeds", "train.num_envs", "train.buffer_size", "train.iters_per_chunk", "train.checkpoint_every",
@@ -29,7 +27,7 @@ RANGES = [("env.a_min", "env.a_max"), ("env.delta_min", "env.delta_max"), ("env.
           ("env.b_speed_min", "env.b_speed_max")]
 INTS = [k for k, v in FLAT.items() if type(v) is int]
 FLOATS = [k for k, v in FLAT.items() if type(v) is float]
-LISTS = [k for k, v in FLAT.items() if isinstance(v, ListConfig)]
+LISTS = [k for k, v in FLAT.items() if isinstance(v, list)]
 
 
 def key_and(keys, values):

@@ -6,11 +6,10 @@ import json
 import jax
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
+import yaml
 
 from jaxpursuit import config, evaluate, metrics, policy
 from jaxpursuit.config import curriculum
-from jaxpursuit.experiment import factories
 from jaxpursuit.experiment.setup import Setup
 from jaxpursuit.jobs import host_loop
 from jaxpursuit.runs import loading
@@ -104,9 +103,9 @@ def test_a_policy_directory_holds_the_runs_actors_and_plots_are_written(all_run,
     assert tree_equal(from_policy, from_run)  # the same actors, opponent and checkpoint, bit for bit
     with pytest.raises(SystemExit, match="config error: checkpoint: .* is a policy directory"):
         evaluate.main([f"run={pol}", "checkpoint=3", f"out={tmp_path / 'x.json'}"])
-    other = OmegaConf.load(pol / "config.yaml")
-    other.sac.hidden = [8, 8]  # another network than the one stored
-    OmegaConf.save(other, pol / "config.yaml")
+    other = yaml.safe_load((pol / "config.yaml").read_text())
+    other["sac"]["hidden"] = [8, 8]  # another network than the one stored
+    (pol / "config.yaml").write_text(yaml.safe_dump(other))
     with pytest.raises(SystemExit, match="^config error: run: .* does not fit its config.yaml"):
         evaluate.main([f"run={pol}", f"out={tmp_path / 'x.json'}"])
 
@@ -167,7 +166,7 @@ def test_cross_play_matrix_plays_every_pairing_in_one_program(all_run, tmp_path)
     setup = Setup.create(cfg)
     params = setup.stages[-1].eval_params
     pp, pn = (controllers.make(setup.env, params, k) for k in ("pure_pursuit", "proportional_navigation"))
-    env = factories.make_env(cfg, opponent=(controllers.act, pp))
+    env = setup.env.with_opponent(controllers.act, pp)
     direct = metrics.summarise(jax.jit(metrics.make_evaluator(env, controllers.act, 6))(
         pp, env.validate(params.replace(opponent_params=pn, b_mix=np.array([0, 0, 0, 1], np.float32))),
         jax.random.key(cfg.eval.seed)))
@@ -244,7 +243,7 @@ def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_wou
 
     cut_cfg = config.load([*until, "run.name=cut", "train.checkpoint_every=1"])
     assert not host_loop.run(cut_cfg, stop_after_chunks=2, progress=False)["complete"]  # inside II, one check in
-    resumed = host_loop.run(loading.resume_config([*until, "run.name=cut", "train.checkpoint_every=1", "resume=true"]),
+    resumed = host_loop.run(config.training_config([*until, "run.name=cut", "train.checkpoint_every=1", "resume=true"]),
                            progress=False)
     assert resumed["stages"] == early["stages"]
     ends = resumed["stage_ends"]  # stage I's end came through the checkpoint; II ended in the resumed session

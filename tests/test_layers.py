@@ -160,3 +160,40 @@ def test_the_checker_sees_a_violation():
                                       "from jaxpursuit.metrics import _hidden\nhashrng._x\n")
     assert "jaxpursuit.jobs.host_loop" in targets and layer("jaxpursuit.jobs.host_loop") > layer(probe)
     assert sorted(private) == ["from jaxpursuit.metrics import _hidden", "hashrng._x"]
+
+
+# The whole typed config (`config.Config`) is taken only where a job starts (the jobs, the wrappers' entry
+# points and the CLIs), by the config layer that makes it, and by the experiment's two builders of a run
+# (`Setup.create`, `check_resources`); every other function takes its own section (the env's, SAC's, the
+# league's, the loggers' `train`, ...).
+TAKE_THE_WHOLE_CONFIG = ("config", "jobs", "cli")
+BUILDERS = {"jaxpursuit.experiment.setup": {"create"}, "jaxpursuit.experiment.resources": {"check_resources"}}
+
+
+def whole_config_takers(source: str) -> set[str]:
+    """The functions of `source` with a parameter annotated as the whole config (`Config`, `config.Config`)."""
+    def whole(annotation: ast.expr | None) -> bool:
+        return annotation is not None and ast.unparse(annotation).split(".")[-1] == "Config"
+
+    return {node.name for node in ast.walk(ast.parse(source))
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+            and any(whole(a.annotation) for a in [*node.args.posonlyargs, *node.args.args, *node.args.kwonlyargs])}
+
+
+def test_below_the_jobs_each_layer_takes_its_own_section_of_the_config():
+    found = {m: whole_config_takers(path.read_text()) - BUILDERS.get(m, set()) for m, path in PACKAGE.items()
+             if layer(m) is not None and LAYERS[layer(m)][0] not in TAKE_THE_WHOLE_CONFIG}
+    assert {m: sorted(f) for m, f in found.items() if f} == {}
+    assert whole_config_takers("def f(cfg: config.Config, env: EnvConfig): ...\ndef g(train: TrainConfig): ...") \
+        == {"f"}  # the checker sees a taker
+
+
+def test_omegaconf_stays_inside_the_config_layer():
+    """What leaves config.load is frozen dataclasses: no module outside the config layer imports OmegaConf."""
+    def imports_omegaconf(path: Path) -> bool:
+        return any(isinstance(n, ast.Import) and any(a.name.split(".")[0] == "omegaconf" for a in n.names)
+                   or isinstance(n, ast.ImportFrom) and (n.module or "").split(".")[0] == "omegaconf"
+                   for n in ast.walk(ast.parse(path.read_text())))
+
+    outside = [m for m in PACKAGE if layer(m) is None or LAYERS[layer(m)][0] != "config"]
+    assert sorted(m for m in outside if imports_omegaconf(PACKAGE[m])) == []

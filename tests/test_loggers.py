@@ -50,35 +50,35 @@ def fake_wandb(monkeypatch):
 
 def test_unknown_or_missing_loggers_are_refused_in_one_line_before_anything_runs(monkeypatch, tmp_path, no_login):
     with pytest.raises(config.ConfigError, match=r"^train\.log: unknown logger\(s\) \['mlflow'\]"):
-        loggers.check(cfg_with("train.log=[jsonl,mlflow]"))
+        loggers.check(cfg_with("train.log=[jsonl,mlflow]").train)
     monkeypatch.setitem(sys.modules, "tensorboardX", None)  # as if the extra were not installed
     with pytest.raises(config.ConfigError, match=r'^train\.log: tensorboard needs tensorboardX.*pip install -e "\.'
                                                  r'\[tensorboard\]"$'):
-        loggers.check(cfg_with("train.log=[tensorboard]"))
+        loggers.check(cfg_with("train.log=[tensorboard]").train)
     monkeypatch.setitem(sys.modules, "wandb", None)
     with pytest.raises(config.ConfigError, match=r'\[wandb\]"$'):
-        loggers.check(cfg_with("train.log=[wandb]"))
+        loggers.check(cfg_with("train.log=[wandb]").train)
     with pytest.raises(config.ConfigError, match="train.wandb_mode must be one of"):
-        loggers.check(cfg_with("train.wandb_mode=cloud"))
+        loggers.check(cfg_with("train.wandb_mode=cloud").train)
     # from the CLI: one line, and no run directory made
     with pytest.raises(SystemExit, match=r"^config error: train\.log: unknown logger") as e:
         train.main([f"run.dir={tmp_path}", "run.name=x", "train.log=[tb]"])
     assert "\n" not in str(e.value) and not (tmp_path / "x").exists()
-    loggers.check(cfg_with())  # jsonl alone needs nothing
+    loggers.check(cfg_with().train)  # jsonl alone needs nothing
 
 
 def test_wandb_online_needs_a_login_and_auto_follows_it(monkeypatch, tmp_path, no_login, fake_wandb):
     with pytest.raises(config.ConfigError, match=r"^train\.log: wandb with train\.wandb_mode=online needs a W&B "
                                                  r"login"):
-        loggers.check(cfg_with("train.log=[wandb]", "train.wandb_mode=online"))
+        loggers.check(cfg_with("train.log=[wandb]", "train.wandb_mode=online").train)
     auto = cfg_with("train.log=[wandb]")
-    loggers.check(auto)
-    assert not loggers.wandb_logged_in() and loggers.wandb_mode(auto) == "offline"
+    loggers.check(auto.train)
+    assert not loggers.wandb_logged_in() and loggers.wandb_mode(auto.train) == "offline"
     (tmp_path / ".netrc").write_text("machine api.wandb.ai login user password 0123456789abcdef\n")
     (tmp_path / ".netrc").chmod(0o600)
-    assert loggers.wandb_logged_in() and loggers.wandb_mode(auto) == "online"
-    loggers.check(cfg_with("train.log=[wandb]", "train.wandb_mode=online"))
-    assert loggers.wandb_mode(cfg_with("train.wandb_mode=offline")) == "offline"
+    assert loggers.wandb_logged_in() and loggers.wandb_mode(auto.train) == "online"
+    loggers.check(cfg_with("train.log=[wandb]", "train.wandb_mode=online").train)
+    assert loggers.wandb_mode(cfg_with("train.wandb_mode=offline").train) == "offline"
     monkeypatch.setenv("HOME", str(tmp_path / "elsewhere"))
     monkeypatch.setenv("WANDB_API_KEY", "0123")
     assert loggers.wandb_logged_in()
@@ -86,7 +86,7 @@ def test_wandb_online_needs_a_login_and_auto_follows_it(monkeypatch, tmp_path, n
 
 def test_wandb_gets_each_seed_as_its_own_series_in_one_run_per_directory(tmp_path, no_login, fake_wandb):
     cfg = cfg_with("train.log=[jsonl,wandb]", "seeds=2", "seed=4")
-    logs = loggers.RunLoggers(cfg, tmp_path / "logs")
+    logs = loggers.RunLoggers(cfg.train, tmp_path / "logs", cfg.seed, cfg.seeds, config.as_dict(cfg))
     logs.chunk({"chunk": 1, "stage": "I", "env_steps": 500, "mean_return": 1.5, "league_games": [1, 2],
                 "per_seed": {"mean_return": [1.0, 2.0], "league_games": [[1, 1], [1, 3]]}})
     logs.evaluation({"env_steps": 500, "eval": {"A": {"time_ratio": 0.5}, "spread": {"A": {"time_ratio": 0.1}},
@@ -106,6 +106,6 @@ def test_wandb_gets_each_seed_as_its_own_series_in_one_run_per_directory(tmp_pat
         (500, {"seed5/eval/I/A/time_ratio": 0.6}),
     ]
     # the same directory resumed is the same W&B run; another directory is another
-    again = loggers.RunLoggers(cfg, tmp_path / "logs")
-    other = loggers.RunLoggers(cfg, tmp_path / "other" / "logs")
+    again = loggers.RunLoggers(cfg.train, tmp_path / "logs", cfg.seed, cfg.seeds, config.as_dict(cfg))
+    other = loggers.RunLoggers(cfg.train, tmp_path / "other" / "logs", cfg.seed, cfg.seeds, config.as_dict(cfg))
     assert again.wandb.kwargs["id"] == run.kwargs["id"] != other.wandb.kwargs["id"]

@@ -18,8 +18,8 @@ SAVED = sorted([*ROOT.glob("jaxpursuit/runs/shipped/*/config.yaml"), *ROOT.glob(
 def test_every_committed_run_config_loads_and_keeps_its_values(path):
     saved = OmegaConf.to_container(OmegaConf.load(path))
     cfg = config.load(base=saved)
-    assert config.load(base=OmegaConf.to_container(cfg)) == cfg  # a migrated config migrates to itself
-    flat = OmegaConf.to_container(cfg)
+    assert config.load(base=config.as_dict(cfg)) == cfg  # a migrated config migrates to itself
+    flat = config.as_dict(cfg)
     for section in ("sac", "train", "eval", "curriculum", "env"):  # what it trained with, unchanged
         assert kept(saved[section], flat[section]), section
     assert "lr_per_seed" not in flat["sac"] and "near_obstacles" not in flat["env"]
@@ -34,27 +34,27 @@ def kept(saved, loaded) -> bool:
 
 
 def test_a_key_added_later_loads_with_the_value_older_runs_trained_with():
-    current = OmegaConf.to_container(config.load([]))
+    current = config.as_dict(config.load([]))
     for key, value in migration.ADDED.items():
-        old = OmegaConf.to_container(config.load([]))
+        old = config.as_dict(config.load([]))
         *parents, leaf = key.split(".")
         node = old
         for p in parents:
             node = node[p]
         del node[leaf]
-        assert OmegaConf.select(config.load(base=old), key) == value, key
+        assert config.flat(config.load(base=old))[key] == value, key
     for section in migration.ADDED_SECTIONS:
-        old = OmegaConf.to_container(config.load([]))
+        old = config.as_dict(config.load([]))
         del old[section]
-        assert OmegaConf.to_container(config.load(base=old))[section] == current[section]
+        assert config.as_dict(config.load(base=old))[section] == current[section]
 
 
 def test_removed_keys_are_dropped_or_converted_and_refused_as_overrides():
-    old = OmegaConf.to_container(config.load(["seeds=2"]))
+    old = config.as_dict(config.load(["seeds=2"]))
     old["env"]["near_obstacles"] = 4  # the broad phase: exact, so dropping it plays the same episodes
     old["sac"]["lr_per_seed"] = [1e-3, 1e-4]
     cfg = config.load(base=old)
-    assert "near_obstacles" not in cfg.env and config.sweep_values(cfg) == {"sac.lr": [1e-3, 1e-4]}
+    assert not hasattr(cfg.env, "near_obstacles") and config.sweep_values(cfg.sweep) == {"sac.lr": [1e-3, 1e-4]}
     for override in ("env.near_obstacles=4", "sac.lr_per_seed=[1e-3,1e-4]"):
         with pytest.raises(config.ConfigError, match=f"^{override.split('=')[0]}"):
             config.load(["seeds=2", override])

@@ -50,7 +50,7 @@ def test_the_shipped_policy_still_plays_its_recorded_evaluation():
     loaded = loading.load_actor("shipped")
     info = json.loads((policy_dir.SHIPPED / "policy.json").read_text())
     recorded = info["stages"][-1]["eval"]
-    cfg = loaded.setup.cfg
+    cfg = loaded.config
     run = jax.jit(loaded.setup.evaluator(recorded["episodes"]))
     got = metrics.summarise_seeds(run(loaded.actor, loaded.opponent, loaded.env_params, jax.random.key(cfg.eval.seed)))
     n = recorded["episodes"]

@@ -8,7 +8,6 @@ import shutil
 import jax
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
 
 from jaxpursuit import config, evaluate, train
 from jaxpursuit.experiment.setup import Setup
@@ -86,7 +85,7 @@ def test_run_writes_its_directory_and_compiles_once(full_run):
     assert json.loads((run_dir / "eval.json").read_text()) == ev
     assert json.loads((run_dir / "results.json").read_text()) == summary["stages"]
     assert "| I | Car A |" in (run_dir / "results.md").read_text()
-    assert config.load(base=OmegaConf.load(run_dir / "config.yaml")) == cfg
+    assert config.load(base=run_dir / "config.yaml") == cfg
     lines = metric_lines(run_dir)
     assert [r["chunk"] for r in lines] == [1, 2, 3, 4] and lines[-1]["env_steps"] == 128
     assert all(np.isfinite(v) for r in lines for v in r.values() if isinstance(v, float))
@@ -100,7 +99,7 @@ def test_resumed_run_equals_uninterrupted_run(full_run, tmp_path):
     assert not cut["complete"] and Checkpointer(tmp_path / "cut" / "checkpoints").latest_step() == 2
     with open(tmp_path / "cut" / "metrics.jsonl", "a") as f:
         f.write('{"chunk": 4, "half a li')  # as if killed mid-write
-    resumed = host_loop.run(loading.resume_config([*TINY, f"run.dir={tmp_path}", "run.name=cut", "resume=true"]),
+    resumed = host_loop.run(config.training_config([*TINY, f"run.dir={tmp_path}", "run.name=cut", "resume=true"]),
                         progress=False)
     assert resumed["complete"] and resumed["env_steps"] == summary_full["env_steps"]
     assert resumed["updates"] == summary_full["updates"] and resumed["stages"] == summary_full["stages"]
@@ -131,7 +130,7 @@ def test_existing_run_needs_resume_and_resume_keeps_the_config(full_run):
     with pytest.raises(SystemExit, match="train.num_envs"):
         train.main([*base, "train.num_envs=8"])
     # Only the keys the run was made with count: a resume that names nothing else keeps them.
-    resolved = loading.resume_config([f"run.dir={run_dir.parent}", "run.name=full", "resume=true"])
+    resolved = config.training_config([f"run.dir={run_dir.parent}", "run.name=full", "resume=true"])
     assert resolved.train.num_envs == 4 and list(resolved.sac.hidden) == [16, 16]
 
 
@@ -237,6 +236,6 @@ def test_resume_refuses_a_checkpoint_of_another_config_or_a_damaged_one_in_one_l
         assert {k: v for k, v in record.items() if k != "compilations"} == {
             k: v for k, v in intact.items() if k != "compilations"}
     shutil.rmtree(damaged / "checkpoints" / "4")  # as the message says: resumes from chunk 2
-    resumed = host_loop.run(loading.resume_config([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"]),
+    resumed = host_loop.run(config.training_config([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"]),
                            progress=False)
     assert resumed["complete"] and resumed["env_steps"] == 128

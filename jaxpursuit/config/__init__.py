@@ -1,5 +1,6 @@
 """The run configuration layer: the typed schema (`schema`), loading `configs/*.yaml` or a saved run's
-config with `key=value` overrides (`compose`), the value checks (`validation`), the one migration of older
+config with `key=value` overrides into one frozen, typed `Config` (`compose`), the training job's
+config with resume (`resume`), the value checks (`validation`), the one migration of older
 run configs (`migration`), the curriculum as data (`curriculum`), the parts of a config the layers below
 take (`sections`) and the small CLIs' argument parser (`arguments`). Asks nothing of the machine.
 
@@ -7,10 +8,12 @@ take (`sections`) and the small CLIs' argument parser (`arguments`). Asks nothin
 `EnvParams` field (traced values); `static_env_options` and `env_param_values` split them again.
 """
 
-from jaxpursuit.config.compose import CONFIG_DIR, defaults, load, to_yaml
+from jaxpursuit.config.compose import CONFIG_DIR, as_dict, defaults, flat, load, to_yaml
 from jaxpursuit.config.errors import ConfigError, need
-from jaxpursuit.config.schema import AGENTS, SWEEPABLE
+from jaxpursuit.config.resume import RESUMABLE_KEYS, SAVED_CONFIG, training_config
+from jaxpursuit.config.schema import AGENTS, SWEEPABLE, Config
 from jaxpursuit.config.sections import check_chunks, env_param_values, stage_chunks, static_env_options, sweep_values
 
-__all__ = ["AGENTS", "CONFIG_DIR", "SWEEPABLE", "ConfigError", "check_chunks", "defaults", "env_param_values", "load",
-           "need", "stage_chunks", "static_env_options", "sweep_values", "to_yaml"]
+__all__ = ["AGENTS", "CONFIG_DIR", "RESUMABLE_KEYS", "SAVED_CONFIG", "SWEEPABLE", "Config", "ConfigError", "as_dict",
+           "check_chunks", "defaults", "env_param_values", "flat", "load", "need", "stage_chunks",
+           "static_env_options", "sweep_values", "to_yaml", "training_config"]

@@ -1,15 +1,19 @@
 """Loading a config: `configs/*.yaml` (or a run's saved config, migrated) with `key=value` overrides,
-merged into the typed schema and validated.
+merged into the typed schema, validated and returned as one frozen `Config`.
 
 OmegaConf merges the YAML defaults and the command line into the schema (`jaxpursuit.config.schema`), so
 an unknown key or a value of the wrong type stops with an error naming the key; `validate` then checks
 what no type can express. All on the host, before anything compiles; loading asks nothing of the machine.
+OmegaConf stays inside this package: what leaves it is the frozen dataclasses (lists as tuples, mappings
+read-only), and `as_dict` / `to_yaml` / `flat` give them back as plain data.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import re
-from collections.abc import Callable, Sequence
+import types
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -60,14 +64,27 @@ def _omegaconf_error(e: OmegaConfBaseException) -> ConfigError:
     return ConfigError(f"{key}: {msg}")
 
 
-def _merged(overrides: Sequence[str], base: DictConfig | dict | None, config_dir: Path) -> DictConfig:
-    schema = OmegaConf.structured(Config)
+Base = Config | Mapping | Path | None  # a config to start from: typed, plain data, or a saved config.yaml
+
+
+def _start(base: Base, config_dir: Path) -> Any:
+    if base is None:
+        return defaults(config_dir)
+    if isinstance(base, Config):
+        return as_dict(base)
+    # a saved config: brought to the current schema first
+    if isinstance(base, Path):
+        saved = OmegaConf.to_container(OmegaConf.load(base))
+    else:
+        saved = OmegaConf.to_container(base) if isinstance(base, DictConfig) else as_dict(base)
+    return migrate(saved, OmegaConf.to_container(defaults(config_dir)))
+
+
+def _merged(overrides: Sequence[str], base: Base, config_dir: Path) -> DictConfig:
+    # The frozen schema's nodes are read-only; the root is not, so that the merges below can fill it.
+    schema = OmegaConf.structured(Config, flags={"readonly": False})
     try:
-        if base is None:
-            start: Any = defaults(config_dir)
-        else:  # a saved config: brought to the current schema first
-            saved = OmegaConf.to_container(base) if isinstance(base, DictConfig) else dict(base)
-            start = migrate(saved, OmegaConf.to_container(defaults(config_dir)))
+        start = _start(base, config_dir)
         cfg = OmegaConf.merge(schema, start)
         for arg in overrides:  # one at a time, so that an error that knows no key is put on its own override
             try:
@@ -84,18 +101,31 @@ def _merged(overrides: Sequence[str], base: DictConfig | dict | None, config_dir
     return cfg
 
 
-def load(overrides: Sequence[str] = (), base: DictConfig | dict | None = None,
-         config_dir: Path = CONFIG_DIR, join: Callable[[Any], None] | None = None) -> DictConfig:
-    """The defaults (or `base`, e.g. a run's saved config.yaml, migrated) with `key=value` overrides,
-    validated. `join(dist)`, where given, is called with the checked `dist` section before the values
-    are validated: a config that trains over several processes joins them there, since JAX must join
-    before its first computation and validation computes (the training CLI passes
-    `experiment.parallel.initialize`; evaluating or exporting such a run never joins)."""
-    cfg = _merged(overrides, base, config_dir)
-    if cfg.run.name is None:
-        flat = "" if cfg.curriculum.progressive else "-baseline"
-        seeds = f"seed{cfg.seed}" if cfg.seeds == 1 else f"seeds{cfg.seed}-{cfg.seed + cfg.seeds - 1}"
-        cfg.run.name = f"stage{cfg.stage}{flat}-{seeds}"
+def _frozen(x: Any) -> Any:
+    """OmegaConf's instances made immutable all the way down: lists as tuples, dicts read-only."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return type(x)(**{f.name: _frozen(getattr(x, f.name)) for f in dataclasses.fields(x)})
+    if isinstance(x, list | tuple):
+        return tuple(_frozen(v) for v in x)
+    if isinstance(x, Mapping):
+        return types.MappingProxyType({k: _frozen(v) for k, v in x.items()})
+    return x
+
+
+def load(overrides: Sequence[str] = (), base: Base = None, config_dir: Path = CONFIG_DIR,
+         join: Callable[[Any], None] | None = None) -> Config:
+    """The defaults (or `base`: a typed config, plain data, or the path of a run's saved config.yaml,
+    migrated) with `key=value` overrides, validated, as one frozen `Config`. `join(dist)`, where given,
+    is called with the checked `dist` section before the values are validated: a config that trains over
+    several processes joins them there, since JAX must join before its first computation and validation
+    computes (the training CLI passes `experiment.parallel.initialize`; evaluating or exporting such a run
+    never joins)."""
+    merged = _merged(overrides, base, config_dir)
+    if merged.run.name is None:
+        baseline = "" if merged.curriculum.progressive else "-baseline"
+        seeds = f"seed{merged.seed}" if merged.seeds == 1 else f"seeds{merged.seed}-{merged.seed + merged.seeds - 1}"
+        merged = OmegaConf.merge(merged, {"run": {"name": f"stage{merged.stage}{baseline}-{seeds}"}})
+    cfg = _frozen(OmegaConf.to_object(merged))
     if join is not None:
         validate_dist(cfg.dist)
         join(cfg.dist)
@@ -103,5 +133,28 @@ def load(overrides: Sequence[str] = (), base: DictConfig | dict | None = None,
     return cfg
 
 
-def to_yaml(cfg: DictConfig) -> str:
-    return OmegaConf.to_yaml(cfg)
+def as_dict(x: Any) -> Any:
+    """A typed config (or any section of it) as plain nested dicts and lists: for YAML, W&B, comparisons."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: as_dict(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, list | tuple):
+        return [as_dict(v) for v in x]
+    if isinstance(x, Mapping):
+        return {k: as_dict(v) for k, v in x.items()}
+    return x
+
+
+def flat(x: Any, prefix: str = "") -> dict[str, Any]:
+    """Every leaf of a typed config (or plain data) by its dotted key; a list is one leaf."""
+    tree = as_dict(x)
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        if isinstance(v, dict) and v:
+            out.update(flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def to_yaml(cfg: Config) -> str:
+    return OmegaConf.to_yaml(OmegaConf.create(as_dict(cfg)))

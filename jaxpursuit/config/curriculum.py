@@ -13,8 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from omegaconf import DictConfig
-
+from jaxpursuit.config.schema import Config, CurriculumConfig
 from jaxpursuit.env.params import B_POLICY, DEFAULTS
 from jaxpursuit.metrics import RECORD_FIGURES, figure
 
@@ -83,22 +82,22 @@ class StageSpec:
     check_every: int | None = None  # env steps between those checks (None: 5% of the budget)
 
 
-def names(cfg: DictConfig) -> list[str]:
-    return list(cfg.curriculum.stages.keys())
+def names(curriculum: CurriculumConfig) -> list[str]:
+    return list(curriculum.stages.keys())
 
 
-def number(cfg: DictConfig, name: str) -> int | None:
+def number(curriculum: CurriculumConfig, name: str) -> int | None:
     """Stage `name`'s 1-based place in the curriculum (its stage_checkpoints step), None for the baseline."""
-    order = names(cfg)
+    order = names(curriculum)
     return order.index(name) + 1 if name in order else None
 
 
-def select(cfg: DictConfig) -> list[str]:
-    """The stage names `cfg.stage` asks for, in curriculum order."""
-    order = names(cfg)
-    if cfg.stage == "all":
+def select(stage: str, curriculum: CurriculumConfig) -> list[str]:
+    """The stage names that `stage=` asks for, in curriculum order."""
+    order = names(curriculum)
+    if stage == "all":
         return order
-    first, sep, last = cfg.stage.partition("..")
+    first, sep, last = stage.partition("..")
     for name in (first, last) if sep else (first,):
         if name not in order:
             raise CurriculumError(f"stage: unknown stage {name!r}; the curriculum has {order}, or use 'all' "
@@ -107,29 +106,30 @@ def select(cfg: DictConfig) -> list[str]:
         return [first]
     i, j = order.index(first), order.index(last)
     if i > j:
-        raise CurriculumError(f"stage: the range {cfg.stage!r} runs backwards (the order is {order})")
+        raise CurriculumError(f"stage: the range {stage!r} runs backwards (the order is {order})")
     return order[i : j + 1]
 
 
-def previous_stage(cfg: DictConfig) -> str | None:
+def previous_stage(stage: str, curriculum: CurriculumConfig) -> str | None:
     """The stage a progressive run that starts later in the curriculum continues from, else None."""
-    order, first = names(cfg), select(cfg)[0]
+    order, first = names(curriculum), select(stage, curriculum)[0]
     i = order.index(first)
-    return order[i - 1] if cfg.curriculum.progressive and i > 0 else None
+    return order[i - 1] if curriculum.progressive and i > 0 else None
 
 
-def env_overrides(cfg: DictConfig, name: str) -> dict[str, Any]:
+def env_overrides(cfg: Config, name: str) -> dict[str, Any]:
     """The EnvParams values stage `name` sets."""
     stage = cfg.curriculum.stages[name]
     for key, n in (("b_mix", 4), ("n_obstacles", 2), ("obstacle_size", 2)):
-        if len(stage[key]) != n:
-            raise CurriculumError(f"curriculum.stages.{name}.{key} must have {n} entries, got {list(stage[key])}")
+        if len(getattr(stage, key)) != n:
+            raise CurriculumError(f"curriculum.stages.{name}.{key} must have {n} entries, got "
+                                  f"{list(getattr(stage, key))}")
     out = {"b_mix": tuple(stage.b_mix), "n_obstacles_min": stage.n_obstacles[0],
            "n_obstacles_max": stage.n_obstacles[1], "obstacle_size_min": stage.obstacle_size[0],
            "obstacle_size_max": stage.obstacle_size[1], "start_size": stage.start_size}
-    if stage.get("collision_penalty") is not None:
+    if stage.collision_penalty is not None:
         out["collision_penalty"] = stage.collision_penalty
-    for key, value in (stage.get("env") or {}).items():
+    for key, value in stage.env.items():
         if key not in DEFAULTS or key in out:
             why = ("is set by the stage's b_mix, n_obstacles, obstacle_size, start_size or collision_penalty"
                    if key in out else "is not a traced env value (a stage's env takes values such as v_min, w1 "
@@ -140,13 +140,14 @@ def env_overrides(cfg: DictConfig, name: str) -> dict[str, Any]:
 
 
 
-def eval_overrides(cfg: DictConfig, overrides: dict[str, Any]) -> dict[str, Any]:
+def eval_overrides(cfg: Config, overrides: dict[str, Any]) -> dict[str, Any]:
     """The env values of an evaluation after a stage whose own are `overrides`: eval.scene (a stage name)
     replaces its obstacles and start area, eval.b_mix its opponent, where they are set."""
     out = dict(overrides)
     if cfg.eval.scene is not None:
-        if cfg.eval.scene not in names(cfg):
-            raise CurriculumError(f"eval.scene: unknown stage {cfg.eval.scene!r}; the curriculum has {names(cfg)}")
+        if cfg.eval.scene not in names(cfg.curriculum):
+            raise CurriculumError(f"eval.scene: unknown stage {cfg.eval.scene!r}; the curriculum has "
+                                  f"{names(cfg.curriculum)}")
         scene = env_overrides(cfg, cfg.eval.scene)
         out.update({k: scene[k] for k in SCENE_FIELDS})
     if cfg.eval.b_mix is not None:
@@ -157,10 +158,10 @@ def eval_overrides(cfg: DictConfig, overrides: dict[str, Any]) -> dict[str, Any]
     return out
 
 
-def specs(cfg: DictConfig) -> list[StageSpec]:
+def specs(cfg: Config) -> list[StageSpec]:
     """One spec per selected stage. A single stage's budget is train.total_env_steps when set; every
     stage's is curriculum.stage_env_steps when set; otherwise each stage's own env_steps."""
-    chosen = select(cfg)
+    chosen = select(cfg.stage, cfg.curriculum)
     out = []
     for name in chosen:
         s = cfg.curriculum.stages[name]
@@ -172,13 +173,12 @@ def specs(cfg: DictConfig) -> list[StageSpec]:
         if budget < 1:
             raise CurriculumError(f"{key} must be >= 1, got {budget}")
         own = env_overrides(cfg, name)
-        reset = s.get("reset_buffer")
-        reset = cfg.curriculum.reset_buffer if reset is None else reset
-        league = bool(s.get("league", False))
+        reset = cfg.curriculum.reset_buffer if s.reset_buffer is None else s.reset_buffer
+        league = s.league
         out.append(StageSpec(name=name, env_overrides=own, env_steps=int(budget), target_entropy=s.target_entropy,
                              self_play=bool(s.b_mix[B_POLICY] > 0) or league, eval_overrides=eval_overrides(cfg, own),
-                             reset_buffer=reset, number=number(cfg, name), league=league,
-                             until=parse_until(name, s.get("until")), check_every=s.get("check_every")))
+                             reset_buffer=reset, number=number(cfg.curriculum, name), league=league,
+                             until=parse_until(name, s.until), check_every=s.check_every))
     if cfg.curriculum.progressive:
         return out
     # The non-progressive baseline (the paper's Figure 6): the same total budget spent directly in the

@@ -1,4 +1,8 @@
-"""The run configuration's schema: the keys and their types, as OmegaConf structured dataclasses.
+"""The run configuration's schema: the keys and their types, as frozen dataclasses.
+
+OmegaConf merges the YAML and the overrides into these classes (an unknown key or a wrong type stops the
+load naming it); `jaxpursuit.config.load` then returns them as plain frozen instances (lists as tuples,
+mappings read-only), the one typed config of a job. Each layer below takes its own section of it.
 
 Values come from `configs/*.yaml` alone (every field below is MISSING, so a key the YAML lacks stops the
 load naming it); the fields of a curriculum stage that a stage may leave out say what leaving them out
@@ -25,13 +29,13 @@ SWEEPABLE = ("sac.lr", "sac.gamma", "sac.tau", "sac.target_entropy", "train.upda
 STATIC_TYPES = {"max_obstacles": int, "n_rays": int, "max_steps": int, "obs_mode": str}
 
 
-@dataclass
+@dataclass(frozen=True)
 class RunConfig:
     name: str | None = MISSING
     dir: str = MISSING
 
 
-@dataclass
+@dataclass(frozen=True)
 class TrainConfig:
     num_envs: int = MISSING
     total_env_steps: int | None = MISSING
@@ -49,14 +53,14 @@ class TrainConfig:
     wandb_project: str = MISSING
 
 
-@dataclass
+@dataclass(frozen=True)
 class DistConfig:
     coordinator: str | None = MISSING  # "host:port" of process 0
     num_processes: Any = MISSING  # processes (hosts) taking part; "auto": JAX detects the cluster
     process_id: int | None = MISSING  # this process's rank, 0 .. num_processes - 1
 
 
-@dataclass
+@dataclass(frozen=True)
 class SACConfig:
     batch_size: int = MISSING
     hidden: list[int] = MISSING
@@ -69,7 +73,7 @@ class SACConfig:
     target_policy: bool = MISSING
 
 
-@dataclass
+@dataclass(frozen=True)
 class CrossQConfig:
     critic_hidden: list[int] | None = MISSING  # the critics' widths; None = sac.hidden
     policy_delay: int = MISSING
@@ -80,7 +84,7 @@ class CrossQConfig:
     warmup: int = MISSING
 
 
-@dataclass
+@dataclass(frozen=True)
 class StageConfig:
     b_mix: list[float] = MISSING
     n_obstacles: list[int] = MISSING
@@ -97,7 +101,7 @@ class StageConfig:
     check_every: int | None = None  # env steps between the until checks; None = 5% of the stage's budget
 
 
-@dataclass
+@dataclass(frozen=True)
 class CurriculumConfig:
     progressive: bool = MISSING
     init_from: str | None = MISSING
@@ -106,7 +110,7 @@ class CurriculumConfig:
     stages: dict[str, StageConfig] = MISSING
 
 
-@dataclass
+@dataclass(frozen=True)
 class EvalConfig:
     episodes: int = MISSING
     seed: int = MISSING
@@ -115,7 +119,7 @@ class EvalConfig:
     table4: str | None = MISSING  # the stage whose final actor plays B in the end-of-run Table 4 comparison
 
 
-@dataclass
+@dataclass(frozen=True)
 class LeagueConfig:
     max_snapshots: int = MISSING  # static: snapshot slots of A's actor in the pool
     snapshots: int | None = MISSING  # slots in use (<= max_snapshots); null = all
@@ -139,10 +143,12 @@ EnvConfig = dataclasses.make_dataclass(
     "EnvConfig",
     [(n, t, field(default=MISSING)) for n, t in STATIC_TYPES.items()]
     + [(n, _param_type(n), field(default=MISSING)) for n in params_lib.DEFAULTS],
+    frozen=True,
 )
+EnvConfig.__module__ = __name__  # where pickle and reprs find it (make_dataclass's own `module=` is 3.12+)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Config:
     stage: str = MISSING
     agent: str = MISSING
@@ -157,5 +163,5 @@ class Config:
     sac: SACConfig = field(default_factory=SACConfig)
     crossq: CrossQConfig = field(default_factory=CrossQConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
-    env: Any = field(default_factory=EnvConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)  # type: ignore[valid-type]
     dist: DistConfig = field(default_factory=DistConfig)

@@ -4,23 +4,21 @@ league's shares, and the env's physics through `EnvParams` validation)."""
 
 from __future__ import annotations
 
-from omegaconf import DictConfig, OmegaConf
-
 from jaxpursuit.agents.sac import check_hyper
 from jaxpursuit.config import curriculum
 from jaxpursuit.config.errors import ConfigError, env_error, need
-from jaxpursuit.config.schema import AGENTS, SWEEPABLE
+from jaxpursuit.config.schema import AGENTS, SWEEPABLE, Config, DistConfig
 from jaxpursuit.config.sections import env_param_values, stage_chunks, static_env_options, sweep_values
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env import params as params_lib
 from jaxpursuit.loop import league
 
 
-def validate(cfg: DictConfig) -> None:
+def validate(cfg: Config) -> None:
     """Every value check of a merged config (ConfigError naming the key)."""
     try:
         stages = curriculum.specs(cfg)
-        previous = curriculum.previous_stage(cfg)
+        previous = curriculum.previous_stage(cfg.stage, cfg.curriculum)
     except curriculum.CurriculumError as e:
         raise ConfigError(str(e)) from None
     validate_run(cfg, stages, previous)
@@ -28,13 +26,13 @@ def validate(cfg: DictConfig) -> None:
     validate_train(cfg, stages)
     validate_agent(cfg, stages)
     need(cfg.eval.episodes >= 1, "eval.episodes", "must be >= 1", cfg.eval.episodes)
-    need(cfg.eval.table4 is None or cfg.eval.table4 in curriculum.names(cfg), "eval.table4",
-         f"must be null or a stage of the curriculum {curriculum.names(cfg)}", cfg.eval.table4)
+    need(cfg.eval.table4 is None or cfg.eval.table4 in curriculum.names(cfg.curriculum), "eval.table4",
+         f"must be null or a stage of the curriculum {curriculum.names(cfg.curriculum)}", cfg.eval.table4)
     validate_league(cfg, stages)
     validate_env(cfg, stages)
 
 
-def validate_run(cfg: DictConfig, stages: list[curriculum.StageSpec], previous: str | None) -> None:
+def validate_run(cfg: Config, stages: list[curriculum.StageSpec], previous: str | None) -> None:
     need(previous is None or cfg.curriculum.init_from is not None, "curriculum.init_from",
          f"is needed: stage {stages[0].name} continues from the end of stage {previous}; pass "
          f"curriculum.init_from=<the run directory that trained {previous}>", cfg.curriculum.init_from)
@@ -49,7 +47,7 @@ def validate_run(cfg: DictConfig, stages: list[curriculum.StageSpec], previous: 
     need(0 <= cfg.eval.seed < 2**32, "eval.seed", "must lie in [0, 2**32)", cfg.eval.seed)
 
 
-def validate_dist(d: DictConfig) -> None:
+def validate_dist(d: DistConfig) -> None:
     n = d.num_processes
     need(n == "auto" or (isinstance(n, int) and not isinstance(n, bool) and n >= 1), "dist.num_processes",
          "must be 'auto' or a whole number >= 1", n)
@@ -60,11 +58,11 @@ def validate_dist(d: DictConfig) -> None:
              f"must be this process's rank, 0 .. {n - 1}", d.process_id)
 
 
-def validate_train(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None:
+def validate_train(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
     t = cfg.train
     for k in ("num_envs", "updates_per_iter", "buffer_size", "iters_per_chunk", "checkpoint_every",
               "keep_checkpoints"):
-        need(t[k] >= 1, f"train.{k}", "must be >= 1", t[k])
+        need(getattr(t, k) >= 1, f"train.{k}", "must be >= 1", getattr(t, k))
     need(t.total_env_steps is None or t.total_env_steps >= 1, "train.total_env_steps", "must be >= 1 or null",
          t.total_env_steps)
     need(t.total_env_steps is None or len(stages) == 1, "train.total_env_steps",
@@ -94,7 +92,7 @@ def validate_train(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None:
              f"{t.num_envs * t.iters_per_chunk} env steps)", stage.check_every)
 
 
-def validate_agent(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None:
+def validate_agent(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
     need(cfg.agent in AGENTS, "agent", f"is not a known agent; known: {', '.join(AGENTS)}", cfg.agent)
     q = cfg.crossq
     need(q.critic_hidden is None or (len(q.critic_hidden) >= 1 and all(h >= 1 for h in q.critic_hidden)),
@@ -117,12 +115,13 @@ def validate_agent(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None:
     validate_sweep(cfg, stages)
 
 
-def validate_sweep(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None:
-    for key, values in sweep_values(cfg).items():
+def validate_sweep(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
+    for key, values in sweep_values(cfg.sweep).items():
         name = f"sweep.{key}"
         need(key in SWEEPABLE, name, "cannot differ between the seeds of one program: only the traced learner values "
              f"{', '.join(SWEEPABLE)} can (shapes such as sac.hidden, sac.batch_size or train.num_envs: compare them "
              "as separate runs, e.g. with python -m bench.time_to_target)", values)
+        values = list(values) if isinstance(values, tuple) else values
         need(isinstance(values, list) and len(values) == cfg.seeds, name,
              f"must be a list of seeds={cfg.seeds} values, one per seed", values)
         if key == "train.updates_per_iter":
@@ -142,7 +141,7 @@ def validate_sweep(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None:
                     raise ConfigError(f"{name}: {e}") from None
 
 
-def validate_league(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None:
+def validate_league(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
     lg, t = cfg.league, cfg.train
     need(lg.max_snapshots >= 1, "league.max_snapshots", "must be >= 1 (snapshot slots of the pool)",
          lg.max_snapshots)
@@ -153,7 +152,7 @@ def validate_league(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None
     need(lg.rule in league.RULES, "league.rule", f"must be one of {list(league.RULES)}", lg.rule)
     need(lg.power >= 0, "league.power", "must be >= 0", lg.power)
     for key in ("newest_share", "anchor_share"):
-        need(0 <= lg[key] <= 1, f"league.{key}", "must lie in [0, 1]", lg[key])
+        need(0 <= getattr(lg, key) <= 1, f"league.{key}", "must lie in [0, 1]", getattr(lg, key))
     need(lg.newest_share + lg.anchor_share <= 1, "league.anchor_share",
          f"plus league.newest_share={lg.newest_share} must not exceed 1", lg.anchor_share)
     need(lg.window >= 1, "league.window", "must be >= 1 (episodes)", lg.window)
@@ -172,18 +171,18 @@ def validate_league(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None
          f"train.iters_per_chunk = {chunk} env steps): a snapshot is taken at a chunk's end", lg.snapshot_every)
 
 
-def validate_env(cfg: DictConfig, stages: list[curriculum.StageSpec]) -> None:
+def validate_env(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
     """The env's static options, and its values as each stage this run trains (and evaluates) sets them."""
     for name in curriculum.STAGE_FIELDS:
-        given, default = OmegaConf.to_container(cfg.env)[name], params_lib.DEFAULTS[name]
-        need(list(given) == list(default) if isinstance(given, list) else given == default, f"env.{name}",
+        given, default = getattr(cfg.env, name), params_lib.DEFAULTS[name]
+        need(list(given) == list(default) if isinstance(given, tuple) else given == default, f"env.{name}",
              "is set per stage: change curriculum.stages.<name>.{b_mix, n_obstacles, obstacle_size, start_size} "
              "instead", given)
     try:  # a stand-in policy opponent: only its presence counts (the stages' b_mix may give it weight)
-        env = PursuitEnv(**static_env_options(cfg), opponent_apply=lambda p, obs: obs[..., :2], opponent_params={})
+        env = PursuitEnv(**static_env_options(cfg.env), opponent_apply=lambda p, obs: obs[..., :2], opponent_params={})
     except ValueError as e:
         raise env_error(e) from None
-    values = env_param_values(cfg)
+    values = env_param_values(cfg.env)
     for stage in stages:  # those this run trains (a resume cannot change `stage`)
         for where, overrides in ((f"curriculum.stages.{stage.name}", stage.env_overrides),
                                  ("eval.b_mix / eval.scene", stage.eval_overrides)):

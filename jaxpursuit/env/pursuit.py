@@ -84,6 +84,12 @@ class PursuitEnv:
         self._opponent_template = opponent_params
         self.pool_size = pool_size
 
+    def with_opponent(self, opponent_apply: OpponentApply, opponent_params: Any, pool_size: int = 1) -> PursuitEnv:
+        """This env's static options with another policy opponent (its apply function, a params template)."""
+        return PursuitEnv(max_obstacles=self.max_obstacles, n_rays=self.n_rays, max_steps=self.max_steps,
+                          obs_mode=self.obs_mode, opponent_apply=opponent_apply, opponent_params=opponent_params,
+                          pool_size=pool_size)
+
     # ------------------------------------------------------------------ params
     @property
     def default_params(self) -> EnvParams:

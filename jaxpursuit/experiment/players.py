@@ -17,7 +17,6 @@ from jaxpursuit import metrics
 from jaxpursuit.baselines import controllers
 from jaxpursuit.env import hashrng
 from jaxpursuit.env.params import B_POLICY
-from jaxpursuit.experiment import factories
 from jaxpursuit.experiment.compile_counter import CompileCounter, named
 from jaxpursuit.experiment.setup import Setup
 
@@ -67,7 +66,7 @@ def play_all(setup: Setup, env_params: Any, labels: list[str], roster: list[Play
     """Every pairing (row player as A, column player as B) over the same episodes, in one program;
     "compilations" is XLA's count of its compilations (from its compile events)."""
     act = make_act(setup.agent.deterministic_action)
-    env = factories.make_env(setup.cfg, opponent=(act, roster[0]))
+    env = setup.env.with_opponent(act, roster[0])
     params = env.validate(env_params.replace(opponent_params=roster[0]))
     params = params.replace(b_mix=jnp.zeros(4, jnp.float32).at[B_POLICY].set(1.0))
     evaluator = jax.jit(named(metrics.make_evaluator(env, act, episodes), PROGRAM))

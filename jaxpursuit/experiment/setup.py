@@ -1,9 +1,10 @@
 """The experiment: a validated config -> the env, the agent, the stages and the jitted programs a run builds.
 
-No I/O. `Setup.create(cfg)` builds the env (static options), one `Stage` per curriculum stage (traced
-`EnvParams` and `SACHyper` values, so that every stage shares the programs), and the agent; `programs()`
-gives the three programs of a run, each under its own name so that `CompileCounter` can count XLA's
-compilations of each from `jax.monitoring`'s events: `runner_init`, `train_chunk`, `evaluate_policy`.
+No I/O. `Setup.create(cfg)`, the one function below a job that takes the whole typed config, builds the
+env (static options), one `Stage` per curriculum stage (traced `EnvParams` and `SACHyper` values, so that
+every stage shares the programs), and the agent, and keeps the few values its programs need (no config);
+`programs()` gives the three programs of a run, each under its own name so that `CompileCounter` can count
+XLA's compilations of each from `jax.monitoring`'s events: `runner_init`, `train_chunk`, `evaluate_policy`.
 `experiment.resources.check_resources(cfg)` asks the machine for what the config needs (devices,
 processes, memory); training calls it first (before it opens the run directory), while loading a saved
 config for evaluation never does; `Setup.mesh` and `config.load(..., join=parallel.initialize)` are the
@@ -20,11 +21,11 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from omegaconf import DictConfig
 
 from jaxpursuit import config, metrics
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.config import curriculum
+from jaxpursuit.config.schema import Config, DistConfig, LeagueConfig, TrainConfig
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
 from jaxpursuit.experiment import factories, parallel
@@ -82,40 +83,42 @@ class Programs:
 @dataclass
 class Setup:
     """Everything a run builds from its config before compiling: `env`, whose policy B is one actor (the
-    evaluation's), and `train_env`, whose policy B is the league's pool (the training chunk's)."""
+    evaluation's), and `train_env`, whose policy B is the league's pool (the training chunk's); and the
+    config's values that its programs are built with (it keeps no whole config)."""
 
-    cfg: DictConfig
     env: PursuitEnv
     train_env: PursuitEnv
     agent: SAC
     stages: list[Stage]
+    train: TrainConfig
+    dist: DistConfig
+    seed: int
+    seeds: int
+    sweep: dict[str, list]  # sweep.<key> values, one per seed (config.SWEEPABLE keys)
+    batch_size: int
+    max_snapshots: int  # league.max_snapshots: the pool's static size
+    eval_episodes: int
 
     @classmethod
-    def create(cls, cfg: DictConfig) -> Setup:
-        agent = factories.make_agent(cfg, factories.make_env(cfg))
+    def create(cls, cfg: Config) -> Setup:
+        agent = factories.make_agent(cfg.agent, cfg.sac, cfg.crossq, factories.make_env(cfg.env))
         # Every run's env can take a policy B, so that any stage sequence shares one compiled chunk; a
         # stage without self-play skips the network (its b_mix gives the policy no weight), so its slot
         # holds zeros of the actor's shapes (from eval_shape: an eager init compiles dozens of tiny ops,
         # seconds at every start of a process).
         shapes = jax.eval_shape(agent.init, jax.random.key(0)).actor_params
         template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
-        env = factories.make_env(cfg, opponent=(agent.deterministic_action, template))
+        env = factories.make_env(cfg.env, opponent=(agent.deterministic_action, template))
         train_env = league.pool_env(env, agent.deterministic_action, template, cfg.league.max_snapshots)
-        stages = [Stage(spec=s, env_params=factories.make_env_params(cfg, train_env, **s.env_overrides),
-                        eval_params=factories.make_env_params(cfg, env, **s.eval_overrides),
-                        hyper=swept_hyper(cfg, factories.make_hyper(cfg, env, s.target_entropy)),
-                        league=league_params(cfg, s))
+        sweep = config.sweep_values(cfg.sweep)
+        stages = [Stage(spec=s, env_params=factories.make_env_params(cfg.env, train_env, **s.env_overrides),
+                        eval_params=factories.make_env_params(cfg.env, env, **s.eval_overrides),
+                        hyper=swept_hyper(sweep, cfg.seeds, factories.make_hyper(cfg.sac, env, s.target_entropy)),
+                        league=league_params(cfg.league, cfg.env.obs_mode, s))
                   for s in curriculum.specs(cfg)]
-        return cls(cfg=cfg, env=env, train_env=train_env, agent=agent, stages=stages)
-
-    @property
-    def seeds(self) -> int:
-        return self.cfg.seeds
-
-    @functools.cached_property
-    def sweep(self) -> dict[str, list]:
-        """sweep.<key> values, one per seed (config.SWEEPABLE keys)."""
-        return config.sweep_values(self.cfg)
+        return cls(env=env, train_env=train_env, agent=agent, stages=stages, train=cfg.train, dist=cfg.dist,
+                   seed=cfg.seed, seeds=cfg.seeds, sweep=sweep, batch_size=cfg.sac.batch_size,
+                   max_snapshots=cfg.league.max_snapshots, eval_episodes=cfg.eval.episodes)
 
     @property
     def hyper_per_seed(self) -> bool:
@@ -125,17 +128,17 @@ class Setup:
     def updates_per_iter(self) -> jax.Array:
         """The chunk's update count: one int32, or one per seed (sweep.train.updates_per_iter)."""
         values = self.sweep.get("train.updates_per_iter")
-        return jnp.int32(self.cfg.train.updates_per_iter) if values is None else jnp.asarray(values, jnp.int32)
+        return jnp.int32(self.train.updates_per_iter) if values is None else jnp.asarray(values, jnp.int32)
 
     @functools.cached_property
     def mesh(self) -> Any:
         """The device mesh of train.devices > 1, else None (the plain single-device program)."""
-        n = device_count(self.cfg)
+        n = device_count(self.train.devices, self.dist)
         return parallel.make_mesh(n) if n > 1 else None
 
     def keys(self) -> jax.Array:
         """One PRNG key per seed: seed, seed + 1, ..."""
-        data = [jax.random.key_data(jax.random.key(self.cfg.seed + i)) for i in range(self.seeds)]
+        data = [jax.random.key_data(jax.random.key(self.seed + i)) for i in range(self.seeds)]
         return jax.random.wrap_key_data(jnp.stack(data))
 
     def opponent_template(self) -> Any:
@@ -150,11 +153,11 @@ class Setup:
 
     def programs(self, sharded: bool = True) -> Programs:
         """The run's pure programs; `sharded`: each SAC batch split over `mesh` where there is one."""
-        t, s = self.cfg.train, self.cfg.sac
+        t = self.train
         mesh = self.mesh if sharded else None
         init, chunk = make_train(self.train_env, self.agent, num_envs=t.num_envs, buffer_size=t.buffer_size,
-                                 batch_size=s.batch_size, learning_starts=t.learning_starts,
-                                 iters_per_chunk=t.iters_per_chunk, max_snapshots=self.cfg.league.max_snapshots,
+                                 batch_size=self.batch_size, learning_starts=t.learning_starts,
+                                 iters_per_chunk=t.iters_per_chunk, max_snapshots=self.max_snapshots,
                                  shard_batch=None if mesh is None else parallel.batch_constraint(mesh))
         init_seeds = over_seeds(init, self.seeds, (0, None))
         lrs = self.sweep.get("sac.lr")
@@ -170,7 +173,7 @@ class Setup:
                         chunk=named(over_seeds(chunk, self.seeds, (0, None, None, 0 if self.hyper_per_seed else None,
                                                                     0 if "train.updates_per_iter" in self.sweep
                                                                     else None)), PROGRAMS[1]),
-                        evaluate=self.evaluator(self.cfg.eval.episodes))
+                        evaluate=self.evaluator(self.eval_episodes))
 
     def evaluator(self, episodes: int) -> Callable:
         """evaluate(actor_params, opponent, env_params, key) -> per-episode counts, per seed (jit it)."""
@@ -189,7 +192,7 @@ class Setup:
     def stored(self, runner: RunnerState, opponent: Any) -> dict:
         """What a checkpoint holds: the runner (without the buffer unless train.checkpoint_buffer) and
         the current stage's opponent actor."""
-        if not self.cfg.train.checkpoint_buffer:
+        if not self.train.checkpoint_buffer:
             runner = runner.replace(buffer=None)
         return {"runner": runner, "opponent": opponent}
 
@@ -202,21 +205,19 @@ def hyper_swept(sweep: dict[str, list]) -> bool:
     return any(f"sac.{k}" in sweep for k in HYPER_FIELDS)
 
 
-def swept_hyper(cfg: DictConfig, hyper: SACHyper) -> SACHyper:
+def swept_hyper(sweep: dict[str, list], seeds: int, hyper: SACHyper) -> SACHyper:
     """`hyper`, with a leading seed axis on every field where the sweep sets one of them (each seed its
     own swept value, the others repeated); as it is otherwise."""
-    sweep = config.sweep_values(cfg)
     if not hyper_swept(sweep):
         return hyper
     return hyper.replace(**{k: jnp.asarray(sweep[f"sac.{k}"], jnp.float32) if f"sac.{k}" in sweep
-                            else jnp.full((cfg.seeds,), getattr(hyper, k), jnp.float32) for k in HYPER_FIELDS})
+                            else jnp.full((seeds,), getattr(hyper, k), jnp.float32) for k in HYPER_FIELDS})
 
 
-def league_params(cfg: DictConfig, spec: curriculum.StageSpec) -> LeagueParams:
-    """The league values of stage `spec` from cfg.league (`snapshot_now` is set per chunk by the host). The
-    classical controllers read egocentric observations: with env.obs_mode=paper they are left out."""
-    lg = cfg.league
-    readable = set(league.ANCHORS) if cfg.env.obs_mode == "egocentric" else set(league.SCRIPTED)
+def league_params(lg: LeagueConfig, obs_mode: str, spec: curriculum.StageSpec) -> LeagueParams:
+    """The league values of stage `spec` from the league section (`snapshot_now` is set per chunk by the
+    host). The classical controllers read egocentric observations: with env.obs_mode=paper they are left out."""
+    readable = set(league.ANCHORS) if obs_mode == "egocentric" else set(league.SCRIPTED)
     return LeagueParams.create(
         mode=league.LEAGUE if spec.league else league.FIXED, rule=lg.rule, power=lg.power,
         newest_share=lg.newest_share, anchor_share=lg.anchor_share, window=lg.window,

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxpursuit.baselines import controllers
-from jaxpursuit.config import ConfigError, curriculum
+from jaxpursuit.config import ConfigError
 from jaxpursuit.experiment import players
 from jaxpursuit.experiment.players import ACTOR, CONTROLLER, CONTROLLER_LABELS, RANDOM, Player
 from jaxpursuit.experiment.setup import Setup
@@ -57,11 +57,10 @@ def roster(run_dir: Path, extra: Sequence[Path], setup: Setup, env_params: Any,
         ckpt = Checkpointer(stage_dir, keep=None)
         try:
             saved = set(ckpt.all_steps())
-            for name in curriculum.select(setup.cfg):
-                step = curriculum.number(setup.cfg, name)
-                if step in saved:
-                    actor, _, _ = loading.restore_actor(setup, ckpt, step)
-                    add_actor(name, first(actor), run_dir)
+            for stage in setup.stages:  # those the run trains, each saved at its place in the curriculum
+                if stage.spec.number in saved:
+                    actor, _, _ = loading.restore_actor(setup, ckpt, stage.spec.number)
+                    add_actor(stage.name, first(actor), run_dir)
         finally:
             ckpt.close()
     if not labels:
@@ -105,7 +104,7 @@ def league_verdict(run: str, overrides: Sequence[str], out: Path | None) -> dict
     fixed-seed episodes (one compiled program); writes league.json/md (default: results_dir/league/)."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, overrides=overrides)
-    setup, cfg = loaded.setup, loaded.setup.cfg
+    setup, cfg = loaded.setup, loaded.config
     template_actor = setup.stages[0].eval_params.opponent_params
     final = "final actor"
     ctrl_labels, ctrl_players = classical(setup, loaded.env_params, template_actor)
@@ -128,7 +127,7 @@ def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: P
     directory's matrix/, for a policy directory runs/<its name>/matrix/) and return the record."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, overrides=overrides)
-    cfg = loaded.setup.cfg
+    cfg = loaded.config
     labels, players_, final = roster(run_dir, extra, loaded.setup, loaded.env_params, loaded.actor)
     record = players.play_all(loaded.setup, loaded.env_params, labels, players_, cfg.eval.episodes,
                               jax.random.key(cfg.eval.seed))

@@ -33,7 +33,7 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
     `plot_episodes` > 0, that many episodes' figures beside it."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, step, overrides)
-    cfg = loaded.setup.cfg
+    cfg = loaded.config
     actor, opponent, env_params = loaded.actor, loaded.opponent, loaded.env_params
     record = {"checkpoint": loaded.step, "seed": cfg.eval.seed}
     if opponent_run is not None:

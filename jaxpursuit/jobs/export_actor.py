@@ -32,7 +32,7 @@ def arrays(actor_params: dict) -> dict[str, np.ndarray]:
 def export(run: Path | str, out: Path, step: int | None = None, seed: int = 0) -> Path:
     run = loading.resolve(run)
     loaded = loading.load_actor(run, step)
-    cfg = loaded.setup.cfg
+    cfg = loaded.config
     env_params, actor, step = loaded.env_params, loaded.actor, loaded.step
     seeds = jax.tree.leaves(actor)[0].shape[0]
     if not 0 <= seed < seeds:

@@ -31,7 +31,6 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-from omegaconf import DictConfig
 from tqdm import tqdm
 
 from jaxpursuit import config
@@ -61,7 +60,7 @@ class Session:
     """One process's part of a run: the jitted programs, the runner and opponent it trains, the loop
     state, the run directory's files. Its methods are the loop's named steps (see the module doc)."""
 
-    def __init__(self, cfg: DictConfig, run_dir: Path, ckpt: Checkpointer, stage_ckpt: Checkpointer,
+    def __init__(self, cfg: config.Config, run_dir: Path, ckpt: Checkpointer, stage_ckpt: Checkpointer,
                  counter: CompileCounter, progress: bool) -> None:
         self.cfg, self.run_dir, self.ckpt, self.stage_ckpt, self.counter = cfg, run_dir, ckpt, stage_ckpt, counter
         self.wall0 = time.perf_counter()
@@ -119,12 +118,14 @@ class Session:
                                              stage_ends=list(self.earlier.stage_ends))
             if self.primary:
                 self.log.truncate(self.state.chunk)
-                self.loggers = loggers.RunLoggers(self.cfg, self.run_dir, start_step=int(self.runner.env_steps[0]))
+                self.loggers = self.open_loggers(start_step=int(self.runner.env_steps[0]))
             print(f"resumed {self.run_dir} at chunk {self.state.chunk} ({int(self.runner.env_steps[0])} env steps)",
                   file=sys.stderr)
         else:
             if self.cfg.curriculum.init_from is not None:
-                restored = loading.continue_from(self.setup, self.cfg)
+                previous = curriculum.previous_stage(self.cfg.stage, self.cfg.curriculum)
+                restored = loading.continue_from(self.setup, Path(self.cfg.curriculum.init_from), previous,
+                                                 curriculum.number(self.cfg.curriculum, previous))
                 self.runner, self.opponent = restored.runner, restored.opponent
                 # the counters go on from the earlier run; its steps are not this run's throughput
                 self.state.start_env_steps = int(self.runner.env_steps[0])
@@ -135,11 +136,15 @@ class Session:
                 write_text_atomic(self.run_dir / "config.yaml", config.to_yaml(self.cfg))
                 self.log.path.unlink(missing_ok=True)
                 shutil.rmtree(self.run_dir / "tb", ignore_errors=True)  # a fresh run's curves start empty
-                self.loggers = loggers.RunLoggers(self.cfg, self.run_dir)
+                self.loggers = self.open_loggers()
         self.state.sessions = self.earlier.sessions + 1
         self.bar = tqdm(total=sum(self.chunks_per_stage) * self.steps_per_chunk,
                         initial=self.state.chunk * self.steps_per_chunk, unit="step", unit_scale=True,
                         dynamic_ncols=True, disable=not (self.progress and self.primary), desc=self.cfg.run.name)
+
+    def open_loggers(self, start_step: int | None = None) -> loggers.RunLoggers:
+        c = self.cfg
+        return loggers.RunLoggers(c.train, self.run_dir, c.seed, c.seeds, config.as_dict(c), start_step=start_step)
 
     def begin_stage(self, stage: Stage) -> None:
         """At a stage's first chunk (a resume mid-stage keeps the saved buffer): the buffer is emptied
@@ -265,7 +270,7 @@ class Session:
         trained = [s.name for s in self.setup.stages]
         if name is None or name not in trained or trained[-1] == name:
             return None
-        number = curriculum.number(self.cfg, name)
+        number = curriculum.number(self.cfg.curriculum, name)
         versus, _, _ = loading.restore_actor(self.setup, self.stage_ckpt, number)
         last = self.setup.stages[-1]
         params = last.eval_params.replace(b_mix=jnp.asarray(POLICY_B, jnp.float32))
@@ -362,11 +367,11 @@ class Session:
         return summary
 
 
-def run(cfg: DictConfig, stop_after_chunks: int | None = None, progress: bool = True) -> dict:
+def run(cfg: config.Config, stop_after_chunks: int | None = None, progress: bool = True) -> dict:
     """Train as `cfg` says; returns the summary (also written to summary.json). `stop_after_chunks`
     ends the session early after that many chunks in total, as a kill would (used by tests)."""
     resources.check_resources(cfg)  # devices, processes (joined first), memory: before anything is opened
-    loggers.check(cfg)  # train.log's packages and W&B login, likewise
+    loggers.check(cfg.train)  # train.log's packages and W&B login, likewise
     run_dir = Path(cfg.run.dir) / cfg.run.name
     ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
     stage_ckpt = None

@@ -241,10 +241,7 @@ def pool_env(env: PursuitEnv, actor_apply: Callable[[Any, jax.Array], jax.Array]
     shapes = jax.eval_shape(lambda: pool_params(env, defaults, init(actor_template, max_snapshots),
                                                 jnp.zeros(pool_size(max_snapshots))))
     template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
-    return PursuitEnv(max_obstacles=env.max_obstacles, n_rays=env.n_rays, max_steps=env.max_steps,
-                      obs_mode=env.obs_mode,
-                      opponent_apply=make_act(actor_apply), opponent_params=template,
-                      pool_size=pool_size(max_snapshots))
+    return env.with_opponent(make_act(actor_apply), template, pool_size(max_snapshots))
 
 
 def make_act(actor_apply: Callable[[Any, jax.Array], jax.Array]) -> Callable[[PoolParams, jax.Array, jax.Array],

@@ -23,7 +23,7 @@ from jaxpursuit.runs.atomic import write_json_atomic
 
 def standoff_record(run: str, out: Path) -> dict:
     loaded = loading.load_actor(run)
-    setup, cfg = loaded.setup, loaded.setup.cfg
+    setup, cfg = loaded.setup, loaded.config
     first = jax.tree.map(lambda x: x[0], (loaded.actor, loaded.opponent))
     params = loaded.env_params.replace(opponent_params=first[1])
     episodes = record.record(setup.env, setup.agent.deterministic_action, first[0], params,

@@ -2,7 +2,7 @@
 its checkpoints restored into the run's shapes, and its actor without the replay buffer.
 
     loaded = load_actor("runs/stageall-seed0")       # or a policy directory, or "shipped"
-    loaded.setup, loaded.env_params, loaded.actor, loaded.opponent, loaded.step
+    loaded.config, loaded.setup, loaded.env_params, loaded.actor, loaded.opponent, loaded.step
 """
 
 from __future__ import annotations
@@ -16,10 +16,9 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
 
 from jaxpursuit import config
-from jaxpursuit.config import curriculum
+from jaxpursuit.config.schema import Config
 from jaxpursuit.env.params import EnvParams
 from jaxpursuit.experiment import parallel
 from jaxpursuit.experiment.setup import Setup
@@ -28,12 +27,6 @@ from jaxpursuit.runs import policy_dir
 from jaxpursuit.runs.checkpoint import Checkpointer, CheckpointError
 
 CONFIG_FILE = policy_dir.CONFIG_FILE
-# Keys a resumed run may change; any other difference from the saved config.yaml is refused.
-# run.dir and run.name say where it lives now (a run directory may be moved or copied and resumed).
-RESUMABLE_KEYS = ("resume", "run.dir", "run.name", "train.total_env_steps", "curriculum.stage_env_steps",
-                  "train.checkpoint_every", "train.keep_checkpoints", "train.devices", "train.debug_nans",
-                  "dist.coordinator", "dist.num_processes", "dist.process_id", "eval.episodes", "eval.seed",
-                  "eval.b_mix", "eval.scene", "train.log", "train.wandb_mode", "train.wandb_project")
 
 
 def resolve(run: str | Path) -> Path:
@@ -41,42 +34,16 @@ def resolve(run: str | Path) -> Path:
     return policy_dir.SHIPPED if str(run) == "shipped" else Path(run)
 
 
-def load_config(run_dir: Path, overrides: Sequence[str] = (), key: str = "run") -> DictConfig:
+def load_config(run_dir: Path, overrides: Sequence[str] = (), key: str = "run") -> Config:
     """A run's (or policy directory's) saved config with `overrides`, validated; ConfigError naming `key`
     where there is none or it does not validate."""
     path = Path(run_dir) / CONFIG_FILE
     if not path.exists():
         raise config.ConfigError(f"{key}: {run_dir} has no {CONFIG_FILE} (not a run or policy directory)")
     try:
-        return config.load(overrides, base=OmegaConf.load(path))
+        return config.load(overrides, base=path)
     except config.ConfigError as e:
         raise config.ConfigError(f"{key}: the config in {run_dir} does not load: {e}") from None
-
-
-def resume_config(argv: Sequence[str]) -> DictConfig:
-    """The config of `python -m jaxpursuit.train ARGV`: the defaults with the overrides, or for
-    resume=true of an existing run its saved config, where the command line may change only
-    RESUMABLE_KEYS. A multi-process config joins its processes (config.load's `join`)."""
-    cfg = config.load(argv, join=parallel.initialize)
-    saved = Path(cfg.run.dir) / cfg.run.name / CONFIG_FILE
-    if not cfg.resume or not saved.exists():
-        return cfg
-    old = OmegaConf.load(saved)
-    resumed = config.load(argv, base=old.copy(), join=parallel.initialize)
-    for key in flat_keys(resumed):
-        if key not in RESUMABLE_KEYS and OmegaConf.select(resumed, key) != OmegaConf.select(old, key):
-            raise config.ConfigError(f"{key}: cannot change on resume (run has {OmegaConf.select(old, key)!r}, "
-                                     f"got {OmegaConf.select(resumed, key)!r}); start a new run.name instead")
-    return resumed
-
-
-def flat_keys(cfg: DictConfig, prefix: str = "") -> list[str]:
-    """The dotted keys of every leaf of `cfg`."""
-    keys = []
-    for k, v in cfg.items():
-        full = f"{prefix}{k}"
-        keys += flat_keys(v, full + ".") if isinstance(v, DictConfig) else [full]
-    return keys
 
 
 @dataclass(frozen=True)
@@ -125,11 +92,9 @@ def restore_pool(setup: Setup, ckpt: Checkpointer, step: int | None) -> tuple[An
     return jax.tree.map(jnp.asarray, pool["snapshots"]), np.asarray(pool["valid"]), np.asarray(pool["born"])
 
 
-def continue_from(setup: Setup, cfg: DictConfig) -> Restored:
-    """The runner and opponent at the end of the stage before this run's first, from curriculum.init_from."""
-    previous = curriculum.previous_stage(cfg)
-    source = Path(cfg.curriculum.init_from)
-    step = curriculum.number(cfg, previous)
+def continue_from(setup: Setup, source: Path, previous: str, step: int) -> Restored:
+    """The runner and opponent at the end of stage `previous` (the one before this run's first; its stage
+    checkpoint `step`), from the run directory `source` (curriculum.init_from)."""
     ckpt = Checkpointer(source / "stage_checkpoints", keep=None, create=False)
     try:
         if step not in ckpt.all_steps():
@@ -155,10 +120,11 @@ def check_same_shapes(actor: Any, template: Any, key: str, source: Path, run_dir
 
 @dataclass(frozen=True)
 class LoadedActor:
-    """A run's trained actor, ready to play: `setup` rebuilt from the run's config, `env_params` the
-    evaluation params of the last stage it trains, A's and B's actors (one per seed), and the step
-    (checkpoint) they come from."""
+    """A run's trained actor, ready to play: its typed `config` (as saved, with the overrides), `setup`
+    rebuilt from it, `env_params` the evaluation params of the last stage it trains, A's and B's actors
+    (one per seed), and the step (checkpoint) they come from."""
 
+    config: Config
     setup: Setup
     env_params: EnvParams
     actor: Any
@@ -170,9 +136,10 @@ def load_actor(run_dir: Path | str, step: int | None = None, overrides: Sequence
                key: str = "run") -> LoadedActor:
     """The actors of a run's checkpoint `step` (default: the latest) or of a policy directory, with the
     config saved beside them and `overrides` (e.g. eval.*; `key` names the argument in errors); the
-    config is `setup.cfg`."""
+    config is `config`."""
     run_dir = resolve(run_dir)
-    setup = Setup.create(load_config(run_dir, overrides, key))
+    cfg = load_config(run_dir, overrides, key)
+    setup = Setup.create(cfg)
     if policy_dir.is_policy_dir(run_dir) and not (run_dir / "checkpoints").exists():
         if step is not None:
             raise config.ConfigError(f"checkpoint: {run_dir} is a policy directory; it holds one policy, no steps")
@@ -190,5 +157,5 @@ def load_actor(run_dir: Path | str, step: int | None = None, overrides: Sequence
         finally:
             ckpt.close()
         step = meta["chunk"]
-    return LoadedActor(setup=setup, env_params=setup.stages[-1].eval_params, actor=actor, opponent=opponent,
+    return LoadedActor(config=cfg, setup=setup, env_params=setup.stages[-1].eval_params, actor=actor, opponent=opponent,
                        step=step)

@@ -23,9 +23,8 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
-from omegaconf import DictConfig, OmegaConf
-
 from jaxpursuit.config import ConfigError
+from jaxpursuit.config.schema import TrainConfig
 
 LOGGERS = ("jsonl", "tensorboard", "wandb")
 # logger -> (the module it needs, the extra that installs it)
@@ -44,21 +43,21 @@ def wandb_logged_in() -> bool:
         return False
 
 
-def wandb_mode(cfg: DictConfig) -> str:
+def wandb_mode(train: TrainConfig) -> str:
     """"online" or "offline": train.wandb_mode, where "auto" is online only for a logged-in user."""
-    mode = cfg.train.wandb_mode
+    mode = train.wandb_mode
     return ("online" if wandb_logged_in() else "offline") if mode == "auto" else mode
 
 
-def check(cfg: DictConfig) -> None:
+def check(train: TrainConfig) -> None:
     """Refuse, in one line naming train.log, a logger that is unknown, whose package is not installed, or
     (wandb online) that has no login; called before the run opens anything."""
-    names = list(cfg.train.log)
+    names = list(train.log)
     unknown = [n for n in names if n not in LOGGERS]
     if unknown:
         raise ConfigError(f"train.log: unknown logger(s) {unknown}; choose from {list(LOGGERS)} (got {names})")
-    if cfg.train.wandb_mode not in WANDB_MODES:
-        raise ConfigError(f"train.wandb_mode must be one of {list(WANDB_MODES)} (got {cfg.train.wandb_mode!r})")
+    if train.wandb_mode not in WANDB_MODES:
+        raise ConfigError(f"train.wandb_mode must be one of {list(WANDB_MODES)} (got {train.wandb_mode!r})")
     for name in names:
         if name in NEEDS:
             module, extra = NEEDS[name]
@@ -67,7 +66,7 @@ def check(cfg: DictConfig) -> None:
             except ImportError:
                 raise ConfigError(f"train.log: {name} needs {module}, which is not installed: "
                                   f"pip install -e \".[{extra}]\"") from None
-    if "wandb" in names and cfg.train.wandb_mode == "online" and not wandb_logged_in():
+    if "wandb" in names and train.wandb_mode == "online" and not wandb_logged_in():
         raise ConfigError("train.log: wandb with train.wandb_mode=online needs a W&B login (`wandb login` or "
                           "WANDB_API_KEY); use train.wandb_mode=offline or auto")
 
@@ -96,14 +95,17 @@ def seed_records(record: dict, seeds: int) -> list[dict]:
 
 
 class RunLoggers:
-    """The loggers of `cfg.train.log` beyond jsonl, for process 0 of a run. `start_step`: on resume, the
-    env steps of the checkpoint resumed from; TensorBoard then drops what an earlier session logged after
-    it (as metrics.jsonl is cut back to that checkpoint)."""
+    """The loggers of `train.log` beyond jsonl, for process 0 of a run in `run_dir` (its name is the W&B
+    run's) that trains seeds `seed` .. `seed + seeds - 1`; `hparams` is the run's config as plain data
+    (W&B's record of it). `start_step`: on resume, the env steps of the checkpoint resumed from;
+    TensorBoard then drops what an earlier session logged after it (as metrics.jsonl is cut back to that
+    checkpoint)."""
 
-    def __init__(self, cfg: DictConfig, run_dir: Path, start_step: int | None = None) -> None:
-        names = set(cfg.train.log)
-        self.seeds = cfg.seeds
-        self.seed_names = [f"seed{cfg.seed + i}" for i in range(cfg.seeds)] if cfg.seeds > 1 else []
+    def __init__(self, train: TrainConfig, run_dir: Path, seed: int, seeds: int, hparams: dict,
+                 start_step: int | None = None) -> None:
+        names = set(train.log)
+        self.seeds = seeds
+        self.seed_names = [f"seed{seed + i}" for i in range(seeds)] if seeds > 1 else []
         self.writers: list[Any] = []  # TensorBoard: the means (or the one seed), then one per seed
         self.wandb: Any = None
         if "tensorboard" in names:
@@ -116,9 +118,10 @@ class RunLoggers:
             import wandb
 
             # one W&B run per run directory, so that a resumed run goes on in the same one
-            run_id = f"{cfg.run.name}-{hashlib.sha1(str(Path(run_dir).resolve()).encode()).hexdigest()[:8]}"
-            self.wandb = wandb.init(project=cfg.train.wandb_project, name=cfg.run.name, id=run_id, resume="allow",
-                                    dir=str(run_dir), mode=wandb_mode(cfg), config=OmegaConf.to_container(cfg))
+            name = Path(run_dir).name
+            run_id = f"{name}-{hashlib.sha1(str(Path(run_dir).resolve()).encode()).hexdigest()[:8]}"
+            self.wandb = wandb.init(project=train.wandb_project, name=name, id=run_id, resume="allow",
+                                    dir=str(run_dir), mode=wandb_mode(train), config=hparams)
 
     def log(self, record: dict, prefix: str, step: int) -> None:
         """`record`'s numbers under `prefix` at `step`: the means, and each seed's into its own series."""

@@ -17,9 +17,10 @@ import jax
 from flax import serialization
 
 from jaxpursuit.config import ConfigError
+from jaxpursuit.config.resume import SAVED_CONFIG
 from jaxpursuit.runs.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
 
-POLICY_FILE, INFO_FILE, CONFIG_FILE = "policy.msgpack", "policy.json", "config.yaml"
+POLICY_FILE, INFO_FILE, CONFIG_FILE = "policy.msgpack", "policy.json", SAVED_CONFIG
 SHIPPED = Path(__file__).resolve().parent / "shipped" / "stageall-seed0"
 
 

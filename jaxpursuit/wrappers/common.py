@@ -80,7 +80,7 @@ def stage_env(stage: str, b_given: bool = False) -> tuple[PursuitEnv, EnvParams]
     if float(params.b_mix[params_lib.B_POLICY]) > 0:
         raise ValueError(f"stage: stage {stage}'s B is a trained policy; use PursuitGymnax.self_play(run) for it")
     # the stage's values on the plain env: the training env's league pool plays no part with a scripted B
-    return factories.make_env(cfg), params.replace(b_pool=jnp.ones((1,), jnp.float32), opponent_params=None)
+    return factories.make_env(cfg.env), params.replace(b_pool=jnp.ones((1,), jnp.float32), opponent_params=None)
 
 
 def policy_env(run: str | Path = "shipped", seed_index: int = 0) -> tuple[PursuitEnv, EnvParams, Any]:
