@@ -226,11 +226,16 @@ def test_config_and_sac_refuse_the_same_hyperparameters_in_the_same_words(key, v
 def test_the_loaded_config_is_frozen_all_the_way_down():
     """config.load gives one typed, immutable config: no layer can change what another reads."""
     import dataclasses
+    import pickle
 
     cfg = config.load(["stage=all"])
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.train.num_envs = 3  # type: ignore[misc]
-    with pytest.raises(TypeError):
+    with pytest.raises((TypeError, ValueError)):
         cfg.curriculum.stages["VI"] = cfg.curriculum.stages["I"]  # type: ignore[index]
+    assert pickle.loads(pickle.dumps(cfg)) == cfg  # e.g. to hand it to another process
+    # what it resolves to (the stages) was computed by the load's validation and is read as data below
+    assert "stages" in vars(cfg) and [s.name for s in cfg.stages] == ["I", "II", "III", "IV", "V", "VI"]
+    assert [s.spec for s in Setup.create(cfg).stages] == list(cfg.stages)
     assert cfg.sac.hidden == (256, 256) and isinstance(cfg.curriculum.stages["VI"].b_mix, tuple)
     assert config.as_dict(cfg)["sac"]["hidden"] == [256, 256]  # plain data again for YAML and W&B

@@ -77,7 +77,7 @@ def test_the_yaml_is_the_one_source_of_the_run_config_defaults():
     from jaxpursuit.config import schema
 
     optional = {"target_entropy", "collision_penalty", "reset_buffer", "env", "league", "until", "check_every"}
-    for cls in (schema.Config, schema.RunConfig, schema.TrainConfig, schema.DistConfig, schema.SACConfig,
+    for cls in (schema.ConfigSchema, schema.RunConfig, schema.TrainConfig, schema.DistConfig, schema.SACConfig,
                 schema.CrossQConfig, schema.CurriculumConfig, schema.EvalConfig, schema.LeagueConfig,
                 schema.EnvConfig, schema.StageConfig):
         for f in dataclasses.fields(cls):

@@ -10,8 +10,9 @@ take (`sections`) and the small CLIs' argument parser (`arguments`). Asks nothin
 
 from jaxpursuit.config.compose import CONFIG_DIR, as_dict, defaults, flat, load, to_yaml
 from jaxpursuit.config.errors import ConfigError, need
+from jaxpursuit.config.resolved import Config
 from jaxpursuit.config.resume import RESUMABLE_KEYS, SAVED_CONFIG, training_config
-from jaxpursuit.config.schema import AGENTS, SWEEPABLE, Config
+from jaxpursuit.config.schema import AGENTS, SWEEPABLE
 from jaxpursuit.config.sections import check_chunks, env_param_values, stage_chunks, static_env_options, sweep_values
 
 __all__ = ["AGENTS", "CONFIG_DIR", "RESUMABLE_KEYS", "SAVED_CONFIG", "SWEEPABLE", "Config", "ConfigError", "as_dict",

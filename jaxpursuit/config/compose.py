@@ -12,17 +12,18 @@ from __future__ import annotations
 
 import dataclasses
 import re
-import types
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from flax.core import FrozenDict
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from jaxpursuit.config.errors import ConfigError
 from jaxpursuit.config.migration import migrate
-from jaxpursuit.config.schema import Config
+from jaxpursuit.config.resolved import Config
+from jaxpursuit.config.schema import ConfigSchema
 from jaxpursuit.config.validation import validate, validate_dist
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
@@ -82,7 +83,7 @@ def _start(base: Base, config_dir: Path) -> Any:
 
 def _merged(overrides: Sequence[str], base: Base, config_dir: Path) -> DictConfig:
     # The frozen schema's nodes are read-only; the root is not, so that the merges below can fill it.
-    schema = OmegaConf.structured(Config, flags={"readonly": False})
+    schema = OmegaConf.structured(ConfigSchema, flags={"readonly": False})
     try:
         start = _start(base, config_dir)
         cfg = OmegaConf.merge(schema, start)
@@ -102,13 +103,14 @@ def _merged(overrides: Sequence[str], base: Base, config_dir: Path) -> DictConfi
 
 
 def _frozen(x: Any) -> Any:
-    """OmegaConf's instances made immutable all the way down: lists as tuples, dicts read-only."""
+    """OmegaConf's instances made immutable all the way down: lists as tuples, dicts as FrozenDicts (ordered,
+    picklable)."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         return type(x)(**{f.name: _frozen(getattr(x, f.name)) for f in dataclasses.fields(x)})
     if isinstance(x, list | tuple):
         return tuple(_frozen(v) for v in x)
     if isinstance(x, Mapping):
-        return types.MappingProxyType({k: _frozen(v) for k, v in x.items()})
+        return FrozenDict({k: _frozen(v) for k, v in x.items()})
     return x
 
 
@@ -125,7 +127,8 @@ def load(overrides: Sequence[str] = (), base: Base = None, config_dir: Path = CO
         baseline = "" if merged.curriculum.progressive else "-baseline"
         seeds = f"seed{merged.seed}" if merged.seeds == 1 else f"seeds{merged.seed}-{merged.seed + merged.seeds - 1}"
         merged = OmegaConf.merge(merged, {"run": {"name": f"stage{merged.stage}{baseline}-{seeds}"}})
-    cfg = _frozen(OmegaConf.to_object(merged))
+    tree = OmegaConf.to_object(merged)
+    cfg = Config(**{f.name: _frozen(getattr(tree, f.name)) for f in dataclasses.fields(tree)})
     if join is not None:
         validate_dist(cfg.dist)
         join(cfg.dist)

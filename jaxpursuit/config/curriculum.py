@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from jaxpursuit.config.schema import Config, CurriculumConfig
+from jaxpursuit.config.schema import ConfigSchema, CurriculumConfig
 from jaxpursuit.env.params import B_POLICY, DEFAULTS
 from jaxpursuit.metrics import RECORD_FIGURES, figure
 
@@ -117,7 +117,7 @@ def previous_stage(stage: str, curriculum: CurriculumConfig) -> str | None:
     return order[i - 1] if curriculum.progressive and i > 0 else None
 
 
-def env_overrides(cfg: Config, name: str) -> dict[str, Any]:
+def env_overrides(cfg: ConfigSchema, name: str) -> dict[str, Any]:
     """The EnvParams values stage `name` sets."""
     stage = cfg.curriculum.stages[name]
     for key, n in (("b_mix", 4), ("n_obstacles", 2), ("obstacle_size", 2)):
@@ -140,7 +140,7 @@ def env_overrides(cfg: Config, name: str) -> dict[str, Any]:
 
 
 
-def eval_overrides(cfg: Config, overrides: dict[str, Any]) -> dict[str, Any]:
+def eval_overrides(cfg: ConfigSchema, overrides: dict[str, Any]) -> dict[str, Any]:
     """The env values of an evaluation after a stage whose own are `overrides`: eval.scene (a stage name)
     replaces its obstacles and start area, eval.b_mix its opponent, where they are set."""
     out = dict(overrides)
@@ -158,7 +158,7 @@ def eval_overrides(cfg: Config, overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def specs(cfg: Config) -> list[StageSpec]:
+def specs(cfg: ConfigSchema) -> list[StageSpec]:
     """One spec per selected stage. A single stage's budget is train.total_env_steps when set; every
     stage's is curriculum.stage_env_steps when set; otherwise each stage's own env_steps."""
     chosen = select(cfg.stage, cfg.curriculum)

@@ -9,7 +9,7 @@ from typing import Any
 
 from jaxpursuit.config.compose import flat, load
 from jaxpursuit.config.errors import ConfigError
-from jaxpursuit.config.schema import Config
+from jaxpursuit.config.resolved import Config
 
 SAVED_CONFIG = "config.yaml"  # a run's (and a policy directory's) resolved config, beside its checkpoints
 # Keys a resumed run may change; any other difference from the saved config.yaml is refused.

@@ -149,7 +149,10 @@ EnvConfig.__module__ = __name__  # where pickle and reprs find it (make_dataclas
 
 
 @dataclass(frozen=True)
-class Config:
+class ConfigSchema:
+    """The whole tree's keys and types, as OmegaConf merges into it (`jaxpursuit.config.Config`, what
+    `config.load` returns, adds what the values resolve to)."""
+
     stage: str = MISSING
     agent: str = MISSING
     seed: int = MISSING

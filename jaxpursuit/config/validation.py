@@ -7,7 +7,8 @@ from __future__ import annotations
 from jaxpursuit.agents.sac import check_hyper
 from jaxpursuit.config import curriculum
 from jaxpursuit.config.errors import ConfigError, env_error, need
-from jaxpursuit.config.schema import AGENTS, SWEEPABLE, Config, DistConfig
+from jaxpursuit.config.resolved import Config
+from jaxpursuit.config.schema import AGENTS, SWEEPABLE, DistConfig
 from jaxpursuit.config.sections import env_param_values, stage_chunks, static_env_options, sweep_values
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env import params as params_lib
@@ -17,8 +18,7 @@ from jaxpursuit.loop import league
 def validate(cfg: Config) -> None:
     """Every value check of a merged config (ConfigError naming the key)."""
     try:
-        stages = curriculum.specs(cfg)
-        previous = curriculum.previous_stage(cfg.stage, cfg.curriculum)
+        stages, previous = list(cfg.stages), cfg.previous_stage
     except curriculum.CurriculumError as e:
         raise ConfigError(str(e)) from None
     validate_run(cfg, stages, previous)

@@ -8,7 +8,8 @@ import os
 import jax
 
 from jaxpursuit import config
-from jaxpursuit.config.schema import Config, DistConfig
+from jaxpursuit.config.resolved import Config
+from jaxpursuit.config.schema import DistConfig
 from jaxpursuit.experiment import factories, parallel
 
 

@@ -25,7 +25,8 @@ import numpy as np
 from jaxpursuit import config, metrics
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.config import curriculum
-from jaxpursuit.config.schema import Config, DistConfig, LeagueConfig, TrainConfig
+from jaxpursuit.config.resolved import Config
+from jaxpursuit.config.schema import DistConfig, LeagueConfig, TrainConfig
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
 from jaxpursuit.experiment import factories, parallel
@@ -115,7 +116,7 @@ class Setup:
                         eval_params=factories.make_env_params(cfg.env, env, **s.eval_overrides),
                         hyper=swept_hyper(sweep, cfg.seeds, factories.make_hyper(cfg.sac, env, s.target_entropy)),
                         league=league_params(cfg.league, cfg.env.obs_mode, s))
-                  for s in curriculum.specs(cfg)]
+                  for s in cfg.stages]
         return cls(env=env, train_env=train_env, agent=agent, stages=stages, train=cfg.train, dist=cfg.dist,
                    seed=cfg.seed, seeds=cfg.seeds, sweep=sweep, batch_size=cfg.sac.batch_size,
                    max_snapshots=cfg.league.max_snapshots, eval_episodes=cfg.eval.episodes)

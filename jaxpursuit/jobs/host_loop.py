@@ -123,7 +123,7 @@ class Session:
                   file=sys.stderr)
         else:
             if self.cfg.curriculum.init_from is not None:
-                previous = curriculum.previous_stage(self.cfg.stage, self.cfg.curriculum)
+                previous = self.cfg.previous_stage
                 restored = loading.continue_from(self.setup, Path(self.cfg.curriculum.init_from), previous,
                                                  curriculum.number(self.cfg.curriculum, previous))
                 self.runner, self.opponent = restored.runner, restored.opponent

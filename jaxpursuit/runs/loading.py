@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxpursuit import config
-from jaxpursuit.config.schema import Config
+from jaxpursuit.config.resolved import Config
 from jaxpursuit.env.params import EnvParams
 from jaxpursuit.experiment import parallel
 from jaxpursuit.experiment.setup import Setup
