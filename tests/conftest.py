@@ -68,7 +68,7 @@ def pytest_xdist_auto_num_workers(config):
     return (os.cpu_count() or 1) + 1
 
 
-# Seconds each slow test file took in a whole-suite run on 2 cores (pytest --durations=50, summed per file).
+# Seconds each slow test file took in a whole-suite run on 2 cores (pytest --durations=0, summed per file).
 # xdist hands out whole files (--dist loadfile) in collection order (--no-loadscope-reorder), one to each
 # worker and then a next one each, so the slowest start first and the short ones fill in around them,
 # instead of one slow file running alone at the end. test_train.py goes first: its first run compiles the
@@ -76,12 +76,13 @@ def pytest_xdist_auto_num_workers(config):
 # own) then load from the compilation cache instead of compiling them alongside it. Only the order
 # depends on these figures: a stale one costs time, never a result.
 FIRST = ("test_train.py", "test_wrappers_gymnax.py", "test_pursuit.py")
-FILE_SECONDS = {"test_curriculum.py": 360, "test_train_resilience.py": 280, "test_train.py": 270,
-                "test_parallel.py": 230, "test_wrappers_gymnax.py": 165, "test_pursuit.py": 160, "test_fused.py": 135,
-                "test_experiment.py": 135, "test_train_learns.py": 100, "test_notebooks.py": 100,
-                "test_config_fuzz.py": 85, "test_sac.py": 70, "test_crossq.py": 70, "test_checkpoint.py": 50,
-                "test_observation.py": 40, "test_policy.py": 40, "test_league.py": 35, "test_export.py": 35,
-                "test_wrappers_jaxmarl.py": 30, "test_wrappers.py": 25, "test_report_cli.py": 20}
+FILE_SECONDS = {"test_train.py": 240, "test_curriculum.py": 210, "test_train_resilience.py": 195,
+                "test_pursuit.py": 165, "test_experiment.py": 150, "test_wrappers_gymnax.py": 145,
+                "test_parallel.py": 130, "test_fused.py": 110, "test_crossq.py": 80, "test_train_learns.py": 75,
+                "test_wrappers.py": 70, "test_notebooks.py": 65, "test_checkpoint.py": 60, "test_league.py": 50,
+                "test_config_fuzz.py": 50, "test_wrappers_jaxmarl.py": 50, "test_sac.py": 45, "test_config.py": 45,
+                "test_controllers.py": 35, "test_policy.py": 35, "test_observation.py": 30, "test_networks.py": 30,
+                "test_bench.py": 30, "test_export.py": 30}
 
 
 def pytest_collection_modifyitems(config, items):
