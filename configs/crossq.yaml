@@ -7,5 +7,5 @@ policy_delay: 3        # critic updates per actor and temperature update (the pa
 adam_b1: 0.5           # Adam's first-moment decay, all optimisers (the paper's 0.5)
 momentum: 0.99         # of batch renormalisation's running mean and variance
 r_max: 3.0             # batch renormalisation clips r to [1/r_max, r_max] and d to [-d_max, d_max]
-d_max: 5.0
+d_max: 5.0             # (d's clip, with r_max above)
 warmup: 10000          # updates of plain batch norm before r and d apply (short: a stage here is ~25k updates)

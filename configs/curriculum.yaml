@@ -36,7 +36,7 @@ progressive: true        # false: the non-progressive baseline - the selected st
                          # directly in the last one's scene against random B (the paper's Figure 6)
 init_from: null          # a run directory: a run starting at a later stage (stage=III) continues from that
                          # run's checkpoint at the end of the stage before (II): networks, optimisers, buffer
-stage_env_steps: null
+stage_env_steps: null    # every stage's budget in env steps; null = each stage's own env_steps
 reset_buffer: false      # true empties the replay buffer at each stage change (Algorithm 1 keeps it)
 stages:
   I:   {b_mix: [0.5, 0.5, 0.0, 0.0], n_obstacles: [1, 3],   obstacle_size: [1.0, 4.0],  start_size: 30.0, env_steps: 400000, target_entropy: null, collision_penalty: 10.0}

@@ -24,19 +24,19 @@ params:
   # Levers against standoffs (0 = the paper's reward (25)); curriculum stages may set their own.
   k_rel: 0.0              # weight of B's attack index on A in A's reward: r -= k_rel k1 I1_B (1 = zero-sum in I1)
   stall_cost: 0.0         # per step at standstill, falling linearly to 0 at stall_speed
-  stall_speed: 2.0
+  stall_speed: 2.0        # m/s below which stall_cost applies
   capture_time: 2.0       # s that a car must hold the other in its attack sector within attack_dist: a capture
   capture_reward: 0.0     # > 0: a capture ends the episode, +this to A for its capture, -this for B's (0 = the paper)
   # Kinematic bicycle, eqs (1)-(5), both cars: a car 2.5 m between axles, 3 m across its disc.
-  l_r: 1.25
-  l_f: 1.25
-  dt: 0.1
-  a_min: -3.0
+  l_r: 1.25              # rear axle to the centre of mass
+  l_f: 1.25              # front axle to the centre of mass
+  dt: 0.1                 # time step, s
+  a_min: -3.0             # acceleration limits (the action's first component is scaled to them)
   a_max: 3.0
   delta_min: -0.6         # about 34 deg of front-wheel steering
-  delta_max: 0.6
+  delta_max: 0.6          # (the action's second component is scaled to [delta_min, delta_max])
   v_min: 0.0              # no reversing by default; set < 0 to allow it
-  v_max: 10.0
+  v_max: 10.0             # speed limit, m/s
   car_radius: 1.5         # collision disc
   # Arena: a 100 m x 100 m square whose bounds are walls (fits Table 1's 15 obstacles of up to 20 m).
   x_min: -50.0
@@ -46,21 +46,21 @@ params:
   lidar_range: 25.0       # beyond this a ray reads inf (I2 = 0)
   lidar_fov: 3.141592653589793  # fan of the extra rays when n_rays > 1: the half plane in front (2 pi = all round)
   # Scene (Table 1, curriculum I). Size = a circle's diameter or a box's side (each side drawn apart).
-  n_obstacles_min: 1
+  n_obstacles_min: 1      # obstacles per episode, drawn from [min, max] (a stage sets its own)
   n_obstacles_max: 3
-  obstacle_size_min: 1.0
+  obstacle_size_min: 1.0  # obstacle sizes, drawn from [min, max] (a stage sets its own)
   obstacle_size_max: 4.0
-  box_fraction: 0.5
+  box_fraction: 0.5       # share of the obstacles that are boxes (the rest circles)
   start_size: 30.0        # side of the square, centred on the arena, where both cars start
   start_clearance: 2.0    # free margin between a car's start disc and any obstacle
-  v_init_min: 0.0
+  v_init_min: 0.0         # start speeds, drawn from [min, max]
   v_init_max: 5.0
   # Car B: probabilities of (straight, circle, random, policy) per episode, and its maneuvers.
-  b_mix: [0.5, 0.5, 0.0, 0.0]
+  b_mix: [0.5, 0.5, 0.0, 0.0]  # B's kinds per episode (a stage sets its own)
   b_varying_prob: 0.5     # chance that a straight/circle B varies its speed
-  b_speed_min: 3.0
+  b_speed_min: 3.0        # a scripted B's speeds, drawn from [min, max]
   b_speed_max: 7.0
-  b_circle_radius_min: 10.0
+  b_circle_radius_min: 10.0  # radii of a circling B, drawn from [min, max]
   b_circle_radius_max: 30.0
   b_maneuver_period_min: 4.0   # periods of the sinusoids of random maneuvering / varying speed
   b_maneuver_period_max: 20.0

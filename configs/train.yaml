@@ -42,7 +42,7 @@ league:               # the opponent league of a league stage (curriculum.stages
   snapshots: null      # slots in use, 1 .. max_snapshots; null = all
   snapshot_every: 200000  # env steps between snapshots of A in a league stage (at least one chunk)
   rule: hard           # PFSP priority from A's recent win rate w: hard (1 - w)^power, variance w (1 - w), uniform
-  power: 2.0
+  power: 2.0           # the exponent of the hard rule
   newest_share: 0.2    # of the draws, to the newest snapshot
   anchor_share: 0.3    # of the draws, to the anchors below (by their priorities), so that A never forgets them
   window: 200.0        # episodes against a member over which its outcome counts fade (by 1 - 1/window each)

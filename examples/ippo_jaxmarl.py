@@ -1,6 +1,7 @@
 """IPPO (independent PPO) for both cars of `PursuitMARL`, the JaxMARL view of the pursuit-evasion env.
 
-    python examples/ippo_jaxmarl.py [--total-steps N] [--num-envs N] [--seed S] [--stage I] [--out PATH]
+    python examples/ippo_jaxmarl.py [total_steps=N] [num_envs=N] [seed=S] [stage=I] [out=PATH]
+    python examples/ippo_jaxmarl.py summarise=A.json,B.json,C.json out=PATH   # mean and sd over seeds
 
 A PureJaxRL-style single-file trainer: each car ("A", the paper's pursuer, and "B", the other car) has its
 own actor-critic (no parameter sharing: the two rewards differ), a Gaussian policy with a state-independent
@@ -14,7 +15,9 @@ At the end the policies are evaluated over one fixed set of episodes (the same s
 every matchup): trained A vs trained B, trained A vs uniformly random B, random A vs trained B, both
 untrained (the initial parameters) and a few more, the network policies acting deterministically (the
 clipped mean). The evaluation table is printed as markdown and written with the learning curve, the
-config, versions and timings to a JSON file (`--out`, default examples/results/ippo_jaxmarl-seed{seed}.json).
+config, versions and timings to a JSON file (`out=`, default runs/examples/ippo_jaxmarl-seed{seed}.json; the
+committed results under examples/results/ are rewritten only where `out=` names them). The `--flag`
+spelling of earlier releases still works, with a notice, until the next release.
 
 The defaults (stage I, the easiest scene) finish in about 2-3 minutes on a 2-core CPU, compilation included.
 What they learn there (3 seeds, examples/results/): within about 1.5M steps both cars stop crashing, mostly
@@ -24,7 +27,6 @@ towards obstacles and stage I has no stall cost); captures stay rare.
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import json
 import os
@@ -32,6 +34,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, NamedTuple
 
 # XLA:CPU's concurrency-optimised scheduler (jaxlib 0.10.2) deadlocks this program now and then: every
@@ -53,6 +56,7 @@ from flax.linen.initializers import constant, orthogonal
 from flax.training.train_state import TrainState
 from jaxmarl.wrappers.baselines import LogWrapper
 
+from jaxpursuit.config import arguments
 from jaxpursuit.wrappers.jaxmarl import AGENTS, ENV_ID, PursuitMARL, make
 
 DEFAULTS: dict[str, Any] = {
@@ -374,7 +378,7 @@ def summarise(paths: list[str], out: str) -> dict[str, Any]:
     """Mean and sample sd (ddof=1) over runs (one per seed) of every evaluation figure and of the wall time."""
     runs = [json.loads(Path(p).read_text()) for p in paths]
     if len(runs) < 2:
-        raise SystemExit("--summarise needs the results of two or more runs")
+        raise SystemExit("summarise: needs the results of two or more runs")
 
     def spread(values: list[float]) -> dict[str, Any]:
         return {"mean": float(np.mean(values)), "sd": float(np.std(values, ddof=1)), "per_seed": values}
@@ -403,18 +407,43 @@ def process_age() -> float | None:
         return None
 
 
-def parse_args(argv: list[str]) -> argparse.Namespace:
-    """The command line."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--total-steps", type=int, default=DEFAULTS["TOTAL_TIMESTEPS"], help="env steps of training")
-    p.add_argument("--num-envs", type=int, default=DEFAULTS["NUM_ENVS"])
-    p.add_argument("--seed", type=int, default=DEFAULTS["SEED"])
-    p.add_argument("--stage", default=DEFAULTS["STAGE"], help="curriculum stage I..VI (scene and reward)")
-    p.add_argument("--summarise", nargs="+", metavar="RESULTS",
-                   help="instead of training: mean and sample sd over these runs' results, written to --out")
-    p.add_argument("--out", default="examples/results/ippo_jaxmarl-seed{seed}.json",
-                   help="JSON results file; {seed} is replaced by the seed")
-    return p.parse_args(argv)
+KEYS = ("total_steps", "num_envs", "seed", "stage", "summarise", "out")
+USAGE = ("usage: python examples/ippo_jaxmarl.py [seed=0] [stage=I] [total_steps=N] [num_envs=N] [out=FILE] | "
+         "summarise=A.json,B.json,... out=FILE")
+OUT = "runs/examples/ippo_jaxmarl-seed{seed}.json"  # under runs/: the committed results stay as they are
+# The --flag spelling of earlier releases, still taken (with a one-line notice) until the next one.
+FLAGS = {"--total-steps": "total_steps", "--num-envs": "num_envs", "--seed": "seed", "--stage": "stage",
+         "--summarise": "summarise", "--out": "out"}
+
+
+def from_flags(argv: list[str]) -> list[str]:
+    """`argv` with each old `--flag value` (`--summarise A B ...`: several) as key=value."""
+    out, i = [], 0
+    while i < len(argv):
+        flag, eq, value = argv[i].partition("=")
+        if flag not in FLAGS:
+            out.append(argv[i])
+            i += 1
+            continue
+        values, i = ([value], i + 1) if eq else ([], i + 1)
+        while not eq and i < len(argv) and not argv[i].startswith("--") and "=" not in argv[i]:
+            values.append(argv[i])
+            i += 1
+            if flag != "--summarise":
+                break
+        print(f"note: {flag} is now {FLAGS[flag]}=...; the --flag spelling goes in the next release", file=sys.stderr)
+        out.append(f"{FLAGS[flag]}={','.join(values)}")
+    return out
+
+
+def parse_args(argv: list[str]) -> SimpleNamespace:
+    """The command line: key=value (`--help` prints the usage and this file's docstring)."""
+    args = arguments.parse(from_flags(argv), KEYS, USAGE, ints=("total_steps", "num_envs", "seed"), doc=__doc__)
+    return SimpleNamespace(total_steps=int(args.get("total_steps", DEFAULTS["TOTAL_TIMESTEPS"])),
+                           num_envs=int(args.get("num_envs", DEFAULTS["NUM_ENVS"])),
+                           seed=int(args.get("seed", DEFAULTS["SEED"])), stage=args.get("stage", DEFAULTS["STAGE"]),
+                           summarise=[p for p in args["summarise"].split(",") if p] if "summarise" in args else None,
+                           out=args.get("out", OUT))
 
 
 def main(argv: list[str]) -> dict[str, Any]:

@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from jaxpursuit.config import arguments
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.wrappers import PursuitGymEnv
 
@@ -37,8 +38,11 @@ def play(env: PursuitGymEnv, act, episodes: int, seed: int = 1000) -> tuple[floa
     return float(np.mean(returns)), float(np.mean(wins))
 
 
+USAGE = "usage: python examples/sb3_sac.py [lib=sb3|sbx] [steps=20000] [episodes=20]"
+
+
 def main(argv: list[str]) -> None:
-    args = dict(a.split("=", 1) for a in argv)
+    args = arguments.parse(argv, ("lib", "steps", "episodes"), USAGE, ints=("steps", "episodes"), doc=__doc__)
     lib, steps, episodes = args.get("lib", "sb3"), int(args.get("steps", 20000)), int(args.get("episodes", 20))
     if lib == "sb3":
         from stable_baselines3 import SAC

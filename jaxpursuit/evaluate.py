@@ -1,7 +1,7 @@
 """The evaluation CLI: the paper's performance indexes (30)-(33) of a run's actor (`jaxpursuit.metrics`).
 
     python -m jaxpursuit.evaluate run=runs/<name> episodes=100 [checkpoint=<step>] [seed=<n>]
-    python -m jaxpursuit.evaluate run=runs/<name> b_mix=0,0,1,0 scene=IV   # another opponent / obstacles
+    python -m jaxpursuit.evaluate run=runs/<name> b_mix=[0,0,1,0] scene=IV   # another opponent / obstacles
     python -m jaxpursuit.evaluate run=RUN_A opponent_run=RUN_B episodes=100 out=FILE   # head to head
     python -m jaxpursuit.evaluate run=runs/<name> plots=true   # + figures of the first episodes
     python -m jaxpursuit.evaluate matrix=true run=runs/<name> extra=runs/<baseline>   # cross-play
@@ -18,6 +18,7 @@ collisions and standoffs (runs/<name>/league/league.{json,md}, or into the direc
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -27,7 +28,7 @@ from jaxpursuit.report import tables
 from jaxpursuit.runs.checkpoint import CheckpointError
 
 USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [checkpoint=<step>] [seed=<n>] "
-         "[b_mix=<straight>,<circle>,<random>,<policy>] [scene=<stage>] [opponent_run=runs/<other> out=<file.json>] "
+         "[b_mix=[<straight>,<circle>,<random>,<policy>]] [scene=<stage>] [opponent_run=runs/<other> out=<file.json>] "
          "[plots=true [plot_episodes=3]] | matrix=true [run=...] [extra=<run>,...] [episodes=100] [out=<dir>] | "
          "league=true run=... [episodes=100] [out=<dir>]")
 
@@ -35,7 +36,7 @@ USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [c
 def parse(argv: Sequence[str] | None) -> dict[str, str]:
     out = arguments.parse(argv, ("run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out",
                                  "plots", "plot_episodes", "matrix", "extra", "league"), USAGE,
-                          ints=("episodes", "checkpoint", "seed"))
+                          ints=("episodes", "checkpoint", "seed"), doc=__doc__)
     for flag in ("matrix", "league"):
         if out.get(flag, "false") not in ("true", "false"):
             raise SystemExit(f"{flag}: true or false, got {out[flag]!r}")
@@ -69,8 +70,13 @@ def parse(argv: Sequence[str] | None) -> dict[str, str]:
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse(argv)
     overrides = [f"eval.{k}={args[k]}" for k in ("episodes", "seed", "scene") if k in args]
-    if "b_mix" in args:
-        overrides.append(f"eval.b_mix=[{args['b_mix']}]")
+    if "b_mix" in args:  # train's spelling, eval.b_mix=[...]; the bare list of earlier releases, with a notice
+        b_mix = args["b_mix"]
+        if not b_mix.startswith("["):
+            print(f"note: b_mix={b_mix} is now b_mix=[{b_mix}] (as train's eval.b_mix); the bare form goes in the "
+                  "next release", file=sys.stderr)
+            b_mix = f"[{b_mix}]"
+        overrides.append(f"eval.b_mix={b_mix}")
     out = Path(args["out"]) if "out" in args else None
     try:
         if args.get("league") == "true":

@@ -21,7 +21,7 @@ USAGE = "usage: python -m jaxpursuit.export run=runs/<name>|shipped out=policy.n
 
 def main(argv: Sequence[str] | None = None) -> Path:
     args = arguments.parse(argv, ("run", "out", "checkpoint", "seed"), USAGE, required=("run", "out"),
-                           ints=("checkpoint", "seed"))
+                           ints=("checkpoint", "seed"), doc=__doc__)
     try:
         path = export(Path(args["run"]), Path(args["out"]), int(args["checkpoint"]) if "checkpoint" in args else None,
                       int(args.get("seed", 0)))

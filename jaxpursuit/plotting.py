@@ -16,7 +16,7 @@ USAGE = "usage: python -m jaxpursuit.plotting runs=RUN[,RUN...] out=FILE.png [la
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
-    args = arguments.parse(argv, ("runs", "out", "labels", "x"), USAGE, required=("runs", "out"))
+    args = arguments.parse(argv, ("runs", "out", "labels", "x"), USAGE, required=("runs", "out"), doc=__doc__)
     runs = [Path(r) for r in args["runs"].split(",")]
     for r in runs:
         if not (r / "metrics.jsonl").exists():

@@ -36,7 +36,7 @@ def save(run_dir: Path, out: Path, step: int | None = None, command: str | None 
 
 def main(argv: Sequence[str] | None = None) -> Path:
     args = arguments.parse(argv, ("run", "out", "checkpoint", "command"), USAGE, required=("run", "out"),
-                     ints=("checkpoint",))
+                     ints=("checkpoint",), doc=__doc__)
     try:
         out = save(Path(args["run"]), Path(args["out"]), int(args["checkpoint"]) if "checkpoint" in args else None,
                    args.get("command"))

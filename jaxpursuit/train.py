@@ -3,6 +3,8 @@
     python -m jaxpursuit.train stage=all                       # the curriculum I -> VI (Table 1)
     python -m jaxpursuit.train stage=I train.num_envs=64 seed=3 run.name=demo env.k1=2.0
     python -m jaxpursuit.train run.name=demo resume=true
+    python -m jaxpursuit.train --help                          # every key, its default and meaning
+    python -m jaxpursuit.train stage=all print_config=true     # the resolved config; trains nothing
 
 Writes runs/<name>/: config.yaml, metrics.jsonl (a line per chunk), checkpoints/, stage_checkpoints/,
 results.json/md (the stage records, like the paper's Tables 2-4), plots/learning_curve.png, summary.json.
@@ -17,16 +19,30 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from jaxpursuit import config
-from jaxpursuit.config import ConfigError
+from jaxpursuit.config import ConfigError, keys
 from jaxpursuit.experiment import parallel
 from jaxpursuit.jobs import host_loop
 from jaxpursuit.report import tables
 from jaxpursuit.runs.checkpoint import CheckpointError
 
+USAGE = "usage: python -m jaxpursuit.train [key=value ...] [print_config=true] [--help]"
+PRINT_CONFIG = "print_config"
+
 
 def main(argv: Sequence[str] | None = None) -> dict:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--help" in argv or "-h" in argv:
+        print(keys.help_text(USAGE))
+        raise SystemExit(0)
+    shown = [a for a in argv if a.split("=", 1)[0] == PRINT_CONFIG]
+    argv = [a for a in argv if a not in shown]
+    if any(a.split("=", 1)[1:] not in (["true"], ["false"]) for a in shown):
+        raise SystemExit(f"config error: {PRINT_CONFIG}: true or false, got {shown[-1]!r}")
     try:
-        cfg = config.training_config(sys.argv[1:] if argv is None else argv, join=parallel.initialize)
+        if shown and shown[-1].endswith("=true"):  # validated as for training, then printed: nothing runs
+            print(config.to_yaml(config.training_config(argv)), end="")
+            return {}
+        cfg = config.training_config(argv, join=parallel.initialize)
         summary = host_loop.run(cfg)
     except ConfigError as e:  # also those found once the run directory is read (run.name taken, init_from)
         raise SystemExit(f"config error: {e}") from None

@@ -239,3 +239,18 @@ def test_the_loaded_config_is_frozen_all_the_way_down():
     assert [s.spec for s in Setup.create(cfg).stages] == list(cfg.stages)
     assert cfg.sac.hidden == (256, 256) and isinstance(cfg.curriculum.stages["VI"].b_mix, tuple)
     assert config.as_dict(cfg)["sac"]["hidden"] == [256, 256]  # plain data again for YAML and W&B
+
+
+@pytest.mark.parametrize("override, match", [
+    ("curriculum.stages.II.until=[A.p1>=0.9]", r"^curriculum\.stages\.II\.until: 'A\.p1' is not a figure"),
+    ("curriculum.stages.V.env.nonsense=1", r"^curriculum\.stages\.V\.env\.nonsense is not a traced env value"),
+    ("curriculum.stages.V.env.v_min=2.0", r"^curriculum\.stages\.V: env\.v_init_min must be >= v_min"),
+    ("curriculum.stages.IV.check_every=1", r"^curriculum\.stages\.IV\.check_every must be null or at least one chunk"),
+    ("curriculum.stages.VI.env_steps=0", r"^curriculum\.stages\.VI\.env_steps must be >= 1"),
+])
+def test_a_stage_the_run_does_not_train_is_checked_as_if_it_were(override, match):
+    """stage=I trains stage I alone; a value under another stage that training it would refuse is refused
+    now, naming the key, rather than when a later run reaches that stage."""
+    config.load(["stage=I"])
+    with pytest.raises(config.ConfigError, match=match):
+        config.load(["stage=I", override])

@@ -83,6 +83,8 @@ def test_bad_arguments_stop_with_the_usage(argv):
 
 
 def test_help_lists_every_command(capsys):
-    report_cli.main(["--help"])
+    with pytest.raises(SystemExit) as done:
+        report_cli.main(["--help"])
+    assert done.value.code == 0
     out = capsys.readouterr().out
     assert all(f"jaxpursuit.report {c} " in out for c in ("table", "seeds", "standoff", "variants"))

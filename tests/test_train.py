@@ -202,7 +202,7 @@ def test_evaluation_takes_another_opponent_and_scene(full_run):
     np.testing.assert_array_equal(np.asarray(p.b_mix), [0, 0, 1, 0])
     assert float(setup.stages[0].env_params.start_size) == 30.0  # training keeps the stage's own
     own = evaluate.main([f"run={run_dir}", "episodes=4"])
-    other = evaluate.main([f"run={run_dir}", "episodes=4", "b_mix=0,0,1,0"])
+    other = evaluate.main([f"run={run_dir}", "episodes=4", "b_mix=[0,0,1,0]"])
     assert own["A"] != other["A"]
 
 

@@ -151,3 +151,19 @@ def test_core_package_never_imports_the_optional_libraries():
             "bad = [m for m in optional if m in sys.modules]; assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
 
+
+
+def test_import_jaxpursuit_registers_the_gymnasium_id():
+    """After `import jaxpursuit` alone (a fresh process: nothing else imported), gymnasium.make finds the env."""
+    import subprocess
+    import sys
+
+    import jaxpursuit
+    from jaxpursuit.wrappers import gym_env
+
+    code = ("import jaxpursuit, gymnasium, sys; loaded = 'jaxpursuit.wrappers.gym_env' in sys.modules; "
+            "env = gymnasium.make('jaxpursuit/Pursuit-v0'); obs, _ = env.reset(seed=0); print(loaded, obs.shape)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    # the wrapper loads only when made: `import jaxpursuit` itself stays light
+    assert out.stdout.split()[-2:] == ["False", "(21,)"] and gym_env.ENV_ID == jaxpursuit.GYMNASIUM_ID

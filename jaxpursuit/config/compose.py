@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from flax.core import FrozenDict
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from jaxpursuit.config.errors import ConfigError
@@ -140,7 +140,7 @@ def as_dict(x: Any) -> Any:
     """A typed config (or any section of it) as plain nested dicts and lists: for YAML, W&B, comparisons."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         return {f.name: as_dict(getattr(x, f.name)) for f in dataclasses.fields(x)}
-    if isinstance(x, list | tuple):
+    if isinstance(x, list | tuple | ListConfig):
         return [as_dict(v) for v in x]
     if isinstance(x, Mapping):
         return {k: as_dict(v) for k, v in x.items()}

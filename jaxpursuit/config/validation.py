@@ -4,6 +4,8 @@ league's shares, and the env's physics through `EnvParams` validation)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from jaxpursuit.agents.sac import check_hyper
 from jaxpursuit.config import curriculum
 from jaxpursuit.config.errors import ConfigError, env_error, need
@@ -16,9 +18,13 @@ from jaxpursuit.loop import league
 
 
 def validate(cfg: Config) -> None:
-    """Every value check of a merged config (ConfigError naming the key)."""
+    """Every value check of a merged config (ConfigError naming the key), of the stages it trains and of
+    those it does not (a value that would be refused were its stage trained is refused now)."""
     try:
         stages, previous = list(cfg.stages), cfg.previous_stage
+        trained = {s.name for s in stages}
+        whole = dataclasses.replace(cfg, stage="all", curriculum=dataclasses.replace(cfg.curriculum, progressive=True))
+        untrained = [s for s in whole.stages if s.name not in trained]
     except curriculum.CurriculumError as e:
         raise ConfigError(str(e)) from None
     validate_run(cfg, stages, previous)
@@ -29,7 +35,8 @@ def validate(cfg: Config) -> None:
     need(cfg.eval.table4 is None or cfg.eval.table4 in curriculum.names(cfg.curriculum), "eval.table4",
          f"must be null or a stage of the curriculum {curriculum.names(cfg.curriculum)}", cfg.eval.table4)
     validate_league(cfg, stages)
-    validate_env(cfg, stages)
+    validate_env(cfg, stages + untrained)
+    validate_checks(cfg, stages + untrained)
 
 
 def validate_run(cfg: Config, stages: list[curriculum.StageSpec], previous: str | None) -> None:
@@ -85,6 +92,10 @@ def validate_train(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
     need(devices == "auto" or (isinstance(devices, int) and not isinstance(devices, bool) and devices >= 1),
          "train.devices", "must be 'auto' or a whole number >= 1 (the machine's count is checked when training "
          "starts)", devices)
+
+
+def validate_checks(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
+    t = cfg.train
     for stage in stages:
         need(stage.check_every is None or stage.check_every >= t.num_envs * t.iters_per_chunk,
              f"curriculum.stages.{stage.name}.check_every",
@@ -172,7 +183,7 @@ def validate_league(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
 
 
 def validate_env(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
-    """The env's static options, and its values as each stage this run trains (and evaluates) sets them."""
+    """The env's static options, and its values as each stage of `stages` sets them (and evaluates with)."""
     for name in curriculum.STAGE_FIELDS:
         given, default = getattr(cfg.env, name), params_lib.DEFAULTS[name]
         need(list(given) == list(default) if isinstance(given, tuple) else given == default, f"env.{name}",
@@ -183,7 +194,7 @@ def validate_env(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
     except ValueError as e:
         raise env_error(e) from None
     values = env_param_values(cfg.env)
-    for stage in stages:  # those this run trains (a resume cannot change `stage`)
+    for stage in stages:
         for where, overrides in ((f"curriculum.stages.{stage.name}", stage.env_overrides),
                                  ("eval.b_mix / eval.scene", stage.eval_overrides)):
             try:

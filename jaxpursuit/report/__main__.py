@@ -23,8 +23,8 @@ USAGE = __doc__.split("\n\n")[1].strip("\n")
 def main(argv: Sequence[str] | None = None) -> object:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help"):
-        print(__doc__)
-        return None
+        print(f"usage:\n{USAGE}\n\n{__doc__}")
+        raise SystemExit(0)
     command, rest = args[0], args[1:]
     if command == "table" and len(rest) in (1, 2) and rest[1:] in ([], ["table4"]):
         text = paper_table.table4_table(Path(rest[0])) if rest[1:] else paper_table.generate(Path(rest[0]))

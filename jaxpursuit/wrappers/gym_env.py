@@ -68,6 +68,5 @@ class PursuitGymEnv(gym.Env):
         return rgb_array(self.env, self._state, self.params, self.render_size)
 
 
-ENV_ID = "jaxpursuit/Pursuit-v0"  # gymnasium.make(ENV_ID, env=..., params=..., render_mode=...)
-if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point=PursuitGymEnv)
+ENV_ID = "jaxpursuit/Pursuit-v0"  # gymnasium.make(ENV_ID, env=..., params=..., render_mode=...); registered by
+#                                   `import jaxpursuit` (jaxpursuit.GYMNASIUM_ID), which any import of this runs
