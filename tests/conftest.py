@@ -82,7 +82,7 @@ FILE_SECONDS = {"test_train.py": 240, "test_curriculum.py": 210, "test_train_res
                 "test_wrappers.py": 70, "test_notebooks.py": 65, "test_checkpoint.py": 60, "test_league.py": 50,
                 "test_config_fuzz.py": 50, "test_wrappers_jaxmarl.py": 50, "test_sac.py": 45, "test_config.py": 45,
                 "test_controllers.py": 35, "test_policy.py": 35, "test_observation.py": 30, "test_networks.py": 30,
-                "test_bench.py": 30, "test_export.py": 30}
+                "test_bench.py": 30, "test_export.py": 30, "test_packaging.py": 60}
 
 
 def pytest_collection_modifyitems(config, items):

@@ -11,6 +11,7 @@ read-only), and `as_dict` / `to_yaml` / `flat` give them back as plain data.
 from __future__ import annotations
 
 import dataclasses
+import importlib.resources
 import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -26,7 +27,9 @@ from jaxpursuit.config.resolved import Config
 from jaxpursuit.config.schema import ConfigSchema
 from jaxpursuit.config.validation import validate, validate_dist
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+# The defaults: the repository's top-level configs/, which the package reaches through its link
+# jaxpursuit/configs and a wheel carries as package data, so that a plain install reads the same files.
+CONFIG_DIR = Path(str(importlib.resources.files("jaxpursuit") / "configs"))
 
 
 def defaults(config_dir: Path = CONFIG_DIR) -> DictConfig:
