@@ -136,9 +136,11 @@ def test_existing_run_needs_resume_and_resume_keeps_the_config(full_run):
 
 def test_evaluate_cli_writes_eval_json(full_run):
     _, summary, run_dir = full_run
+    trained = (run_dir / "eval.json").read_text()
     record = evaluate.main([f"run={run_dir}", "episodes=4"])
-    saved = json.loads((run_dir / "eval.json").read_text())
+    saved = json.loads((run_dir / "evaluate" / "eval.json").read_text())  # its own folder in the run's directory
     assert saved == record and record["checkpoint"] == 4
+    assert (run_dir / "eval.json").read_text() == trained  # training's own record is left as it was
     # The same checkpoint, episodes and seed as the end-of-stage evaluation give the same record.
     end_of_stage = summary["stages"][0]["eval"]
     assert {k: record[k] for k in ("A", "B", "ties")} == {k: end_of_stage[k] for k in ("A", "B", "ties")}
@@ -239,3 +241,32 @@ def test_resume_refuses_a_checkpoint_of_another_config_or_a_damaged_one_in_one_l
     resumed = host_loop.run(config.training_config([f"run.dir={tmp_path}", "run.name=damaged", "resume=true"]),
                            progress=False)
     assert resumed["complete"] and resumed["env_steps"] == 128
+
+
+@pytest.mark.parametrize("order", ["evaluate then train", "train then evaluate"])
+def test_a_policys_evaluation_and_a_training_run_never_write_over_each_other(order, tmp_path, monkeypatch):
+    """The shipped policy's evaluation goes to runs/policy-stageall-seed0/, never into the training run
+    that `train stage=all seed=0` makes (runs/stageall-seed0/), in either order; a training run asked to
+    start where an evaluation wrote, or an evaluation asked to write where a training run lives, is
+    refused in one line naming the path and the key that writes elsewhere."""
+    monkeypatch.chdir(tmp_path)  # evaluate's default folder is runs/ of the working directory
+    run = [*TINY, "run.dir=runs", "run.name=stageall-seed0"]
+
+    def evaluate_shipped():
+        return evaluate.main(["run=shipped"])  # 100 episodes: the program tests/test_policy.py compiles
+
+    steps = [lambda: evaluate_shipped(), lambda: train.main(run)]
+    for step in steps if order == "evaluate then train" else steps[::-1]:
+        step()
+    home = tmp_path / "runs" / "policy-stageall-seed0"
+    assert sorted(p.name for p in home.iterdir()) == ["evaluate"] and (home / "evaluate" / "eval.json").exists()
+    own = tmp_path / "runs" / "stageall-seed0"
+    assert (own / "config.yaml").exists() and not (own / "evaluate").exists()
+    with pytest.raises(SystemExit, match=r"^config error: run.name: runs/policy-stageall-seed0 holds another job's "
+                                         r"files \(evaluate/\); pass another run.name"):
+        train.main([*TINY, "run.dir=runs", "run.name=policy-stageall-seed0"])
+    shutil.rmtree(home)
+    train.main([*TINY, "run.dir=runs", "run.name=policy-stageall-seed0", "train.total_env_steps=32"])
+    with pytest.raises(SystemExit, match=r"^config error: out: runs/policy-stageall-seed0 holds a training run, "
+                                         r"where the evaluation of the policy .* would write; pass out="):
+        evaluate_shipped()

@@ -115,7 +115,7 @@ def league_verdict(run: str, overrides: Sequence[str], out: Path | None) -> dict
                               jax.random.key(cfg.eval.seed))
     record.update(run=str(run_dir), checkpoint=loaded.step, seed=cfg.eval.seed, final=final,
                   verdict=players.verdict(record, final))
-    out = eval_record.results_dir(run_dir) / "league" if out is None else Path(out)
+    out = eval_record.results_dir(run_dir) / eval_record.LEAGUE if out is None else Path(out)
     record["out"] = str(out)
     write_json_atomic(out / "league.json", record)
     write_text_atomic(out / "league.md", tables.verdict_markdown(record))
@@ -133,7 +133,7 @@ def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: P
                               jax.random.key(cfg.eval.seed))
     record.update(run=str(run_dir), extra=[str(d) for d in extra], seed=cfg.eval.seed, final=final)
     record["final_vs_classical"] = players.verdict(record, final)
-    out = eval_record.results_dir(run_dir) / "matrix" if out is None else Path(out)
+    out = eval_record.results_dir(run_dir) / eval_record.MATRIX if out is None else Path(out)
     record["out"] = str(out)
     write_json_atomic(out / "matrix.json", record)
     write_text_atomic(out / "matrix.md", tables.matrix_markdown(record))

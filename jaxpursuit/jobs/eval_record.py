@@ -19,17 +19,44 @@ from jaxpursuit.runs.atomic import write_json_atomic
 POLICY_B = (0.0, 0.0, 0.0, 1.0)  # b_mix: B is always the opponent actor
 
 
+# The evaluation jobs' own folders in a run's directory (training writes none of them): the evaluation
+# record and its figures, the league verdict, the cross-play matrix.
+EVALUATION, LEAGUE, MATRIX = "evaluate", "league", "matrix"
+OWN_FOLDERS = (EVALUATION, LEAGUE, MATRIX)
+
+
+def holds_a_training_run(directory: Path) -> bool:
+    return (directory / loading.CONFIG_FILE).exists() or (directory / "checkpoints").exists()
+
+
+def check_training_may_use(run_dir: Path) -> None:
+    """Refuse, naming run.name, a training run in a folder where only an evaluation job wrote (such as a
+    policy's runs/policy-<name>/): the two jobs' files never mix."""
+    others = [d for d in OWN_FOLDERS if (run_dir / d).exists()]
+    if others and not holds_a_training_run(run_dir):
+        raise ConfigError(f"run.name: {run_dir} holds another job's files ({', '.join(others)}/); pass another "
+                          "run.name (or run.dir) to train there")
+
+
 def results_dir(run_dir: Path) -> Path:
-    """Where a run's own evaluation files go: the run directory, or for a policy directory (maybe inside
-    the installed package, which is not written to) runs/<its name>/."""
-    return Path("runs") / run_dir.name if policy_dir.is_policy_dir(run_dir) else run_dir
+    """Where the evaluation jobs write unless `out=` says: their own folders (OWN_FOLDERS) in the run's
+    directory, or for a policy directory (maybe inside the installed package, which is not written to)
+    in runs/policy-<its name>/, a name that no training run gets by default. That folder is refused where
+    it holds a training run: an evaluation never writes into a training run's files."""
+    if not policy_dir.is_policy_dir(run_dir) or (run_dir / "checkpoints").exists():
+        return run_dir
+    home = Path("runs") / f"policy-{run_dir.name}"
+    if holds_a_training_run(home):
+        raise ConfigError(f"out: {home} holds a training run, where the evaluation of the policy {run_dir} would "
+                          "write; pass out=<path> to write elsewhere")
+    return home
 
 
 def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = None, opponent_run: str | None = None,
                  out: Path | None = None, plot_episodes: int = 0) -> dict:
     """Evaluate `run`'s actor with eval.* `overrides`; with `opponent_run`, against that run's actor as B
     (head to head, seed i against seed i, or one opponent for every seed, among the first run's
-    last-stage obstacles). Writes the record to `out` (default: results_dir/eval.json) and, with
+    last-stage obstacles). Writes the record to `out` (default: results_dir/evaluate/eval.json) and, with
     `plot_episodes` > 0, that many episodes' figures beside it."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, step, overrides)
@@ -54,8 +81,9 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
         per_episode = evaluator(actor, opponent, env_params, jax.random.key(cfg.eval.seed))
     record.update(metrics.summarise_seeds(per_episode))
     record["compilations"] = dict(compiled.counts)
-    plot_dir = results_dir(run_dir) / "plots" if out is None else Path(out).with_name(f"{Path(out).stem}_plots")
-    out = results_dir(run_dir) / "eval.json" if out is None else Path(out)
+    home = results_dir(run_dir) / EVALUATION if out is None else None
+    plot_dir = home / "plots" if home is not None else Path(out).with_name(f"{Path(out).stem}_plots")
+    out = home / "eval.json" if home is not None else Path(out)
     write_json_atomic(out, record)
     if plot_episodes:
         from jaxpursuit.report.run_figures import episode_figures  # matplotlib only when asked

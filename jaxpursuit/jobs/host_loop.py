@@ -39,8 +39,8 @@ from jaxpursuit.config import curriculum
 from jaxpursuit.experiment import parallel, resources
 from jaxpursuit.experiment.compile_counter import PROGRAMS, CompileCounter
 from jaxpursuit.experiment.setup import Setup, Stage
+from jaxpursuit.jobs import eval_record
 from jaxpursuit.jobs.chunk_metrics import TIMING_KEYS, Diverged, chunk_record, nonfinite
-from jaxpursuit.jobs.eval_record import POLICY_B
 from jaxpursuit.jobs.loop_state import LoopState
 from jaxpursuit.jobs.stop_signals import StopSignals
 from jaxpursuit.loop import league
@@ -273,7 +273,7 @@ class Session:
         number = curriculum.number(self.cfg.curriculum, name)
         versus, _, _ = loading.restore_actor(self.setup, self.stage_ckpt, number)
         last = self.setup.stages[-1]
-        params = last.eval_params.replace(b_mix=jnp.asarray(POLICY_B, jnp.float32))
+        params = last.eval_params.replace(b_mix=jnp.asarray(eval_record.POLICY_B, jnp.float32))
         per_episode = self.evaluate(*self.replicate((self.runner.agent.actor_params, versus, params,
                                                      jax.random.key(self.cfg.eval.seed))))
         record = summarise_seeds(per_episode)
@@ -373,6 +373,7 @@ def run(cfg: config.Config, stop_after_chunks: int | None = None, progress: bool
     resources.check_resources(cfg)  # devices, processes (joined first), memory: before anything is opened
     loggers.check(cfg.train)  # train.log's packages and W&B login, likewise
     run_dir = Path(cfg.run.dir) / cfg.run.name
+    eval_record.check_training_may_use(run_dir)
     ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
     stage_ckpt = None
     signals = StopSignals()
