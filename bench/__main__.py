@@ -5,9 +5,9 @@ sac_throughput (isolated updates against the FLOP ceiling, the fused training ch
 one program against K sequential runs), scaling (the curves and their plot), peers (our SAC against
 rejax's, sbx's and Stable-Baselines3's where the `bench` extra is installed) and, without --quick,
 b_avoidance, one after another in this process. Writes what each returned to
-bench/results/<date>-<host>.json (atomically) and, without --quick, each benchmark's section of
-bench/README.md and the summary table of this entry at its top; --quick (a few minutes on 2 cores)
-leaves the README alone.
+runs/bench/results/<date>-<host>.json (atomically); `--update-readme` (without --quick) writes it to the
+committed bench/results/ instead, with each benchmark's section of bench/README.md and the summary table
+of this entry at its top. --quick takes a few minutes on 2 cores.
 """
 
 from __future__ import annotations
@@ -19,8 +19,6 @@ from pathlib import Path
 
 from bench import b_avoidance, env_throughput, peers, report, sac_throughput, scaling, seeds
 from jaxpursuit.runs.atomic import write_json_atomic
-
-RESULTS = Path(__file__).with_name("results")
 
 
 def _row(figure: str, value: float | None, target: str, met: bool | None, fmt: str = ".2f") -> str:
@@ -75,8 +73,10 @@ def summary_markdown(out: dict, path: Path) -> str:
 def main(argv: list[str] | None = None) -> Path:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="small grids, few repeats, bench/README.md untouched")
+    report.add_update_flag(ap)
     args = ap.parse_args(argv)
-    flags = ["--quick"] if args.quick else []
+    update = args.update_readme and not args.quick
+    flags = [*(["--quick"] if args.quick else []), *([report.UPDATE] if update else [])]
     start = time.perf_counter()
     out = {"date": time.strftime("%Y-%m-%d"), "host": platform.node(), "quick": args.quick,
            "machine": report.machine(), "benchmarks": {}}
@@ -86,10 +86,10 @@ def main(argv: list[str] | None = None) -> Path:
     if not args.quick:
         out["benchmarks"]["b_avoidance"] = b_avoidance.main()
     out["wall_s"] = time.perf_counter() - start
-    RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f"{out['date']}-{out['host'] or 'host'}{'-quick' if args.quick else ''}.json"
+    name = f"{out['date']}-{out['host'] or 'host'}{'-quick' if args.quick else ''}.json"
+    path = report.home(update, "results") / name
     write_json_atomic(path, out)
-    if not args.quick:
+    if update:
         report.write_section("summary", summary_markdown(out, path))
     print(f"bench: {len(out['benchmarks'])} benchmarks in {out['wall_s']:.0f} s -> {path}")
     return path

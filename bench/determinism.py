@@ -92,7 +92,7 @@ def markdown(result: dict) -> str:
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
+    report.add_update_flag(ap)
     args = ap.parse_args(argv)
     cases = {}
     with tempfile.TemporaryDirectory(prefix="jaxpursuit-determinism-") as root:
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> dict:
         r["same"] = "error" not in r and r["actor_sha256"] == base["actor_sha256"] \
             and r["critic_loss"] == base["critic_loss"]
     result = {"date": datetime.date.today().isoformat(), "machine": report.machine(), "cases": cases}
-    if not args.no_readme:
+    if args.update_readme:
         report.write_section("determinism", markdown(result))
     print(json.dumps(result, indent=2))
     return result

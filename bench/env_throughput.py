@@ -191,7 +191,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--quick", action="store_true", help="a small grid (envs 1, 256; 16 obstacles; 1 ray), no README")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--work", type=float, default=2e6, help="env-steps per timed JAX run (NumPy: a quarter)")
-    ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
+    report.add_update_flag(ap)
     ap.add_argument("--against", metavar="REV", help="time the working tree's env against REV's (JAX only)")
     ap.add_argument("--sizes", default="4096:16:1,1:16:1", help="with --against: envs:obstacles:rays, comma separated")
     ap.add_argument("--scene", default="default", choices=list(SCENES), help="with --against: the obstacles' sizes")
@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> dict:
     print(json.dumps(result, indent=1))
     if args.out:
         args.out.write_text(json.dumps(result, indent=1) + "\n")
-    if not (args.quick or args.no_readme):
+    if args.update_readme and not args.quick:
         report.write_section("env_throughput", markdown_table(result))
     return result
 

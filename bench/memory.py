@@ -148,14 +148,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--minutes", type=float, default=30.0)
     ap.add_argument("--interval", type=float, default=5.0, help="seconds between samples")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides of the run")
-    ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
+    report.add_update_flag(ap)
     args = ap.parse_args(argv)
     result = measure(args.minutes, args.interval, args.set)
-    out = Path(__file__).parent / "results" / f"{result['date']}-{os.uname().nodename}-memory.json"
-    if not args.no_readme:
-        out.parent.mkdir(exist_ok=True)
-        out.write_text(json.dumps(result, indent=2) + "\n")
-        plot(result, Path(__file__).parent / "plots" / "memory.png")
+    out = report.home(args.update_readme, "results") / f"{result['date']}-{os.uname().nodename}-memory.json"
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    plot(result, report.home(args.update_readme, "plots") / "memory.png")
+    if args.update_readme:
         report.write_section("memory", markdown(result))
     print(json.dumps({k: v for k, v in result.items() if k != "samples"}, indent=2))
     return result

@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--quick", action="store_true", help="300 steps, 1 round, README untouched")
     ap.add_argument("--steps", type=int, default=1000, help="env steps (= updates) per timed round")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
+    report.add_update_flag(ap)
     args = ap.parse_args(argv)
     steps, rounds = (300, 1) if args.quick else (args.steps, args.rounds)
     cfg = run_config(steps)
@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> dict:
     result["targets_met"] = {lib: libraries[lib]["ours_over"]["median"] >= t
                              for lib, t in TARGETS.items() if "ours_over" in libraries.get(lib, {})}
     print(json.dumps(result, indent=1))
-    if not (args.quick or args.no_readme):
+    if args.update_readme and not args.quick:
         report.write_section("peers", markdown(result))
     return result
 

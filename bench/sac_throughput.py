@@ -176,7 +176,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="one repeat each, README untouched")
     ap.add_argument("--repeats", type=int, default=7, help="interleaved rounds")
-    ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
+    report.add_update_flag(ap)
     args = ap.parse_args(argv)
     repeats = 1 if args.quick else args.repeats
     cfg = config.load()
@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> dict:
         "flop_ratio": {b: r >= 0.75 for b, r in result["flop_ratio"].items()},
         "fused_over_isolated": result["fused_over_isolated"] >= 0.9, "compile_s": fused["compile_s"] < 15.0}
     print(json.dumps(result, indent=1))
-    if not (args.quick or args.no_readme):
+    if args.update_readme and not args.quick:
         report.write_section("sac_throughput", markdown(result))
     return result
 

@@ -25,7 +25,6 @@ from pathlib import Path
 from bench import env_throughput, report, sac_throughput
 from jaxpursuit import config
 
-PLOTS = Path(__file__).with_name("plots")
 FULL = {"envs": (1, 4, 16, 64, 256, 1024, 4096, 16384), "obstacles": (0, 2, 4, 8, 16, 32),
         "rays": (1, 3, 9, 17, 33), "batch": (32, 64, 128, 256, 512, 1024, 2048), "width": (32, 64, 128, 256, 512, 1024),
         "fused_envs": (1, 4, 16, 64, 256, 1024)}
@@ -166,22 +165,23 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--work", type=float, default=1e6, help="env-steps per timed env run")
     ap.add_argument("--iters", type=int, default=100, help="iterations per fused chunk")
-    ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
+    report.add_update_flag(ap)
     args = ap.parse_args(argv)
     grid, repeats = (QUICK, 1) if args.quick else (FULL, args.repeats)
     iters = 20 if args.quick else args.iters
     start = time.perf_counter()
     curves = {**env_sweeps(grid, repeats, args.work), **update_sweeps(grid, repeats),
               **fused_sweep(grid, repeats, iters)}
-    path = PLOTS / ("scaling-quick.png" if args.quick else "scaling.png")
+    path = report.home(args.update_readme and not args.quick, "plots") / ("scaling-quick.png" if args.quick
+                                                                          else "scaling.png")
     result = {"benchmark": "scaling", "date": time.strftime("%Y-%m-%d"), "machine": report.machine(),
-              "repeats": repeats, "curves": curves, "plot": str(path.relative_to(Path(__file__).parent.parent)),
+              "repeats": repeats, "curves": curves, "plot": str(path),
               "saturates_at": {k: saturates_at(curves[k]) for k in ("env_vs_envs", "fused_env_steps_vs_envs")}}
     plot(curves, path, f"jaxpursuit scaling on {result['machine']['cpu_count']} CPU cores "
                        f"({result['machine']['backend']}, jax {result['machine']['jax']}), {result['date']}")
     result["wall_s"] = time.perf_counter() - start
     print(json.dumps(result, indent=1))
-    if not (args.quick or args.no_readme):
+    if args.update_readme and not args.quick:
         report.write_section("scaling", markdown(result, "plots/scaling.png"))
     return result
 

@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="config overrides for both sides, e.g. sac.hidden=[64,64] sac.batch_size=64")
-    ap.add_argument("--no-readme", action="store_true", help="print only; leave bench/README.md as it is")
+    report.add_update_flag(ap)
     args = ap.parse_args(argv)
     k, iters, rounds = (4, 50, 2) if args.quick else (args.seeds, args.iters, args.rounds)
     one_run, one = fused_case(config.load([f"train.iters_per_chunk={iters}", *args.set]))
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> dict:
               "target": TARGET}
     result["target_met"] = result["ratio"]["median"] >= TARGET
     print(json.dumps(result, indent=1))
-    if not (args.quick or args.no_readme or args.set):  # the README's table is of the default config
+    if args.update_readme and not (args.quick or args.set):  # the README's table is of the default config
         report.write_section("seeds", markdown(result))
     return result
 

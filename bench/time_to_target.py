@@ -32,7 +32,6 @@ from bench import report
 from jaxpursuit.metrics import mean_sd
 from jaxpursuit.runs.atomic import write_json_atomic
 
-RESULTS = Path(__file__).with_name("results")
 # the targets, checked by the stage's own evaluation
 TARGETS = {"II": ["A.episode_ratio >= 0.95", "A.time_ratio >= 0.9"],
            "IV": ["A.episode_ratio >= 0.95", "A.collision_rate <= 0.05"]}
@@ -159,7 +158,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="more overrides for every run")
     ap.add_argument("--quick", action="store_true", help="16k env steps per stage, 10 eval episodes, seed 0, "
                                                          "README untouched")
-    ap.add_argument("--no-readme", action="store_true", help="leave bench/README.md as it is")
+    report.add_update_flag(ap)
     ap.add_argument("--out", type=Path, default=None, help="the result file (default: bench/results/<date>-<host>-"
                                                           "time-to-target.json)")
     ap.add_argument("--readme-from", type=Path, default=None, metavar="FILE",
@@ -177,8 +176,8 @@ def main(argv: list[str] | None = None) -> dict:
            "machine": report.machine(), "stages": args.stages, "seeds": seeds, "targets": TARGETS,
            "between": BETWEEN, "variants": {v: VARIANTS[v][1] for v in args.variants}, "extra": extra}
     quick = "-quick" if args.quick else ""
-    path = args.out or RESULTS / f"{out['date']}-{out['host'] or 'host'}-time-to-target{quick}.json"
-    RESULTS.mkdir(exist_ok=True)
+    results = report.home(args.update_readme and not args.quick, "results")
+    path = args.out or results / f"{out['date']}-{out['host'] or 'host'}-time-to-target{quick}.json"
     runs: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="time-to-target-") as tmp:
         root = args.keep or Path(tmp)
@@ -195,7 +194,7 @@ def main(argv: list[str] | None = None) -> dict:
                                          "wall_s": time.perf_counter() - start})
     out.update(runs=runs, summary=aggregate(runs), complete=True, wall_s=time.perf_counter() - start)
     write_json_atomic(path, out)
-    if not (args.quick or args.no_readme):
+    if args.update_readme and not args.quick:
         report.write_section("time_to_target", markdown(out, path))
     print(json.dumps(out["summary"], indent=1))
     return out
