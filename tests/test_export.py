@@ -50,3 +50,70 @@ def test_numpy_actor_runs_without_jax(shipped):
             f"p = m.load({str(shipped[0])!r}); a = p.act(np.zeros((4, p.obs_size))); "
             "assert a.shape == (4, 2); assert 'jax' not in sys.modules, 'jax was imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def car(state_car, i: int) -> dict:
+    return {k: float(getattr(state_car, k)[i]) for k in ("x", "y", "phi", "v", "delta")}
+
+
+def obstacles(o, i: int) -> dict:
+    used = np.asarray(o.mask[i])
+    return {"centers": np.asarray(o.centers[i])[used], "sizes": np.asarray(o.sizes[i])[used],
+            "angles": np.asarray(o.angles[i])[used], "kinds": np.asarray(o.kinds[i])[used]}
+
+
+@pytest.mark.parametrize("mode", ["egocentric", "paper"])
+def test_the_exported_observation_is_the_envs_from_the_raw_world_state(shipped, mode, tmp_path):
+    """NumPy alone, from car poses, speeds, steering and the obstacles (circles and rotated boxes of VI's
+    scene), gives the env's own observation of A and of B, over random states after random driving."""
+    from jaxpursuit.agents import numpy_observation
+    from jaxpursuit.env import PursuitEnv
+
+    _, setup, env_params, _ = shipped
+    env = PursuitEnv(max_obstacles=setup.env.max_obstacles, n_rays=setup.env.n_rays, obs_mode=mode)
+    params = env.validate(env_params.replace(opponent_params=None, b_pool=np.ones((1,), np.float32),
+                                             b_mix=np.array([0.0, 0.0, 1.0, 0.0], np.float32)))
+    n = 48
+    _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.key(3), n), params)
+    step = jax.jit(jax.vmap(env.step_env, in_axes=(None, 0, 0, None)))
+    for t in range(12):  # some speed, steering and turned headings; no auto-reset, so a crashed car stays put
+        actions = jax.random.uniform(jax.random.key(t), (n, 2), minval=-1.0, maxval=1.0)
+        _, state, _, _, _ = step(None, state, actions, params)
+    want_a = np.asarray(jax.vmap(env.observe, in_axes=(0, None))(state, params))
+    want_b = np.asarray(jax.vmap(env.observe_b, in_axes=(0, None))(state, params))
+    constants = {k: float(getattr(params, k)) for k in numpy_observation.CONSTANTS}
+    for i in range(n):
+        a, b, o = car(state.car_a, i), car(state.car_b, i), obstacles(state.obstacles, i)
+        np.testing.assert_allclose(numpy_observation.observe(mode, env.n_rays, constants, a, b, o), want_a[i],
+                                   atol=2e-5, err_msg=f"A, state {i}")
+        np.testing.assert_allclose(numpy_observation.observe(mode, env.n_rays, constants, b, a, o), want_b[i],
+                                   atol=2e-5, err_msg=f"B, state {i}")
+    assert (want_a[:, -env.n_rays:] < 1.0).mean() > 0.2  # the lidar sees obstacles and walls: not all empty
+
+
+def test_an_exported_policy_observes_and_acts_as_the_jax_actor_and_refuses_another_env(shipped, tmp_path):
+    from jaxpursuit.jobs import export_actor
+
+    path, setup, env_params, actor = shipped
+    policy = numpy_actor.load(path)
+    assert policy.format == numpy_actor.FORMAT and policy.obs_spec == "jaxpursuit-obs-v1"
+    _, state = setup.env.reset(jax.random.key(5), env_params)
+    obs = policy.observe(car(jax.tree.map(lambda x: x[None], state.car_a), 0),
+                         car(jax.tree.map(lambda x: x[None], state.car_b), 0),
+                         obstacles(jax.tree.map(lambda x: x[None], state.obstacles), 0))
+    np.testing.assert_allclose(obs, np.asarray(setup.env.observe(state, env_params)), atol=2e-5)
+    np.testing.assert_allclose(policy.act(obs), np.asarray(setup.agent.deterministic_action(actor, obs)), atol=1e-5)
+    export_actor.check_matches(policy, setup.env, env_params)
+    with pytest.raises(ValueError, match=r"^obs/lidar_range: the policy file was exported with 25, the env has 30"):
+        export_actor.check_matches(policy, setup.env, env_params.replace(lidar_range=np.float32(30.0)))
+    # An older file (v1: no observation constants) still loads and acts, and says why it cannot observe.
+    with np.load(path) as z:
+        entries = {k: z[k] for k in z.files if not k.startswith("obs/")}
+    np.savez(tmp_path / "v1.npz", **{**entries, "format": np.array("jaxpursuit-actor-v1")})
+    old = numpy_actor.load(tmp_path / "v1.npz")
+    np.testing.assert_array_equal(old.act(np.asarray(obs)), policy.act(obs))
+    with pytest.raises(ValueError, match="holds no constants of the jaxpursuit-obs-v1 observation; export it again"):
+        old.observe({}, {}, {})
+    np.savez(tmp_path / "v0.npz", **{**entries, "obs/spec": np.array("jaxpursuit-obs-v0")})
+    with pytest.raises(ValueError, match="observation spec jaxpursuit-obs-v0 is not this version's"):
+        numpy_actor.load(tmp_path / "v0.npz")

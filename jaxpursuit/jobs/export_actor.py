@@ -1,6 +1,7 @@
 """The export job: a run's actor (or a policy directory's) as an .npz that `jaxpursuit.agents.numpy_actor`
 runs without JAX: the hidden layers and mean head (float32), the physical action bounds, and how to build
-its observation (obs_mode, n_rays); `seed` picks one of a `seeds=K` run's actors."""
+its observation (obs_mode, n_rays, the spec and constants of `agents.numpy_observation`); `seed` picks one
+of a `seeds=K` run's actors."""
 
 from __future__ import annotations
 
@@ -10,8 +11,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxpursuit.agents import networks
-from jaxpursuit.agents.numpy_actor import FORMAT
+from jaxpursuit.agents import networks, numpy_observation
+from jaxpursuit.agents.numpy_actor import FORMAT, NumpyPolicy
+from jaxpursuit.env import PursuitEnv
+from jaxpursuit.env.params import EnvParams
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.atomic import write_bytes_atomic
 
@@ -44,7 +47,26 @@ def export(run: Path | str, out: Path, step: int | None = None, seed: int = 0) -
         action_high=np.array([float(env_params.a_max), float(env_params.delta_max)], np.float32),
         **{f"meta/{k}": np.array(str(v)) for k, v in {"obs_mode": cfg.env.obs_mode, "n_rays": cfg.env.n_rays,
                                                       "run": run, "checkpoint": step, "seed": cfg.seed + seed}.items()},
+        **{"obs/spec": np.array(numpy_observation.SPEC)},
+        **{f"obs/{k}": np.array(float(getattr(env_params, k)), np.float32) for k in numpy_observation.CONSTANTS},
     )
     buf = io.BytesIO()
     np.savez(buf, **entries)
     return write_bytes_atomic(out, buf.getvalue())  # never a half-written file under the final name
+
+
+def check_matches(policy: NumpyPolicy, env: PursuitEnv, params: EnvParams) -> None:
+    """Refuse, in one line naming the first difference, an exported policy whose observation is not the one
+    `env` with `params` builds (its mode, rays or one of the constants)."""
+    want = {"obs_mode": env.obs_mode, "n_rays": str(env.n_rays)}
+    for key, value in want.items():
+        if policy.meta.get(key) != value:
+            raise ValueError(f"{key}: the policy file was exported for {policy.meta.get(key)}, the env has {value}")
+    if policy.obs_spec != numpy_observation.SPEC:
+        raise ValueError(f"obs/spec: the policy file has {policy.obs_spec}, this version builds "
+                         f"{numpy_observation.SPEC}")
+    for k in numpy_observation.CONSTANTS:
+        have = float(np.asarray(getattr(params, k)))
+        if not np.isclose(policy.constants[k], have, rtol=1e-6, atol=0.0):
+            raise ValueError(f"obs/{k}: the policy file was exported with {policy.constants[k]:g}, the env has "
+                             f"{have:g}")
