@@ -146,10 +146,15 @@ def test_b_reward_is_as_reward_seen_from_b():
 
 
 def test_core_package_never_imports_the_optional_libraries():
+    """Gymnasium alone, where installed, to register the id (`import jaxpursuit`); no other optional library."""
     code = ("import sys, jaxpursuit, jaxpursuit.train, jaxpursuit.evaluate, jaxpursuit.wrappers; "
-            "optional = ('gymnasium', 'pettingzoo', 'gymnax', 'jaxmarl', 'tensorboardX', 'wandb'); "
+            "optional = ('pettingzoo', 'gymnax', 'jaxmarl', 'tensorboardX', 'wandb'); "
             "bad = [m for m in optional if m in sys.modules]; assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
+    # and without Gymnasium the package imports and trains as before: the registration is skipped
+    blocked = ("import sys; sys.modules['gymnasium'] = None; import jaxpursuit, jaxpursuit.train; "
+               "assert 'jaxpursuit.wrappers.gym_env' not in sys.modules")
+    subprocess.run([sys.executable, "-c", blocked], check=True)
 
 
 

@@ -35,7 +35,7 @@ def validate(cfg: Config) -> None:
     need(cfg.eval.table4 is None or cfg.eval.table4 in curriculum.names(cfg.curriculum), "eval.table4",
          f"must be null or a stage of the curriculum {curriculum.names(cfg.curriculum)}", cfg.eval.table4)
     validate_league(cfg, stages)
-    validate_env(cfg, stages + untrained)
+    validate_env(cfg, stages, untrained)
     validate_checks(cfg, stages + untrained)
 
 
@@ -182,8 +182,10 @@ def validate_league(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
          f"train.iters_per_chunk = {chunk} env steps): a snapshot is taken at a chunk's end", lg.snapshot_every)
 
 
-def validate_env(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
-    """The env's static options, and its values as each stage of `stages` sets them (and evaluates with)."""
+def validate_env(cfg: Config, stages: list[curriculum.StageSpec], untrained: list[curriculum.StageSpec] = ()) -> None:
+    """The env's static options, and its values as each stage of `stages` sets them (and evaluates with);
+    those of the `untrained` stages too, but not against this run's shapes (a stage I run may well have
+    fewer obstacle slots than stage II draws)."""
     for name in curriculum.STAGE_FIELDS:
         given, default = getattr(cfg.env, name), params_lib.DEFAULTS[name]
         need(list(given) == list(default) if isinstance(given, tuple) else given == default, f"env.{name}",
@@ -194,10 +196,13 @@ def validate_env(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
     except ValueError as e:
         raise env_error(e) from None
     values = env_param_values(cfg.env)
-    for stage in stages:
+    for stage in [*stages, *untrained]:
+        slots = max(env.max_obstacles, int(stage.env_overrides["n_obstacles_max"])) if stage in untrained else None
+        checker = env if slots is None else PursuitEnv(**{**static_env_options(cfg.env), "max_obstacles": slots},
+                                                       opponent_apply=env.opponent_apply, opponent_params={})
         for where, overrides in ((f"curriculum.stages.{stage.name}", stage.env_overrides),
                                  ("eval.b_mix / eval.scene", stage.eval_overrides)):
             try:
-                env.make_params(**{**values, **overrides})
+                checker.make_params(**{**values, **overrides})
             except ValueError as e:
                 raise ConfigError(f"{where}: {env_error(e)}") from None
