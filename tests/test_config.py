@@ -250,7 +250,9 @@ def test_the_loaded_config_is_frozen_all_the_way_down():
 ])
 def test_a_stage_the_run_does_not_train_is_checked_as_if_it_were(override, match):
     """stage=I trains stage I alone; a value under another stage that training it would refuse is refused
-    now, naming the key, rather than when a later run reaches that stage."""
+    now, naming the key, rather than when a later run reaches that stage. Not against this run's shapes:
+    a stage I run with 3 obstacle slots loads, though stage II draws up to 5."""
     config.load(["stage=I"])
+    config.load(["stage=I", "env.max_obstacles=3"])
     with pytest.raises(config.ConfigError, match=match):
         config.load(["stage=I", override])
