@@ -10,7 +10,9 @@ read-only), and `as_dict` / `to_yaml` / `flat` give them back as plain data.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import importlib.resources
 import re
 from collections.abc import Callable, Mapping, Sequence
@@ -34,14 +36,26 @@ CONFIG_DIR = Path(str(importlib.resources.files("jaxpursuit") / "configs"))
 
 def defaults(config_dir: Path = CONFIG_DIR) -> DictConfig:
     """The YAML defaults as one tree: train.yaml at the top, the other files under their sections."""
+    return OmegaConf.create(default_tree(config_dir))
+
+
+def default_tree(config_dir: Path = CONFIG_DIR) -> dict:
+    """`defaults` as plain data, a fresh copy: the files are parsed once per version of them (their
+    sizes and modification times), since every load starts from them."""
+    stamp = tuple((p.name, p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(Path(config_dir).glob("*.yaml")))
+    return copy.deepcopy(_parsed(Path(config_dir), stamp))
+
+
+@functools.lru_cache(maxsize=8)
+def _parsed(config_dir: Path, stamp: tuple) -> dict:
     env_yaml = OmegaConf.load(config_dir / "env.yaml")
-    return OmegaConf.merge(
+    return OmegaConf.to_container(OmegaConf.merge(
         OmegaConf.load(config_dir / "train.yaml"),
         {"sac": OmegaConf.load(config_dir / "sac.yaml")},
         {"crossq": OmegaConf.load(config_dir / "crossq.yaml")},
         {"curriculum": OmegaConf.load(config_dir / "curriculum.yaml")},
         {"env": OmegaConf.merge(env_yaml.static, env_yaml.params)},
-    )
+    ))
 
 
 # `1e5` or `3.0e+5` for an integer key: YAML reads a float, which an int field refuses.
@@ -73,7 +87,7 @@ Base = Config | Mapping | Path | None  # a config to start from: typed, plain da
 
 def _start(base: Base, config_dir: Path) -> Any:
     if base is None:
-        return defaults(config_dir)
+        return default_tree(config_dir)
     if isinstance(base, Config):
         return as_dict(base)
     # a saved config: brought to the current schema first
@@ -81,7 +95,7 @@ def _start(base: Base, config_dir: Path) -> Any:
         saved = OmegaConf.to_container(OmegaConf.load(base))
     else:
         saved = OmegaConf.to_container(base) if isinstance(base, DictConfig) else as_dict(base)
-    return migrate(saved, OmegaConf.to_container(defaults(config_dir)))
+    return migrate(saved, default_tree(config_dir))
 
 
 def _merged(overrides: Sequence[str], base: Base, config_dir: Path) -> DictConfig:

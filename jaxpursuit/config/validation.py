@@ -200,8 +200,9 @@ def validate_env(cfg: Config, stages: list[curriculum.StageSpec], untrained: lis
         slots = max(env.max_obstacles, int(stage.env_overrides["n_obstacles_max"])) if stage in untrained else None
         checker = env if slots is None else PursuitEnv(**{**static_env_options(cfg.env), "max_obstacles": slots},
                                                        opponent_apply=env.opponent_apply, opponent_params={})
-        for where, overrides in ((f"curriculum.stages.{stage.name}", stage.env_overrides),
-                                 ("eval.b_mix / eval.scene", stage.eval_overrides)):
+        own = [(f"curriculum.stages.{stage.name}", stage.env_overrides)]
+        for where, overrides in own + ([] if slots is not None else [("eval.b_mix / eval.scene",
+                                                                       stage.eval_overrides)]):
             try:
                 checker.make_params(**{**values, **overrides})
             except ValueError as e:
