@@ -13,7 +13,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from jaxpursuit.config.compose import CONFIG_DIR, defaults, flat
+from jaxpursuit.config.compose import CONFIG_DIR, default_tree, flat
 
 # Each file's keys, and the section its keys sit under in the config ("" = the top); env.yaml's static and
 # params sections are both flattened into env.*.
@@ -66,8 +66,8 @@ def file_meanings(path: Path, prefix: str) -> dict[str, str]:
         stack.append((indent, key))
         if not parts:
             continue
-        meaning = _comment(rest)
-        if meaning is not None:  # the comment lines below that continue it (starting at the same column)
+        own = meaning = _comment(rest)
+        if own is not None:  # the comment lines below that continue it (starting at the same column)
             column = len(line) - len(rest) + rest.index("#")
             for nxt in lines[n + 1:]:
                 if nxt.strip().startswith("#") and len(nxt) - len(nxt.lstrip()) == column:
@@ -82,7 +82,7 @@ def file_meanings(path: Path, prefix: str) -> dict[str, str]:
             meaning = ""
         out[prefix + ".".join(parts)] = meaning
         previous = meaning
-        heading = {i: h for i, h in heading.items() if i < indent or (i == indent and _comment(rest) is None)}
+        heading = {i: h for i, h in heading.items() if i < indent or (i == indent and own is None)}
     return out
 
 
@@ -113,7 +113,7 @@ def keys(config_dir: Path = CONFIG_DIR) -> list[Key]:
         meanings.update(file_meanings(config_dir / name, prefix))
     stage = stage_meanings(config_dir / "curriculum.yaml")
     out = []
-    for key, default in flat(defaults(config_dir)).items():
+    for key, default in flat(default_tree(config_dir)).items():
         parts = key.split(".")
         if meanings.get(key):
             meaning = meanings[key]
