@@ -144,6 +144,15 @@ def jitted(env: PursuitEnv):
 
 
 @pytest.fixture
+def fresh_programs():
+    """The test's first run builds and compiles its own programs: none kept from an earlier test of this
+    process (`setup.forget_programs`), so that its compile counts are its own."""
+    from jaxpursuit.experiment.setup import forget_programs
+
+    forget_programs()
+
+
+@pytest.fixture
 def env():
     return small_env()
 

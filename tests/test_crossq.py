@@ -97,7 +97,7 @@ def test_a_fixed_batch_is_learnt(agent):
     assert float(info["critic_loss"]) < 0.2 * first  # terminal transitions: Q regresses on r
 
 
-def test_agent_crossq_trains_through_the_loop_compiles_once_and_restores(tmp_path):
+def test_agent_crossq_trains_through_the_loop_compiles_once_and_restores(fresh_programs, tmp_path):
     cfg = config.load([*TINY, f"run.dir={tmp_path}", "run.name=cq", "agent=crossq", "crossq.warmup=4"])
     summary = host_loop.run(cfg, progress=False)
     assert summary["complete"] and summary["compilations"]["train_chunk"] == 1

@@ -10,7 +10,7 @@ import yaml
 
 from jaxpursuit import config, evaluate, metrics, policy
 from jaxpursuit.config import curriculum
-from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.experiment.setup import Setup, forget_programs
 from jaxpursuit.jobs import host_loop
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import Checkpointer
@@ -24,6 +24,7 @@ TINY_ALL = ["stage=all", "env.max_obstacles=17", "env.max_steps=20", "train.num_
 
 @pytest.fixture(scope="module")
 def all_run(tmp_path_factory):
+    forget_programs()  # its compile count is its own
     root = tmp_path_factory.mktemp("runs")
     cfg = config.load([*TINY_ALL, f"run.dir={root}", "run.name=all"])
     return cfg, host_loop.run(cfg, progress=False), root
@@ -123,7 +124,7 @@ def tree_equal(a, b) -> bool:
     return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb, strict=True))
 
 
-def test_tiny_baseline_run_trains_the_last_scene_for_the_whole_budget(tmp_path):
+def test_tiny_baseline_run_trains_the_last_scene_for_the_whole_budget(fresh_programs, tmp_path):
     cfg = config.load([*TINY_ALL, f"run.dir={tmp_path}", "curriculum.progressive=false"])
     assert cfg.run.name == "stageall-baseline-seed0"
     summary = host_loop.run(cfg, progress=False)
@@ -215,7 +216,7 @@ def test_load_actor_reads_the_actors_alone_not_the_buffer(all_run, monkeypatch):
     assert loaded.step == 6 and jax.tree.leaves(loaded.actor)[0].shape[0] == 1
 
 
-def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_would(tmp_path):
+def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_would(fresh_programs, tmp_path):
     """I (3 chunks of budget) ends at its first check, where its criterion is met; II's criterion is never
     met, so it trains its whole budget. The run equals one with I's budget one chunk and no criteria,
     bit for bit, and a run cut before II's checks and resumed makes the same decisions."""
@@ -233,7 +234,9 @@ def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_wou
     assert early["stages"][1]["until"] == {"criteria": ["A.time_ratio >= 2", "A.win_rate >= 0"], "met": False,
                                            "checks": 2, "stage_env_steps": 96, "budget_env_steps": 96}
     assert "until" not in fixed["stages"][0]
-    assert early["compilations"]["train_chunk"] == 1 and early["compilations"]["evaluate_policy"] == 1
+    # one compilation of each program, by the first run: the second, of the same shapes, reuses them
+    assert fixed["compilations"]["train_chunk"] == 1 and fixed["compilations"]["evaluate_policy"] == 1
+    assert early["compilations"]["train_chunk"] == 0 and early["compilations"]["evaluate_policy"] == 0
     for x, y in zip(checkpoint_leaves(fixed_cfg, tmp_path / "fixed")[1],
                     checkpoint_leaves(until_cfg, tmp_path / "until")[1], strict=True):
         np.testing.assert_array_equal(x, y)

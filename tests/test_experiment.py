@@ -42,7 +42,7 @@ def test_the_counter_counts_only_its_own_threads_compilations():
     assert counter.counts == {"probe_threaded": 1}
 
 
-def test_a_stage_that_recompiles_the_chunk_shows_in_the_summary(tmp_path, monkeypatch):
+def test_a_stage_that_recompiles_the_chunk_shows_in_the_summary(fresh_programs, tmp_path, monkeypatch):
     """The count is XLA's: a stage whose values change a shape or dtype (here stage II's discount as a
     float16, which validation would never give) compiles the chunk again, and the summary says 2, while
     the programs it does not touch still compile once. (That an unchanged multi-stage run compiles its
@@ -111,7 +111,7 @@ def _sweep_run(tmp_path, name, gammas, updates):
     return cfg, host_loop.run(cfg, stop_after_chunks=2, progress=False)  # updates from chunk 2 on; its checkpoint
 
 
-def test_a_sweep_gives_each_seed_its_own_value_bit_for_bit(tmp_path):
+def test_a_sweep_gives_each_seed_its_own_value_bit_for_bit(fresh_programs, tmp_path):
     """seeds=2 with sweep values (gamma, updates per iteration) of 0.9, 1 for seed 0 and 0.99, 2 for seed 1:
     each seed's whole runner equals, bit for bit, the same seed of a program whose seeds all have its values."""
     import numpy as np

@@ -58,7 +58,8 @@ def test_two_processes_of_two_devices_train_and_resume_as_one_device_does(one_de
     train.devices=auto makes one mesh over all four, each device steps one of the 4 envs and takes a
     quarter of each SAC batch (XLA all-reduces the gradients, within and across the processes); killed
     after chunk 3 and resumed from the chunk-2 checkpoint (restored onto the mesh), the run compiles
-    once per session and its metrics equal the one-device run's to float rounding, written once."""
+    once (its resume, in the same process, reuses the program) and its metrics equal the one-device
+    run's to float rounding, written once."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = str(s.getsockname()[1])
@@ -73,7 +74,8 @@ def test_two_processes_of_two_devices_train_and_resume_as_one_device_does(one_de
     summaries = [json.loads(out.strip().splitlines()[-1]) for out, _ in outs]
     for s in summaries:
         assert s["processes"] == 2 and s["devices"] == 4 and s["envs_per_device"] == 1 and s["complete"]
-        assert s["sessions"] == 2 and s["compilations"]["train_chunk"] == 2  # one per session (XLA's count)
+        # XLA's count: the resumed session, in the same process, runs the chunk that the first compiled
+        assert s["sessions"] == 2 and s["compilations"]["train_chunk"] == 1
     assert summaries[0]["stages"] == summaries[1]["stages"]  # both evaluated the same actor
     assert_same_metrics(metric_lines(tmp_path / "mh"), one_device)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from jaxpursuit import config, evaluate, train
-from jaxpursuit.experiment.setup import Setup
+from jaxpursuit.experiment.setup import Setup, forget_programs
 from jaxpursuit.jobs import host_loop
 from jaxpursuit.runs import loading
 from jaxpursuit.runs.checkpoint import Checkpointer
@@ -27,7 +27,9 @@ def tiny(tmp_path, *extra):
 
 @pytest.fixture(scope="module")
 def full_run(tmp_path_factory):
-    """One uninterrupted run of 4 chunks (checkpoints at chunks 2 and 4)."""
+    """One uninterrupted run of 4 chunks (checkpoints at chunks 2 and 4), the first of its shape in this
+    process (its compile counts are its own)."""
+    forget_programs()
     root = tmp_path_factory.mktemp("runs")
     cfg = config.load([*TINY, f"run.dir={root}", "run.name=full"])
     return cfg, host_loop.run(cfg, progress=False), root / "full"
@@ -92,7 +94,7 @@ def test_run_writes_its_directory_and_compiles_once(full_run):
     assert Checkpointer(run_dir / "checkpoints").latest_step() == 4
 
 
-def test_resumed_run_equals_uninterrupted_run(full_run, tmp_path):
+def test_resumed_run_equals_uninterrupted_run(full_run, fresh_programs, tmp_path):
     cfg_full, summary_full, dir_full = full_run
     cfg = tiny(tmp_path, "run.name=cut", "train.log=[jsonl,tensorboard]")
     cut = host_loop.run(cfg, stop_after_chunks=3, progress=False)  # chunk 3 runs but only chunk 2 is checkpointed
@@ -102,6 +104,9 @@ def test_resumed_run_equals_uninterrupted_run(full_run, tmp_path):
     resumed = host_loop.run(config.training_config([*TINY, f"run.dir={tmp_path}", "run.name=cut", "resume=true"]),
                         progress=False)
     assert resumed["complete"] and resumed["env_steps"] == summary_full["env_steps"]
+    # XLA's count over both sessions: the resume, in the same process, ran the chunk the cut run compiled
+    assert resumed["sessions"] == 2
+    assert resumed["compilations"]["train_chunk"] == cut["compilations"]["train_chunk"] == 1
     assert resumed["updates"] == summary_full["updates"] and resumed["stages"] == summary_full["stages"]
     assert metric_lines(tmp_path / "cut") == metric_lines(dir_full)
     # TensorBoard holds every scalar of every metrics line once, at its env step: chunk 3, logged before
@@ -148,7 +153,7 @@ def test_evaluate_cli_writes_eval_json(full_run):
         evaluate.main(["episodes=4"])
 
 
-def test_seeds_train_side_by_side_in_one_program(full_run, tmp_path):
+def test_seeds_train_side_by_side_in_one_program(full_run, fresh_programs, tmp_path):
     """seeds=2 runs seeds 0 and 1 as one vmapped program: one compilation, per-seed metrics and a record
     of mean and spread; seed 0 follows the one-seed run of seed 0, and seed 1 starts from the key of a
     one-seed run of seed 1 (the vmapped program is the same for every seed)."""

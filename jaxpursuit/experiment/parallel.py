@@ -81,6 +81,14 @@ def on_one_device(abstract: Any) -> Any:
     return with_shardings(abstract, jax.tree.map(lambda _: SingleDeviceSharding(jax.local_devices()[0]), abstract))
 
 
+def committed(tree: Any, mesh: Mesh | None) -> Any:
+    """On one device (no `mesh`), `tree` committed to this process's first device, as a restored checkpoint's
+    arrays are: a fresh run and a resumed one (or one continued from another run) in one process then call
+    each program with the same kind of arguments, which jax.jit serves from one compilation. As it is on a
+    mesh (placed there already)."""
+    return tree if mesh is not None else jax.device_put(tree, jax.local_devices()[0])
+
+
 def replicated(tree: Any, mesh: Mesh) -> Any:
     return jax.tree.map(lambda _: NamedSharding(mesh, P()), tree)
 

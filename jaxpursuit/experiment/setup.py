@@ -26,7 +26,7 @@ from jaxpursuit import config, metrics
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.config import curriculum
 from jaxpursuit.config.resolved import Config
-from jaxpursuit.config.schema import DistConfig, LeagueConfig, TrainConfig
+from jaxpursuit.config.schema import CrossQConfig, DistConfig, LeagueConfig, SACConfig, TrainConfig
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
 from jaxpursuit.experiment import factories, parallel
@@ -102,15 +102,8 @@ class Setup:
 
     @classmethod
     def create(cls, cfg: Config) -> Setup:
-        agent = factories.make_agent(cfg.agent, cfg.sac, cfg.crossq, factories.make_env(cfg.env))
-        # Every run's env can take a policy B, so that any stage sequence shares one compiled chunk; a
-        # stage without self-play skips the network (its b_mix gives the policy no weight), so its slot
-        # holds zeros of the actor's shapes (from eval_shape: an eager init compiles dozens of tiny ops,
-        # seconds at every start of a process).
-        shapes = jax.eval_shape(agent.init, jax.random.key(0)).actor_params
-        template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
-        env = factories.make_env(cfg.env, opponent=(agent.deterministic_action, template))
-        train_env = league.pool_env(env, agent.deterministic_action, template, cfg.league.max_snapshots)
+        agent, env, train_env = learner(tuple(sorted(config.static_env_options(cfg.env).items())), cfg.agent,
+                                        cfg.sac, cfg.crossq, cfg.league.max_snapshots)
         sweep = config.sweep_values(cfg.sweep)
         stages = [Stage(spec=s, env_params=factories.make_env_params(cfg.env, train_env, **s.env_overrides),
                         eval_params=factories.make_env_params(cfg.env, env, **s.eval_overrides),
@@ -155,40 +148,19 @@ class Setup:
     def programs(self, sharded: bool = True) -> Programs:
         """The run's pure programs; `sharded`: each SAC batch split over `mesh` where there is one."""
         t = self.train
-        mesh = self.mesh if sharded else None
-        init, chunk = make_train(self.train_env, self.agent, num_envs=t.num_envs, buffer_size=t.buffer_size,
-                                 batch_size=self.batch_size, learning_starts=t.learning_starts,
-                                 iters_per_chunk=t.iters_per_chunk, max_snapshots=self.max_snapshots,
-                                 shard_batch=None if mesh is None else parallel.batch_constraint(mesh))
-        init_seeds = over_seeds(init, self.seeds, (0, None))
-        lrs = self.sweep.get("sac.lr")
-        if lrs is not None:  # each seed its own step size, held in its optimiser states
-            lrs = jnp.asarray(lrs, jnp.float32)
-            plain = init_seeds
-
-            def init_seeds(keys, env_params):
-                runner = plain(keys, env_params)
-                return runner.replace(agent=SAC.with_lr(runner.agent, lrs))
-
-        return Programs(init=named(init_seeds, PROGRAMS[0]),
-                        chunk=named(over_seeds(chunk, self.seeds, (0, None, None, 0 if self.hyper_per_seed else None,
-                                                                    0 if "train.updates_per_iter" in self.sweep
-                                                                    else None)), PROGRAMS[1]),
-                        evaluate=self.evaluator(self.eval_episodes))
+        return built_programs(self.train_env, self.agent, self.env, t.num_envs, t.buffer_size, self.batch_size,
+                              t.learning_starts, t.iters_per_chunk, self.max_snapshots,
+                              self.mesh if sharded else None, self.seeds,
+                              tuple((k, tuple(v)) for k, v in sorted(self.sweep.items())), self.eval_episodes)
 
     def evaluator(self, episodes: int) -> Callable:
         """evaluate(actor_params, opponent, env_params, key) -> per-episode counts, per seed (jit it)."""
-        evaluator = metrics.make_evaluator(self.env, self.agent.deterministic_action, episodes)
+        return built_evaluator(self.env, self.agent, episodes, self.seeds)
 
-        def one(actor_params, opponent, env_params, key):
-            return evaluator(actor_params, env_params.replace(opponent_params=opponent), key)
-
-        return named(over_seeds(one, self.seeds, (0, 0, None, None)), PROGRAMS[2])
-
-    @functools.cached_property
+    @property
     def newest_snapshot(self) -> Callable:
         """runner -> the league's newest snapshot of A per seed (a stage's frozen copy: its evaluation's B)."""
-        return jax.jit(jax.vmap(lambda runner: league.newest_actor(runner.league)))
+        return newest_snapshots
 
     def stored(self, runner: RunnerState, opponent: Any) -> dict:
         """What a checkpoint holds: the runner (without the buffer unless train.checkpoint_buffer) and
@@ -196,6 +168,75 @@ class Setup:
         if not self.train.checkpoint_buffer:
             runner = runner.replace(buffer=None)
         return {"runner": runner, "opponent": opponent}
+
+
+# Runs of one shape in one process (a resume, a sweep's seeds, a notebook's second run, the evaluation of a
+# run just trained) share one set of jitted programs, compiled once: the builders below are memoised on
+# the values they build from, so that equal configs give the very same function objects, which jax.jit's
+# own caches then serve without tracing or compiling again. A few shapes are kept (least recently used
+# first out); `forget_programs()` drops them and their compiled executables.
+PROGRAMS_KEPT = 4
+
+
+@functools.lru_cache(maxsize=PROGRAMS_KEPT)
+def learner(env_options: tuple[tuple[str, Any], ...], agent_name: str, sac: SACConfig, crossq: CrossQConfig,
+            max_snapshots: int) -> tuple[SAC, PursuitEnv, PursuitEnv]:
+    """(agent, env, train_env) of the env section's static options (sorted (key, value) pairs), the agent's
+    sections and the league's pool size: `env` takes one policy B (the evaluation's), `train_env` the pool."""
+    agent = factories.make_agent(agent_name, sac, crossq, factories.make_env_options(dict(env_options)))
+    # Every run's env can take a policy B, so that any stage sequence shares one compiled chunk; a stage
+    # without self-play skips the network (its b_mix gives the policy no weight), so its slot holds zeros of
+    # the actor's shapes (from eval_shape: an eager init compiles dozens of tiny ops, seconds at every start
+    # of a process).
+    shapes = jax.eval_shape(agent.init, jax.random.key(0)).actor_params
+    template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
+    env = factories.make_env_options(dict(env_options), opponent=(agent.deterministic_action, template))
+    return agent, env, league.pool_env(env, agent.deterministic_action, template, max_snapshots)
+
+
+@functools.lru_cache(maxsize=PROGRAMS_KEPT)
+def built_programs(train_env: PursuitEnv, agent: SAC, env: PursuitEnv, num_envs: int, buffer_size: int,
+                   batch_size: int, learning_starts: int, iters_per_chunk: int, max_snapshots: int, mesh: Any,
+                   seeds: int, sweep: tuple[tuple[str, tuple], ...], eval_episodes: int) -> Programs:
+    """The programs of `Setup.programs` (`sweep`: sorted (key, per-seed values) pairs)."""
+    init, chunk = make_train(train_env, agent, num_envs=num_envs, buffer_size=buffer_size, batch_size=batch_size,
+                             learning_starts=learning_starts, iters_per_chunk=iters_per_chunk,
+                             max_snapshots=max_snapshots,
+                             shard_batch=None if mesh is None else parallel.batch_constraint(mesh))
+    swept = dict(sweep)
+    init_seeds = over_seeds(init, seeds, (0, None))
+    lrs = swept.get("sac.lr")
+    if lrs is not None:  # each seed its own step size, held in its optimiser states
+        lrs = jnp.asarray(lrs, jnp.float32)
+        plain = init_seeds
+
+        def init_seeds(keys, env_params):
+            runner = plain(keys, env_params)
+            return runner.replace(agent=SAC.with_lr(runner.agent, lrs))
+
+    chunk_axes = (0, None, None, 0 if hyper_swept(swept) else None, 0 if "train.updates_per_iter" in swept else None)
+    return Programs(init=named(init_seeds, PROGRAMS[0]), chunk=named(over_seeds(chunk, seeds, chunk_axes), PROGRAMS[1]),
+                    evaluate=built_evaluator(env, agent, eval_episodes, seeds))
+
+
+@functools.lru_cache(maxsize=PROGRAMS_KEPT)
+def built_evaluator(env: PursuitEnv, agent: SAC, episodes: int, seeds: int) -> Callable:
+    """evaluate(actor_params, opponent, env_params, key) -> per-episode counts, per seed, of `Setup.evaluator`."""
+    evaluator = metrics.make_evaluator(env, agent.deterministic_action, episodes)
+
+    def one(actor_params, opponent, env_params, key):
+        return evaluator(actor_params, env_params.replace(opponent_params=opponent), key)
+
+    return named(over_seeds(one, seeds, (0, 0, None, None)), PROGRAMS[2])
+
+
+newest_snapshots = jax.jit(jax.vmap(lambda runner: league.newest_actor(runner.league)))
+
+
+def forget_programs() -> None:
+    """Drop the programs kept for runs of the same shape: the next run builds (and compiles) its own."""
+    for cached in (learner, built_programs, built_evaluator):
+        cached.cache_clear()
 
 
 HYPER_FIELDS = ("gamma", "tau", "target_entropy")  # SACHyper's, which sweep.sac.<field> may set per seed

@@ -13,11 +13,11 @@
       table4               the final actor against eval.table4's stage's as B (the paper's Table 4)
       summary              summary.json: counters, timings, XLA's compilations of each program, stage records
 
-Per chunk the host syncs once: it updates the progress bar and appends a line to
-`runs/<name>/metrics.jsonl`. `resume=true` continues from the last complete checkpoint with the same RNG
-stream and buffer, so a resumed run equals an uninterrupted one. SIGINT/SIGTERM stop at the next chunk
-boundary with a checkpoint. Compilations are counted from XLA's own compile events (`CompileCounter`),
-per program: a stage change that recompiled the chunk would show as a second `train_chunk`.
+Per chunk the host syncs once: it updates the progress bar and appends a line to `runs/<name>/metrics.jsonl`.
+`resume=true` continues from the last complete checkpoint with the same RNG stream and buffer, so a resumed
+run equals an uninterrupted one. SIGINT/SIGTERM stop at the next chunk boundary with a checkpoint. XLA's own
+compile events count the compilations of each program (`CompileCounter`): a stage change that recompiled
+the chunk would show as a second `train_chunk`, a second run of one shape in one process as none.
 """
 
 from __future__ import annotations
@@ -109,7 +109,7 @@ class Session:
         if self.cfg.train.debug_nans:  # every jitted op checks its outputs and raises at the first NaN (slow)
             jax.config.update("jax_debug_nans", True)
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.opponent = self.replicate(self.setup.opponent_template())  # until a self-play stage begins
+        self.opponent = parallel.committed(self.replicate(self.setup.opponent_template()), self.mesh)  # B's, for now
         if self.ckpt.latest_step() is not None:
             restored = loading.restore(self.setup, self.ckpt, None, sharded=True)
             self.runner, self.opponent = restored.runner, restored.opponent
@@ -131,7 +131,8 @@ class Session:
                 self.state.start_env_steps = int(self.runner.env_steps[0])
                 self.state.start_updates = int(self.runner.agent.updates[0])
             else:
-                self.runner = self.init(self.setup.keys(), self.setup.stages[0].env_params)
+                runner = self.init(self.setup.keys(), self.setup.stages[0].env_params)
+                self.runner = parallel.committed(runner, self.mesh)
             if self.primary:
                 write_text_atomic(self.run_dir / "config.yaml", config.to_yaml(self.cfg))
                 self.log.path.unlink(missing_ok=True)
@@ -283,7 +284,7 @@ class Session:
 
     def totals(self) -> LoopState:
         """The loop state with this session's compilations and wall time added to the earlier ones'."""
-        counts = dict(self.earlier.compilations)
+        counts = {**dict.fromkeys(PROGRAMS, 0), **self.earlier.compilations}  # 0: none compiled
         for name, n in self.counter.counts.items():
             key = name if name in PROGRAMS else OTHER
             counts[key] = counts.get(key, 0) + n
@@ -360,9 +361,9 @@ class Session:
                 summary["table4"] = table4
                 if self.primary:
                     self.loggers.evaluation(table4, "table4")
-        if self.primary and state.stages and not stopped:
-            write_json_atomic(self.run_dir / "eval.json", state.stages[-1]["eval"])
         if self.primary:
+            if state.stages and not stopped:
+                write_json_atomic(self.run_dir / "eval.json", state.stages[-1]["eval"])
             write_json_atomic(self.run_dir / "summary.json", summary)
         return summary
 
@@ -375,9 +376,8 @@ def run(cfg: config.Config, stop_after_chunks: int | None = None, progress: bool
     run_dir = Path(cfg.run.dir) / cfg.run.name
     eval_record.check_training_may_use(run_dir)
     ckpt = Checkpointer(run_dir / "checkpoints", keep=cfg.train.keep_checkpoints)
-    stage_ckpt = None
+    stage_ckpt = session = None
     signals = StopSignals()
-    session = None
     try:  # whatever ends the run (its end, a signal, Diverged, a bad checkpoint, any error) closes everything
         if ckpt.latest_step() is not None and not cfg.resume:
             raise config.ConfigError(f"run.name: {run_dir} already holds a run; pass resume=true to continue it "
