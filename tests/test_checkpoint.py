@@ -12,25 +12,34 @@ import numpy as np
 import orbax.checkpoint as ocp
 import pytest
 
-from jaxpursuit.agents.sac import SAC, SACHyper
-from jaxpursuit.env import PursuitEnv
-from jaxpursuit.loop.fused import make_train
-from jaxpursuit.loop.league import LeagueParams
+from jaxpursuit import config
+from jaxpursuit.experiment import parallel
+from jaxpursuit.experiment.setup import Setup
 from jaxpursuit.runs.checkpoint import Checkpointer, CheckpointError, release_free_memory
-from tests.conftest import pool_env
+from tests.conftest import TINY_SHAPE
+
+
+def tiny_setup(*extra: str) -> Setup:
+    return Setup.create(config.load([*TINY_SHAPE, "run.dir=unused", *extra]))
 
 
 @pytest.fixture(scope="module")
 def setup():
-    plain = PursuitEnv(max_obstacles=2, max_steps=20)
-    agent = SAC(plain.obs_size, plain.action_size, hidden=(16, 16), target_policy=True)
-    env = pool_env(plain, agent)
-    init, chunk = make_train(env, agent, num_envs=4, buffer_size=256, batch_size=16, learning_starts=16,
-                             iters_per_chunk=8)
-    params = env.make_params(n_obstacles_max=2)
-    runner = jax.jit(init)(jax.random.key(0), params)
-    runner, _ = jax.jit(chunk)(runner, params, LeagueParams.create(), SACHyper.create(), jnp.int32(1))
-    return env, agent, init, params, runner
+    """The suite's tiny training shape (conftest's TINY_SHAPE: the programs of the training tests, compiled
+    once for all of them) after one chunk, as the training job runs it: (env, agent, init, params, runner),
+    where init(key, params) gives the runner's shapes (one seed)."""
+    tiny = tiny_setup()
+    programs, stage = tiny.programs(), tiny.stages[0]
+    params = stage.env_params
+    runner = parallel.committed(jax.jit(programs.init)(tiny.keys(), params), None)
+    runner, _ = jax.jit(programs.chunk, donate_argnums=0)(runner, params, stage.league, stage.hyper,
+                                                          tiny.updates_per_iter())
+    return tiny.env, tiny.agent, lambda key, p: programs.init(key[None], p), params, runner
+
+
+def first(tree):
+    """The only seed's part of a tree with a leading seed axis."""
+    return jax.tree.map(lambda x: x[0], tree)
 
 
 def leaves_equal(a, b) -> bool:
@@ -45,19 +54,18 @@ def leaves_equal(a, b) -> bool:
 
 def test_round_trip_is_exact_and_actions_identical(setup, tmp_path):
     env, agent, init, params, runner = setup
-    assert int(runner.agent.updates) > 0 and int(runner.buffer.size) == 32
+    assert int(runner.agent.updates[0]) > 0 and int(runner.buffer.size[0]) == 32
     ckpt = Checkpointer(tmp_path / "ck")
     ckpt.save(5, runner, {"chunk": 5, "stages": [{"name": "I"}]})
     restored, meta = ckpt.restore(jax.eval_shape(init, jax.random.key(0), params))
     assert meta == {"chunk": 5, "stages": [{"name": "I"}]}
     assert leaves_equal(restored, runner)
     assert jnp.issubdtype(restored.key.dtype, jax.dtypes.prng_key)
-    obs = runner.obs
-    np.testing.assert_array_equal(agent.deterministic_action(restored.agent.actor_params, obs),
-                                  agent.deterministic_action(runner.agent.actor_params, obs))
+    obs, actor, restored_actor = runner.obs[0], first(runner.agent.actor_params), first(restored.agent.actor_params)
+    np.testing.assert_array_equal(agent.deterministic_action(restored_actor, obs),
+                                  agent.deterministic_action(actor, obs))
     k = jax.random.key(9)
-    np.testing.assert_array_equal(agent.sample_action(restored.agent.actor_params, obs, k)[0],
-                                  agent.sample_action(runner.agent.actor_params, obs, k)[0])
+    np.testing.assert_array_equal(agent.sample_action(restored_actor, obs, k)[0], agent.sample_action(actor, obs, k)[0])
     ckpt.close()
 
 
@@ -83,16 +91,9 @@ def test_a_checkpoint_of_another_config_is_refused_naming_the_first_differing_ar
     env, _, init, params, runner = setup
     ckpt = Checkpointer(tmp_path / "ck")
     ckpt.save(1, runner, {"chunk": 1})
-    wider = SAC(env.obs_size, env.action_size, hidden=(32, 16), target_policy=True)
-    paper = PursuitEnv(max_obstacles=2, max_steps=20, obs_mode="paper")
-    for other_env, agent in ((env, wider), (paper, SAC(paper.obs_size, paper.action_size, hidden=(16, 16),
-                                                         target_policy=True))):
-        other_env = pool_env(other_env, agent)
-        other_init, _ = make_train(other_env, agent, num_envs=4, buffer_size=256, batch_size=16,
-                                   learning_starts=16, iters_per_chunk=8)
-        template = jax.eval_shape(other_init, jax.random.key(0), other_env.make_params(n_obstacles_max=2))
+    for other in (tiny_setup("sac.hidden=[32,16]"), tiny_setup("env.obs_mode=paper")):
         with pytest.raises(CheckpointError, match=r"ck/1 was written by another config: \S+ is float32\[\d"):
-            ckpt.restore(template)
+            ckpt.restore(other.runner_shapes)
     with pytest.raises(CheckpointError, match=r"another config: it lacks buffer\.\S+ \(\d+ missing"):
         ckpt.save(2, runner.replace(buffer=None), {"chunk": 2})  # saved without the buffer, restored with it
         ckpt.restore(jax.eval_shape(init, jax.random.key(0), params))
