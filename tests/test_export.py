@@ -24,8 +24,8 @@ def shipped(tmp_path_factory):
 def test_numpy_actor_matches_the_jax_actor_on_env_observations(shipped):
     path, setup, env_params, actor = shipped
     keys = jax.random.split(jax.random.key(0), 256)
-    obs, _ = jax.vmap(setup.env.reset, in_axes=(0, None))(keys, env_params)
-    want = np.asarray(setup.agent.deterministic_action(actor, obs))
+    obs, _ = jax.jit(jax.vmap(setup.env.reset, in_axes=(0, None)))(keys, env_params)
+    want = np.asarray(jax.jit(setup.agent.deterministic_action)(actor, obs))
     got = numpy_actor.load(path).act(np.asarray(obs))
     assert got.dtype == np.float32 and got.shape == want.shape == (256, 2)
     np.testing.assert_allclose(got, want, atol=1e-5)
@@ -74,13 +74,13 @@ def test_the_exported_observation_is_the_envs_from_the_raw_world_state(shipped, 
     params = env.validate(env_params.replace(opponent_params=None, b_pool=np.ones((1,), np.float32),
                                              b_mix=np.array([0.0, 0.0, 1.0, 0.0], np.float32)))
     n = 48
-    _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.key(3), n), params)
+    _, state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.random.split(jax.random.key(3), n), params)
     step = jax.jit(jax.vmap(env.step_env, in_axes=(None, 0, 0, None)))
     for t in range(12):  # some speed, steering and turned headings; no auto-reset, so a crashed car stays put
         actions = jax.random.uniform(jax.random.key(t), (n, 2), minval=-1.0, maxval=1.0)
         _, state, _, _, _ = step(None, state, actions, params)
-    want_a = np.asarray(jax.vmap(env.observe, in_axes=(0, None))(state, params))
-    want_b = np.asarray(jax.vmap(env.observe_b, in_axes=(0, None))(state, params))
+    want_a = np.asarray(jax.jit(jax.vmap(env.observe, in_axes=(0, None)))(state, params))
+    want_b = np.asarray(jax.jit(jax.vmap(env.observe_b, in_axes=(0, None)))(state, params))
     constants = {k: float(getattr(params, k)) for k in numpy_observation.CONSTANTS}
     for i in range(n):
         a, b, o = car(state.car_a, i), car(state.car_b, i), obstacles(state.obstacles, i)
@@ -97,12 +97,13 @@ def test_an_exported_policy_observes_and_acts_as_the_jax_actor_and_refuses_anoth
     path, setup, env_params, actor = shipped
     policy = numpy_actor.load(path)
     assert policy.format == numpy_actor.FORMAT and policy.obs_spec == "jaxpursuit-obs-v1"
-    _, state = setup.env.reset(jax.random.key(5), env_params)
+    _, state = jax.jit(setup.env.reset)(jax.random.key(5), env_params)
     obs = policy.observe(car(jax.tree.map(lambda x: x[None], state.car_a), 0),
                          car(jax.tree.map(lambda x: x[None], state.car_b), 0),
                          obstacles(jax.tree.map(lambda x: x[None], state.obstacles), 0))
-    np.testing.assert_allclose(obs, np.asarray(setup.env.observe(state, env_params)), atol=2e-5)
-    np.testing.assert_allclose(policy.act(obs), np.asarray(setup.agent.deterministic_action(actor, obs)), atol=1e-5)
+    np.testing.assert_allclose(obs, np.asarray(jax.jit(setup.env.observe)(state, env_params)), atol=2e-5)
+    want = np.asarray(jax.jit(setup.agent.deterministic_action)(actor, obs))
+    np.testing.assert_allclose(policy.act(obs), want, atol=1e-5)
     export_actor.check_matches(policy, setup.env, env_params)
     with pytest.raises(ValueError, match=r"^obs/lidar_range: the policy file was exported with 25, the env has 30"):
         export_actor.check_matches(policy, setup.env, env_params.replace(lidar_range=np.float32(30.0)))

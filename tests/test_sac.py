@@ -116,13 +116,13 @@ def test_sac_and_its_hyperparameters_refuse_what_config_refuses():
 def test_target_policy_option_is_polyak_averaged_and_drives_the_target():
     """Algorithm 1 line 20: with target_policy the target actor moves by tau toward the actor, and the
     critic's target draws a' from it (off by default: no target actor is stored)."""
-    assert SAC(OBS, ACT, hidden=(8,)).init(jax.random.key(0)).target_actor_params is None
+    assert jax.eval_shape(SAC(OBS, ACT, hidden=(8,)).init, jax.random.key(0)).target_actor_params is None
     agent = SAC(OBS, ACT, hidden=(16, 16), lr=1e-2, target_policy=True)
-    state = agent.init(jax.random.key(0))
+    state = jax.jit(agent.init)(jax.random.key(0))  # jitted: one compilation, not one per eager op
     assert tree_equal(state.target_actor_params, state.actor_params)
     hyper = SACHyper.create(tau=0.25)
     batch = make_batch(jax.random.key(1), 0.0)
-    new, _ = agent.update(state, batch, jax.random.key(2), hyper)
+    new, _ = jax.jit(agent.update)(state, batch, jax.random.key(2), hyper)
     expect = jax.tree.map(lambda a, t: 0.25 * a + 0.75 * t, new.actor_params, state.target_actor_params)
     assert all(np.allclose(x, y, atol=1e-6) for x, y in zip(jax.tree.leaves(new.target_actor_params),
                                                              jax.tree.leaves(expect), strict=True))
@@ -131,14 +131,19 @@ def test_target_policy_option_is_polyak_averaged_and_drives_the_target():
     swapped = new.replace(target_actor_params=new.actor_params)
     key = jax.random.key(3)
 
+    @jax.jit
+    def critic_loss(s):
+        return agent.critic_loss(s.critic_params, s, batch, key, hyper)[0]
+
     def loss(s):
-        return float(agent.critic_loss(s.critic_params, s, batch, key, hyper)[0])
+        return float(critic_loss(s))
 
     assert loss(new) != pytest.approx(loss(swapped), rel=1e-4)
 
 
 def tree_equal(a, b) -> bool:
-    return all(bool(jnp.array_equal(x, y)) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+    return all(np.array_equal(np.asarray(x), np.asarray(y))
+               for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
 
 
 def test_each_seed_of_a_stacked_state_steps_with_its_own_learning_rate(agent):

@@ -4,6 +4,7 @@
 import jax
 
 from jaxpursuit import config, metrics
+from jaxpursuit.experiment import parallel
 from jaxpursuit.experiment.setup import Setup
 from jaxpursuit.jobs import host_loop
 
@@ -13,11 +14,13 @@ def test_short_stage_one_run_learns(tmp_path):
     cfg = config.load(LEARN + [f"run.dir={tmp_path}", "run.name=learn"])
     summary = host_loop.run(cfg, progress=False)
     trained = summary["stages"][0]["eval"]
+    # the untrained actor, from the run's own programs (kept for its shape: nothing compiles again)
     setup = Setup.create(cfg)
-    untrained_params = setup.agent.init(jax.random.key(cfg.seed)).actor_params
-    evaluator = jax.jit(metrics.make_evaluator(setup.env, setup.agent.deterministic_action, cfg.eval.episodes))
-    untrained = metrics.summarise(evaluator(untrained_params, setup.stages[0].eval_params,
-                                             jax.random.key(cfg.eval.seed)))
+    stage = setup.stages[0]
+    fresh = parallel.committed(jax.jit(setup.programs().init)(setup.keys(), stage.env_params), None)
+    per_episode = jax.jit(setup.evaluator(cfg.eval.episodes))(fresh.agent.actor_params, setup.opponent_template(),
+                                                              stage.eval_params, jax.random.key(cfg.eval.seed))
+    untrained = metrics.summarise_seeds(per_episode)
     print("untrained", untrained, "trained", trained)
     assert trained["A"]["mean_return"] > untrained["A"]["mean_return"] + LEARN_RETURN_MARGIN
     assert trained["A"]["collision_rate"] < untrained["A"]["collision_rate"] - LEARN_COLLISION_MARGIN

@@ -14,7 +14,7 @@ only other calls that ask.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import Any
 
@@ -150,8 +150,8 @@ class Setup:
         t = self.train
         return built_programs(self.train_env, self.agent, self.env, t.num_envs, t.buffer_size, self.batch_size,
                               t.learning_starts, t.iters_per_chunk, self.max_snapshots,
-                              self.mesh if sharded else None, self.seeds,
-                              tuple((k, tuple(v)) for k, v in sorted(self.sweep.items())), self.eval_episodes)
+                              self.mesh if sharded else None, self.seeds, tuple(sorted(self.sweep)),
+                              None if "sac.lr" not in self.sweep else tuple(self.sweep["sac.lr"]), self.eval_episodes)
 
     def evaluator(self, episodes: int) -> Callable:
         """evaluate(actor_params, opponent, env_params, key) -> per-episode counts, per seed (jit it)."""
@@ -197,22 +197,20 @@ def learner(env_options: tuple[tuple[str, Any], ...], agent_name: str, sac: SACC
 @functools.lru_cache(maxsize=PROGRAMS_KEPT)
 def built_programs(train_env: PursuitEnv, agent: SAC, env: PursuitEnv, num_envs: int, buffer_size: int,
                    batch_size: int, learning_starts: int, iters_per_chunk: int, max_snapshots: int, mesh: Any,
-                   seeds: int, sweep: tuple[tuple[str, tuple], ...], eval_episodes: int) -> Programs:
-    """The programs of `Setup.programs` (`sweep`: sorted (key, per-seed values) pairs)."""
+                   seeds: int, swept: tuple[str, ...], lrs: tuple[float, ...] | None, eval_episodes: int) -> Programs:
+    """The programs of `Setup.programs`: `swept` names the sweep's keys (their values are traced arguments,
+    except the step sizes `lrs` of sweep.sac.lr, which the optimiser states are built with)."""
     init, chunk = make_train(train_env, agent, num_envs=num_envs, buffer_size=buffer_size, batch_size=batch_size,
                              learning_starts=learning_starts, iters_per_chunk=iters_per_chunk,
                              max_snapshots=max_snapshots,
                              shard_batch=None if mesh is None else parallel.batch_constraint(mesh))
-    swept = dict(sweep)
     init_seeds = over_seeds(init, seeds, (0, None))
-    lrs = swept.get("sac.lr")
     if lrs is not None:  # each seed its own step size, held in its optimiser states
-        lrs = jnp.asarray(lrs, jnp.float32)
-        plain = init_seeds
+        plain, steps = init_seeds, jnp.asarray(lrs, jnp.float32)
 
         def init_seeds(keys, env_params):
             runner = plain(keys, env_params)
-            return runner.replace(agent=SAC.with_lr(runner.agent, lrs))
+            return runner.replace(agent=SAC.with_lr(runner.agent, steps))
 
     chunk_axes = (0, None, None, 0 if hyper_swept(swept) else None, 0 if "train.updates_per_iter" in swept else None)
     return Programs(init=named(init_seeds, PROGRAMS[0]), chunk=named(over_seeds(chunk, seeds, chunk_axes), PROGRAMS[1]),
@@ -242,8 +240,8 @@ def forget_programs() -> None:
 HYPER_FIELDS = ("gamma", "tau", "target_entropy")  # SACHyper's, which sweep.sac.<field> may set per seed
 
 
-def hyper_swept(sweep: dict[str, list]) -> bool:
-    """Whether `sweep` (config.sweep_values) sets any of SACHyper's fields per seed."""
+def hyper_swept(sweep: Collection[str]) -> bool:
+    """Whether `sweep` (config.sweep_values, or its keys) sets any of SACHyper's fields per seed."""
     return any(f"sac.{k}" in sweep for k in HYPER_FIELDS)
 
 
