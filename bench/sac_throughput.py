@@ -107,7 +107,7 @@ def update_case(cfg, batch_size: int, n_updates: int = 50):
              "action": jax.random.uniform(k[1], (batch_size, 2), minval=-1, maxval=1),
              "reward": jax.random.normal(k[2], (batch_size,)),
              "next_obs": jax.random.normal(k[3], (batch_size, env.obs_size)), "terminated": jnp.zeros(batch_size)}
-    state = agent.init(jax.random.key(0))
+    state = jax.jit(agent.init)(jax.random.key(0))  # one compilation, not one per eager op
     lowered = jax.jit(agent.update).lower(state, batch, jax.random.key(2), hyper)
     cost = lowered.compile().cost_analysis()
     flops = (cost[0] if isinstance(cost, list) else cost)["flops"]
