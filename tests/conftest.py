@@ -76,13 +76,15 @@ def pytest_xdist_auto_num_workers(config):
 # own) then load from the compilation cache instead of compiling them alongside it. Only the order
 # depends on these figures: a stale one costs time, never a result.
 FIRST = ("test_train.py", "test_wrappers_gymnax.py", "test_pursuit.py")
-FILE_SECONDS = {"test_train.py": 240, "test_curriculum.py": 210, "test_train_resilience.py": 195,
-                "test_pursuit.py": 165, "test_experiment.py": 150, "test_wrappers_gymnax.py": 145,
-                "test_parallel.py": 130, "test_fused.py": 110, "test_crossq.py": 80, "test_train_learns.py": 75,
-                "test_wrappers.py": 70, "test_notebooks.py": 65, "test_checkpoint.py": 60, "test_league.py": 50,
-                "test_config_fuzz.py": 50, "test_wrappers_jaxmarl.py": 50, "test_sac.py": 45, "test_config.py": 45,
-                "test_controllers.py": 35, "test_policy.py": 35, "test_observation.py": 30, "test_networks.py": 30,
-                "test_bench.py": 30, "test_export.py": 30, "test_packaging.py": 60}
+FILE_SECONDS = {"test_train.py": 265, "test_curriculum.py": 205, "test_pursuit.py": 200,
+                "test_train_resilience.py": 195, "test_wrappers_gymnax.py": 170, "test_experiment.py": 125,
+                "test_parallel.py": 115, "test_crossq.py": 105, "test_wrappers.py": 100, "test_config_fuzz.py": 90,
+                "test_league.py": 85, "test_train_learns.py": 75, "test_notebooks.py": 75, "test_sac.py": 60,
+                "test_config.py": 60, "test_wrappers_jaxmarl.py": 55, "test_controllers.py": 50,
+                "test_networks.py": 50, "test_observation.py": 50, "test_report_figures.py": 45,
+                "test_export.py": 45, "test_fused.py": 45, "test_metrics.py": 40, "test_opponents.py": 40,
+                "test_bench.py": 40, "test_policy.py": 30, "test_packaging.py": 30, "test_checkpoint.py": 30,
+                "test_migration.py": 25}
 
 
 def pytest_collection_modifyitems(config, items):
