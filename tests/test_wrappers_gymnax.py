@@ -122,3 +122,32 @@ def test_missing_gymnax_names_the_extra(monkeypatch):
         from jaxpursuit import wrappers
 
         _ = wrappers.PursuitGymnax
+
+
+GYMNAX_1 = "1.0.1"  # the gymnax that a fresh `pip install -e ".[gymnax]"` resolves to (dev pins < 1.0 for rejax)
+MAKE_BY_NAME = """
+import jax, gymnax
+from jaxpursuit.wrappers import gymnax as pursuit_gymnax
+assert gymnax.__file__.startswith({target!r}), gymnax.__file__
+env, params = gymnax.make("Pursuit-v0")  # as README.md and docs/interop.md show it, for gymnax >= 1.0
+obs, state = env.reset(jax.random.key(0), params)
+out = env.step(jax.random.key(1), state, env.action_space(params).sample(jax.random.key(2)), params)
+assert isinstance(env, pursuit_gymnax.PursuitGymnax) and obs.shape == (21,) and len(out) == 6, (env, obs.shape)
+"""
+
+
+def test_gymnax_1_makes_it_by_name_as_the_readme_shows(tmp_path):
+    """`gymnax.make("Pursuit-v0")` under gymnax 1.x, the version the gymnax extra installs: that gymnax alone
+    (from the package index, as the install itself) on top of this environment, in a subprocess."""
+    import os
+    import subprocess
+    import sys
+
+    target = tmp_path / "gymnax1"
+    pip = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(target),
+                          f"gymnax=={GYMNAX_1}"], capture_output=True, text=True, timeout=300)
+    assert pip.returncode == 0, f"pip could not install gymnax {GYMNAX_1} (the index is needed): {pip.stderr[-2000:]}"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")])}
+    run = subprocess.run([sys.executable, "-c", MAKE_BY_NAME.format(target=str(target))], env=env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
