@@ -5,6 +5,7 @@
     python -m jaxpursuit.train run.name=demo resume=true
     python -m jaxpursuit.train --help                          # every key, its default and meaning
     python -m jaxpursuit.train stage=all print_config=true     # the resolved config; trains nothing
+    python -m jaxpursuit.train run.name=demo overwrite=true    # replace runs/demo's files with a fresh run
 
 Writes runs/<name>/: config.yaml, metrics.jsonl (a line per chunk), checkpoints/, stage_checkpoints/,
 results.json/md (the stage records, like the paper's Tables 2-4), plots/learning_curve.png, summary.json.
@@ -21,12 +22,20 @@ from pathlib import Path
 from jaxpursuit import config
 from jaxpursuit.config import ConfigError, keys
 from jaxpursuit.experiment import parallel
-from jaxpursuit.jobs import host_loop
+from jaxpursuit.jobs import eval_record, host_loop
 from jaxpursuit.report import tables
 from jaxpursuit.runs.checkpoint import CheckpointError
 
-USAGE = "usage: python -m jaxpursuit.train [key=value ...] [print_config=true] [--help]"
-PRINT_CONFIG = "print_config"
+USAGE = "usage: python -m jaxpursuit.train [key=value ...] [print_config=true] [overwrite=true] [--help]"
+PRINT_CONFIG, OVERWRITE = "print_config", "overwrite"
+
+
+def switch(argv: list[str], name: str) -> tuple[bool, list[str]]:
+    """(whether `name=true` is given, the other arguments): a switch of this CLI, not a config key."""
+    given = [a for a in argv if a.split("=", 1)[0] == name]
+    if any(a.split("=", 1)[1:] not in (["true"], ["false"]) for a in given):
+        raise SystemExit(f"config error: {name}: true or false, got {given[-1]!r}")
+    return bool(given) and given[-1].endswith("=true"), [a for a in argv if a not in given]
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
@@ -34,15 +43,17 @@ def main(argv: Sequence[str] | None = None) -> dict:
     if "--help" in argv or "-h" in argv:
         print(keys.help_text(USAGE))
         raise SystemExit(0)
-    shown = [a for a in argv if a.split("=", 1)[0] == PRINT_CONFIG]
-    argv = [a for a in argv if a not in shown]
-    if any(a.split("=", 1)[1:] not in (["true"], ["false"]) for a in shown):
-        raise SystemExit(f"config error: {PRINT_CONFIG}: true or false, got {shown[-1]!r}")
+    shown, argv = switch(argv, PRINT_CONFIG)
+    overwrite, argv = switch(argv, OVERWRITE)
     try:
-        if shown and shown[-1].endswith("=true"):  # validated as for training, then printed: nothing runs
+        if shown:  # validated as for training, then printed: nothing runs
             print(config.to_yaml(config.training_config(argv)), end="")
             return {}
+        if overwrite and "resume=true" in argv:
+            raise ConfigError("overwrite: overwrite=true discards the run that resume=true would continue; pass one")
         cfg = config.training_config(argv, join=parallel.initialize)
+        if overwrite:
+            eval_record.clear_for_overwrite(Path(cfg.run.dir) / cfg.run.name, cfg.dist.num_processes)
         summary = host_loop.run(cfg)
     except ConfigError as e:  # also those found once the run directory is read (run.name taken, init_from)
         raise SystemExit(f"config error: {e}") from None

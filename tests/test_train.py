@@ -125,6 +125,32 @@ def test_resumed_run_equals_uninterrupted_run(full_run, fresh_programs, tmp_path
     assert meta_a["chunk"] == meta_b["chunk"] == 4
 
 
+def test_overwrite_replaces_the_jobs_files_and_nothing_else(full_run, tmp_path):
+    """overwrite=true: a fresh run where a run was (its checkpoints, metrics and an evaluation's folder gone,
+    a file of the user's kept), or where only an evaluation wrote; never together with resume=true."""
+    run_dir = tmp_path / "again"
+    shutil.copytree(full_run[2], run_dir)
+    (run_dir / "evaluate").mkdir()
+    (run_dir / "evaluate" / "eval.json").write_text("{}")
+    (run_dir / "notes.txt").write_text("mine")
+    with open(run_dir / "metrics.jsonl", "a") as f:
+        f.write('{"chunk": 99}\n')
+    args = [*TINY, f"run.dir={tmp_path}", "run.name=again"]
+    with pytest.raises(SystemExit, match=r"^config error: overwrite: .*resume=true"):
+        train.main([*args, "resume=true", "overwrite=true"])
+    with pytest.raises(SystemExit, match=r"^config error: overwrite: true or false"):
+        train.main([*args, "overwrite=yes"])
+    summary = train.main([*args, "overwrite=true"])
+    assert summary["complete"] and summary["sessions"] == 1  # a fresh run, not the copied one resumed
+    assert metric_lines(run_dir) == metric_lines(full_run[2])  # the extra line went with the old metrics
+    assert (run_dir / "notes.txt").read_text() == "mine" and not (run_dir / "evaluate").exists()
+    only_eval = tmp_path / "policy-x"
+    (only_eval / "evaluate").mkdir(parents=True)
+    with pytest.raises(SystemExit, match=r"holds another job's files \(evaluate/\).*overwrite=true"):
+        train.main([*TINY, f"run.dir={tmp_path}", "run.name=policy-x"])
+    assert train.main([*TINY, f"run.dir={tmp_path}", "run.name=policy-x", "overwrite=true"])["complete"]
+
+
 def test_existing_run_needs_resume_and_resume_keeps_the_config(full_run):
     cfg, _, run_dir = full_run
     with pytest.raises(config.ConfigError, match="run.name"):

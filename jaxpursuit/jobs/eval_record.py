@@ -4,6 +4,8 @@ or with other opponents or obstacles, or head to head against another run's acto
 
 from __future__ import annotations
 
+import shutil
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -35,7 +37,28 @@ def check_training_may_use(run_dir: Path) -> None:
     others = [d for d in OWN_FOLDERS if (run_dir / d).exists()]
     if others and not holds_a_training_run(run_dir):
         raise ConfigError(f"run.name: {run_dir} holds another job's files ({', '.join(others)}/); pass another "
-                          "run.name (or run.dir) to train there")
+                          "run.name (or run.dir) to train there, or overwrite=true to remove them first")
+
+
+# What the jobs write into a run directory: the training run's files, its loggers' and the evaluations' folders.
+RUN_ENTRIES = (loading.CONFIG_FILE, "metrics.jsonl", "summary.json", "eval.json", "results.json", "results.md",
+               "checkpoints", "stage_checkpoints", "plots", "tb", "wandb", *OWN_FOLDERS)
+
+
+def clear_for_overwrite(run_dir: Path, processes: int = 1) -> list[str]:
+    """`train ... overwrite=true`: remove from `run_dir` what the jobs wrote there (RUN_ENTRIES), and nothing
+    else, so that a fresh run takes its place; returns the names removed. Refused for a run of several
+    processes (each would remove what the others start writing)."""
+    removed = [name for name in RUN_ENTRIES if (run_dir / name).exists()]
+    if removed and processes > 1:
+        raise ConfigError(f"overwrite: a run of several processes does not remove {run_dir}'s files; remove them "
+                          "first, or pass another run.name")
+    for name in removed:
+        path = run_dir / name
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+    if removed:
+        print(f"overwrite: removed {', '.join(removed)} from {run_dir}", file=sys.stderr)
+    return removed
 
 
 def results_dir(run_dir: Path) -> Path:

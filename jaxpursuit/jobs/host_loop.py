@@ -380,8 +380,8 @@ def run(cfg: config.Config, stop_after_chunks: int | None = None, progress: bool
     signals = StopSignals()
     try:  # whatever ends the run (its end, a signal, Diverged, a bad checkpoint, any error) closes everything
         if ckpt.latest_step() is not None and not cfg.resume:
-            raise config.ConfigError(f"run.name: {run_dir} already holds a run; pass resume=true to continue it "
-                                     "or choose another run.name")
+            raise config.ConfigError(f"run.name: {run_dir} already holds a run; pass resume=true to continue it, "
+                                     "another run.name, or overwrite=true to replace it")
         stage_ckpt = Checkpointer(run_dir / "stage_checkpoints", keep=None)  # each stage's end, kept for init_from
         with CompileCounter(PROGRAMS, others=True) as counter:
             session = Session(cfg, run_dir, ckpt, stage_ckpt, counter, progress)
