@@ -100,13 +100,15 @@ def _start(base: Base, config_dir: Path) -> Any:
 
 def _merged(overrides: Sequence[str], base: Base, config_dir: Path) -> DictConfig:
     # The frozen schema's nodes are read-only; the root is not, so that the merges below can fill it.
+    # unsafe_merge: in place (OmegaConf.merge first copies the whole tree, most of a load's time); each
+    # tree merged into is this load's own and is not used again.
     schema = OmegaConf.structured(ConfigSchema, flags={"readonly": False})
     try:
         start = _start(base, config_dir)
-        cfg = OmegaConf.merge(schema, start)
+        cfg = OmegaConf.unsafe_merge(schema, start)
         for arg in overrides:  # one at a time, so that an error that knows no key is put on its own override
             try:
-                cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([_normalise(arg)]))
+                cfg = OmegaConf.unsafe_merge(cfg, OmegaConf.from_dotlist([_normalise(arg)]))
             except (OmegaConfBaseException, ConfigError):
                 raise
             except (TypeError, ValueError) as e:  # e.g. a mapping given for a list: OmegaConf names no key
