@@ -11,6 +11,7 @@ import pytest
 from conftest import K_SMALL, backend_compilations, jitted, small_env, tree_allclose
 
 from jaxpursuit.env import CarState, EnvParams, PursuitEnv
+from jaxpursuit.env.params import DEFAULTS
 from jaxpursuit.env.scene import Obstacles
 
 INFO_KEYS = {"I1_A", "I1_B", "I2_A", "lidar_A", "distance", "penalty", "collision_A", "collision_B", "in_sector_A",
@@ -398,8 +399,23 @@ def test_zero_obstacle_env_runs_as_an_env_with_its_slots_empty():
     ],
 )
 def test_invalid_params_are_refused_naming_the_field(env, overrides, field):
-    with pytest.raises(ValueError, match=field):
+    with pytest.raises(ValueError, match=field) as made:
         env.make_params(**overrides)
+    with pytest.raises(ValueError, match=field) as checked:  # the host-only check (config's) says the same
+        env.check_params(**overrides)
+    assert str(checked.value) == str(made.value)
+
+
+def test_the_host_check_passes_what_make_params_makes_and_builds_no_device_array(env):
+    overrides = dict(n_obstacles_min=1, n_obstacles_max=K_SMALL, b_mix=(0.2, 0.3, 0.5, 0.0))
+    env.make_params(**overrides)
+    env.check_params(**overrides)
+    host = EnvParams.create_host(**overrides)
+    assert all(isinstance(getattr(host, k), np.ndarray) for k in DEFAULTS)
+    made = EnvParams.create(**overrides)  # the same values and dtypes, as device arrays
+    for k in DEFAULTS:
+        assert isinstance(getattr(made, k), jax.Array) and getattr(made, k).dtype == getattr(host, k).dtype
+        np.testing.assert_array_equal(np.asarray(getattr(made, k)), getattr(host, k))
 
 
 def test_invalid_params_refused_by_validate_and_create(env):

@@ -204,6 +204,6 @@ def validate_env(cfg: Config, stages: list[curriculum.StageSpec], untrained: lis
         for where, overrides in own + ([] if slots is not None else [("eval.b_mix / eval.scene",
                                                                        stage.eval_overrides)]):
             try:
-                checker.make_params(**{**values, **overrides})
+                checker.check_params(**{**values, **overrides})
             except ValueError as e:
                 raise ConfigError(f"{where}: {env_error(e)}") from None

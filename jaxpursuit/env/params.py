@@ -157,13 +157,19 @@ class EnvParams:
     @classmethod
     def create(cls, **overrides: Any) -> EnvParams:
         """Defaults updated by `overrides`, every leaf cast to its dtype (no validation of values)."""
+        host = cls.create_host(**overrides)
+        return host.replace(**{k: jnp.asarray(getattr(host, k)) for k in DEFAULTS}, b_pool=jnp.asarray(host.b_pool))
+
+    @classmethod
+    def create_host(cls, **overrides: Any) -> EnvParams:
+        """`create` with NumPy leaves: for checks on the host, which need no device arrays."""
         unknown = set(overrides) - set(DEFAULTS) - {"opponent_params", "b_pool"}
         if unknown:
             raise ValueError(f"unknown EnvParams field(s): {sorted(unknown)}")
         values = {**DEFAULTS, **overrides}
         opponent = values.pop("opponent_params", None)
-        pool = cast_pool(values.pop("b_pool", None))
-        return cls(**{k: cast_field(k, v) for k, v in values.items()}, b_pool=pool, opponent_params=opponent)
+        pool = host_pool(values.pop("b_pool", None))
+        return cls(**{k: host_field(k, v) for k, v in values.items()}, b_pool=pool, opponent_params=opponent)
 
     @property
     def diagonal(self) -> jax.Array:
@@ -176,6 +182,11 @@ def field_dtype(name: str) -> Any:
 
 def cast_field(name: str, value: Any) -> jax.Array:
     """Cast one field to its fixed dtype and check its shape; the error names the field."""
+    return jnp.asarray(host_field(name, value))
+
+
+def host_field(name: str, value: Any) -> np.ndarray:
+    """`cast_field` as a NumPy array."""
     arr = np.asarray(value)
     if name in INT_FIELDS and arr.dtype.kind == "f":
         if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)):
@@ -185,15 +196,20 @@ def cast_field(name: str, value: Any) -> jax.Array:
     shape = VECTOR_FIELDS.get(name, ())
     if shape and arr.shape[arr.ndim - len(shape) :] != shape:
         raise ValueError(f"EnvParams.{name} must have trailing shape {shape}, got {arr.shape}")
-    return jnp.asarray(arr, dtype=field_dtype(name))
+    return np.asarray(arr, dtype=field_dtype(name))
 
 
 def cast_pool(value: Any) -> jax.Array:
     """`b_pool` as float32 of shape (pool_size,) (default: one member of weight 1)."""
+    return jnp.asarray(host_pool(value))
+
+
+def host_pool(value: Any) -> np.ndarray:
+    """`cast_pool` as a NumPy array."""
     arr = np.ones(1) if value is None else np.asarray(value)
     if arr.dtype.kind not in "biuf" or arr.ndim < 1 or arr.shape[-1] < 1:
         raise ValueError(f"EnvParams.b_pool must be a non-empty vector of weights, got {value!r}")
-    return jnp.asarray(arr, dtype=jnp.float32)
+    return np.asarray(arr, dtype=np.float32)
 
 
 def canonicalize(params: EnvParams) -> EnvParams:

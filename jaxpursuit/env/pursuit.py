@@ -101,6 +101,14 @@ class PursuitEnv:
         overrides.setdefault("b_pool", (1.0,) * self.pool_size)
         return self.validate(EnvParams.create(**overrides))
 
+    def check_params(self, **overrides: Any) -> None:
+        """The checks of `make_params(**overrides)` on the host alone (NumPy leaves, no device arrays): how a
+        config checks its many stages' values. ValueError names the field."""
+        overrides.setdefault("opponent_params", self._opponent_template)
+        overrides.setdefault("b_pool", (1.0,) * self.pool_size)
+        params_lib.validate(EnvParams.create_host(**overrides), self.max_obstacles, self.opponent_apply is not None,
+                            self.pool_size)
+
     def validate(self, params: EnvParams) -> EnvParams:
         """Check values on the host; return `params` with every leaf cast to its fixed dtype."""
         params = params_lib.canonicalize(params)
