@@ -49,9 +49,9 @@ def main(argv: Sequence[str] | None = None) -> dict:
         if shown:  # validated as for training, then printed: nothing runs
             print(config.to_yaml(config.training_config(argv)), end="")
             return {}
-        if overwrite and "resume=true" in argv:
-            raise ConfigError("overwrite: overwrite=true discards the run that resume=true would continue; pass one")
         cfg = config.training_config(argv, join=parallel.initialize)
+        if overwrite and cfg.resume:
+            raise ConfigError("overwrite: overwrite=true discards the run that resume=true would continue; pass one")
         if overwrite:
             eval_record.clear_for_overwrite(Path(cfg.run.dir) / cfg.run.name, cfg.dist.num_processes)
         summary = host_loop.run(cfg)

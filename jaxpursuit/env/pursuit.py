@@ -97,17 +97,17 @@ class PursuitEnv:
 
     def make_params(self, **overrides: Any) -> EnvParams:
         """Defaults with `overrides`, cast to fixed dtypes and validated (ValueError names the field)."""
-        overrides.setdefault("opponent_params", self._opponent_template)
-        overrides.setdefault("b_pool", (1.0,) * self.pool_size)
-        return self.validate(EnvParams.create(**overrides))
+        return self.validate(EnvParams.create(**self._with_opponent_slots(overrides)))
 
     def check_params(self, **overrides: Any) -> None:
         """The checks of `make_params(**overrides)` on the host alone (NumPy leaves, no device arrays): how a
         config checks its many stages' values. ValueError names the field."""
-        overrides.setdefault("opponent_params", self._opponent_template)
-        overrides.setdefault("b_pool", (1.0,) * self.pool_size)
-        params_lib.validate(EnvParams.create_host(**overrides), self.max_obstacles, self.opponent_apply is not None,
-                            self.pool_size)
+        params_lib.validate(EnvParams.create_host(**self._with_opponent_slots(overrides)), self.max_obstacles,
+                            self.opponent_apply is not None, self.pool_size)
+
+    def _with_opponent_slots(self, overrides: dict[str, Any]) -> dict[str, Any]:
+        """`overrides` with this env's opponent template and a uniform pool where they are not given."""
+        return {"opponent_params": self._opponent_template, "b_pool": (1.0,) * self.pool_size, **overrides}
 
     def validate(self, params: EnvParams) -> EnvParams:
         """Check values on the host; return `params` with every leaf cast to its fixed dtype."""

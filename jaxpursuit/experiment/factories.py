@@ -18,10 +18,10 @@ from jaxpursuit.env.params import EnvParams
 def make_env(env_cfg: EnvConfig, opponent: tuple[Any, Any] | None = None, pool_size: int = 1) -> PursuitEnv:
     """The env of the env section; `opponent` = (apply, params template) of the policy opponent, if any (a pool of
     `pool_size` members: the league's)."""
-    return make_env_options(static_env_options(env_cfg), opponent, pool_size)
+    return make_env_from_options(static_env_options(env_cfg), opponent, pool_size)
 
 
-def make_env_options(options: dict[str, Any], opponent: tuple[Any, Any] | None = None,
+def make_env_from_options(options: dict[str, Any], opponent: tuple[Any, Any] | None = None,
                      pool_size: int = 1) -> PursuitEnv:
     """`make_env` of the env section's static options (`config.static_env_options`)."""
     apply, template = opponent if opponent is not None else (None, None)

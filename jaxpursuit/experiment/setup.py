@@ -114,11 +114,6 @@ class Setup:
                    seed=cfg.seed, seeds=cfg.seeds, sweep=sweep, batch_size=cfg.sac.batch_size,
                    max_snapshots=cfg.league.max_snapshots, eval_episodes=cfg.eval.episodes)
 
-    @property
-    def hyper_per_seed(self) -> bool:
-        """Whether the stages' SACHyper carry a seed axis (a sweep of one of its fields)."""
-        return hyper_swept(self.sweep)
-
     def updates_per_iter(self) -> jax.Array:
         """The chunk's update count: one int32, or one per seed (sweep.train.updates_per_iter)."""
         values = self.sweep.get("train.updates_per_iter")
@@ -183,14 +178,14 @@ def learner(env_options: tuple[tuple[str, Any], ...], agent_name: str, sac: SACC
             max_snapshots: int) -> tuple[SAC, PursuitEnv, PursuitEnv]:
     """(agent, env, train_env) of the env section's static options (sorted (key, value) pairs), the agent's
     sections and the league's pool size: `env` takes one policy B (the evaluation's), `train_env` the pool."""
-    agent = factories.make_agent(agent_name, sac, crossq, factories.make_env_options(dict(env_options)))
+    agent = factories.make_agent(agent_name, sac, crossq, factories.make_env_from_options(dict(env_options)))
     # Every run's env can take a policy B, so that any stage sequence shares one compiled chunk; a stage
     # without self-play skips the network (its b_mix gives the policy no weight), so its slot holds zeros of
     # the actor's shapes (from eval_shape: an eager init compiles dozens of tiny ops, seconds at every start
     # of a process).
     shapes = jax.eval_shape(agent.init, jax.random.key(0)).actor_params
     template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
-    env = factories.make_env_options(dict(env_options), opponent=(agent.deterministic_action, template))
+    env = factories.make_env_from_options(dict(env_options), opponent=(agent.deterministic_action, template))
     return agent, env, league.pool_env(env, agent.deterministic_action, template, max_snapshots)
 
 
