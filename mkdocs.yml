@@ -8,6 +8,7 @@ nav:
   - Overview: index.md
   - Training and config: training.md
   - Curriculum: curriculum.md
+  - Protocols: protocol.md
   - Evaluation and pictures: evaluation.md
   - Results: results.md
   - Environment and choices: environment.md

@@ -19,19 +19,19 @@
 #   league: true makes it a league stage (optional; absent = false): B is drawn per episode from the
 #          opponent league (the anchors, A's frozen copy from the stage's start and A's later snapshots,
 #          by prioritized fictitious self-play; see league.* in train.yaml), and b_mix only says whom the
-#          stage's evaluation plays (policy: A's copy from the stage's start). The paper's protocol, B one
-#          frozen copy: curriculum.stages.VI.league=false.
+#          stage's evaluation plays (policy: A's copy from the stage's start). B one frozen copy
+#          instead: curriculum.stages.VI.league=false (the paper's whole protocol: protocol=paper).
 #   until: criteria that end the stage early (optional; absent = the whole budget), e.g.
 #          [A.episode_ratio >= 0.95, A.time_ratio >= 0.9]: every check_every env steps (optional; absent =
-#          5% of the budget, at least one chunk) the stage's own evaluation runs, and where all are met the
-#          stage ends there. A figure is one of the eval record's (A.*, B.*, ties.*, standoff_rate,
+#          5% of the budget, at least one chunk) the stage's evaluation on the validation episodes runs
+#          (eval.validation_seed: what selects; never the test episodes, which are reported), and where all
+#          are met the stage ends there. A figure is one of the eval record's (A.*, B.*, ties.*, standoff_rate,
 #          mean_length; with seeds > 1 the seeds' mean). The budget stays the cap; nothing recompiles.
 #   VI's env: k_rel 1 (A's reward also pays for B's attack index on A: zero-sum in I1), a stall cost of
 #          0.3 per step at standstill, a capture worth 100 that ends the episode (capture_reward) and a
 #          speed floor of 1 m/s (v_min, v_init_min); with the paper's reward (25) the self-play stages end
 #          in standoffs, and with a capture but no floor too: the cars park overlapping
-#          (docs/results.md). The paper's game: curriculum.stages.VI.env.k_rel=0 ...stall_cost=0
-#          ...capture_reward=0 ...v_min=0 ...v_init_min=0 ...collision_penalty=50.
+#          (docs/results.md). The paper's game, stages and reward: protocol=paper (configs/protocols/paper.yaml).
 progressive: true        # false: the non-progressive baseline - the selected stages' total budget spent
                          # directly in the last one's scene against random B (the paper's Figure 6)
 init_from: null          # a run directory: a run starting at a later stage (stage=III) continues from that

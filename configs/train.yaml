@@ -1,6 +1,8 @@
 # Training run defaults. Every key can be overridden on the command line: `python -m jaxpursuit.train
 # stage=I train.num_envs=64 seed=3 run.name=demo env.k1=2.0`. env.<field> keys come from configs/env.yaml
 # (its static and params sections, flattened) and sac.<key> from configs/sac.yaml.
+protocol: league       # the game and curriculum as a named preset (configs/protocols/): league (this project's)
+                       # or paper (the paper as written); overrides go on top (docs/protocol.md)
 stage: I               # the stage(s) to train: a name from configs/curriculum.yaml (Table 1), "all", or "II..IV"
 agent: sac             # the learner: sac, or crossq (batch-renormalised critics, no target nets; configs/crossq.yaml)
 seed: 0                # seeds the networks, the envs and the exploration noise
@@ -55,9 +57,13 @@ league:               # the opponent league of a league stage (curriculum.stages
     proportional_navigation: 1.0
     evasive: 1.0
 
-eval:
-  episodes: 100        # end-of-stage evaluation: episodes with the deterministic policy (tanh of the mean)
-  seed: 12345          # fixed evaluation seed, the same for every run, so runs compare on the same episodes
+eval:                  # two disjoint sets of episodes, each with the deterministic policy (tanh of the mean):
+                       # test episodes for every reported figure (stage records, Table 4, league, matrix) and
+                       # validation episodes for everything that selects (until criteria, variants, checkpoints)
+  episodes: 100        # test episodes of the end-of-stage evaluation and the evaluation jobs
+  seed: 12345          # the test episodes' seed, the same for every run, so runs compare on the same episodes
+  validation_episodes: null  # validation episodes (until checks, each stage's `validation` record); null = eval.episodes
+  validation_seed: 54321    # their seed, never eval.seed: the two sets share no episode
   b_mix: null          # B's kinds (straight, circle, random, policy) in the evaluation; null = the stage's own
   scene: null          # a stage name whose obstacles and start area the evaluation uses; null = the stage's own
   table4: V            # the paper's Table 4: at the end of a run, the final actor as A against this stage's final

@@ -6,6 +6,7 @@
     python -m jaxpursuit.evaluate run=runs/<name> plots=true   # + figures of the first episodes
     python -m jaxpursuit.evaluate matrix=true run=runs/<name> extra=runs/<baseline>   # cross-play
     python -m jaxpursuit.evaluate run=runs/<name> league=true   # the final actor against every controller
+    python -m jaxpursuit.evaluate run=runs/<name> split=validation   # to select on: validation episodes
 
 The record goes to `out` when given, else to runs/<name>/evaluate/eval.json (the evaluation's own folder:
 training's files, its eval.json included, are never written over). `run=` also takes a policy directory,
@@ -16,6 +17,9 @@ evaluation episodes, an animation of the first and the learning curve into runs/
 (with `out`: next to it, in <out stem>_plots/). `league=true` plays the final actor
 against each classical controller as A and as B and prints one table of P1, win, draw and loss rates,
 collisions and standoffs (runs/<name>/league/league.{json,md}, or into the directory `out`).
+Every evaluation plays the run's test episodes (`eval.seed`, `eval.episodes`: what is reported) unless
+`split=validation` asks for its validation episodes (`eval.validation_seed`, `eval.validation_episodes`:
+what a choice between runs, variants or checkpoints reads); `seed=` and `episodes=` set the split's own.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from jaxpursuit import config
 from jaxpursuit.config import ConfigError, arguments
 from jaxpursuit.jobs import crossplay, eval_record
 from jaxpursuit.report import tables
@@ -32,27 +37,30 @@ from jaxpursuit.runs.checkpoint import CheckpointError
 USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [checkpoint=<step>] [seed=<n>] "
          "[b_mix=[<straight>,<circle>,<random>,<policy>]] [scene=<stage>] [opponent_run=runs/<other> out=<file.json>] "
          "[plots=true [plot_episodes=3]] | matrix=true [run=...] [extra=<run>,...] [episodes=100] [out=<dir>] | "
-         "league=true run=... [episodes=100] [out=<dir>]")
+         "league=true run=... [episodes=100] [out=<dir>]; any of them [split=test|validation]")
 
 
 def parse(argv: Sequence[str] | None) -> dict[str, str]:
     out = arguments.parse(argv, ("run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out",
-                                 "plots", "plot_episodes", "matrix", "extra", "league"), USAGE,
+                                 "plots", "plot_episodes", "matrix", "extra", "league", "split"), USAGE,
                           ints=("episodes", "checkpoint", "seed"), doc=__doc__)
     for flag in ("matrix", "league"):
         if out.get(flag, "false") not in ("true", "false"):
             raise SystemExit(f"{flag}: true or false, got {out[flag]!r}")
+    if out.get("split", config.TEST) not in config.SPLITS:
+        raise SystemExit(f"split: one of {list(config.SPLITS)} (test: what is reported; validation: what "
+                         f"selects), got {out['split']!r}")
     if out.get("league") == "true":
-        clash = sorted(set(out) - {"league", "run", "episodes", "seed", "out"})
+        clash = sorted(set(out) - {"league", "run", "episodes", "seed", "out", "split"})
         if clash:
-            raise SystemExit(f"{clash[0]}: not with league=true (it takes run, episodes, seed, out)")
+            raise SystemExit(f"{clash[0]}: not with league=true (it takes run, episodes, seed, out, split)")
         if "run" not in out:
             raise SystemExit("run: required with league=true (a run directory, a policy directory or shipped)")
         return out
     if out.get("matrix") == "true":
-        clash = sorted(set(out) - {"matrix", "run", "extra", "episodes", "seed", "out"})
+        clash = sorted(set(out) - {"matrix", "run", "extra", "episodes", "seed", "out", "split"})
         if clash:
-            raise SystemExit(f"{clash[0]}: not with matrix=true (it takes run, extra, episodes, seed, out)")
+            raise SystemExit(f"{clash[0]}: not with matrix=true (it takes run, extra, episodes, seed, out, split)")
         return out
     if "extra" in out:
         raise SystemExit("extra: only with matrix=true")
@@ -71,7 +79,10 @@ def parse(argv: Sequence[str] | None) -> dict[str, str]:
 
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse(argv)
-    overrides = [f"eval.{k}={args[k]}" for k in ("episodes", "seed", "scene") if k in args]
+    split = args.get("split", config.TEST)
+    prefix = "" if split == config.TEST else "validation_"  # seed= and episodes= set the split's own
+    overrides = [f"eval.{prefix if k != 'scene' else ''}{k}={args[k]}" for k in ("episodes", "seed", "scene")
+                 if k in args]
     if "b_mix" in args:  # train's spelling, eval.b_mix=[...]; the bare list of earlier releases, with a notice
         b_mix = args["b_mix"]
         if not b_mix.startswith("["):
@@ -82,14 +93,14 @@ def main(argv: Sequence[str] | None = None) -> dict:
     out = Path(args["out"]) if "out" in args else None
     try:
         if args.get("league") == "true":
-            record = crossplay.league_verdict(args["run"], overrides, out)
+            record = crossplay.league_verdict(args["run"], overrides, out, split)
             print(tables.verdict_markdown(record))
             print(f"written to {record['out']}/league.{{json,md}} ({record['compilations']} compilation(s), "
                   "XLA's count)")
             return record
         if args.get("matrix") == "true":
             extra = [Path(p) for p in args["extra"].split(",") if p] if args.get("extra") else []
-            record = crossplay.run_matrix(args.get("run", "shipped"), extra, overrides, out)
+            record = crossplay.run_matrix(args.get("run", "shipped"), extra, overrides, out, split)
             print(tables.matrix_markdown(record))
             print(f"cross-play: {len(record['players'])} players, {len(record['players']) ** 2} pairings, "
                   f"{record['compilations']} compilation(s) (XLA's count); written to "
@@ -97,7 +108,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
             return record
         record = eval_record.evaluate_run(
             args["run"], overrides, int(args["checkpoint"]) if "checkpoint" in args else None,
-            args.get("opponent_run"), out, int(args.get("plot_episodes", 3)) if args.get("plots") == "true" else 0)
+            args.get("opponent_run"), out, int(args.get("plot_episodes", 3)) if args.get("plots") == "true" else 0,
+            split)
     except ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
     except CheckpointError as e:

@@ -5,7 +5,7 @@ import inspect
 import jax
 import numpy as np
 import pytest
-from conftest import backend_compilations
+from conftest import backend_compilations, small_env
 from omegaconf import OmegaConf
 
 from jaxpursuit import config
@@ -93,6 +93,10 @@ def test_env_overrides_reach_env_and_params():
                                                 "league.anchor_share"),
     (["league.window=0"], "league.window"), (["eval.table4=VII"], "eval.table4"),
     (["env.k_rel=-1"], "env.k_rel"), (["env.stall_speed=0"], "env.stall_speed"),
+    # the protocol and the two sets of evaluation episodes
+    (["protocol=papers"], "protocol"), (["eval.validation_seed=12345"], "eval.validation_seed"),
+    (["eval.seed=7", "eval.validation_seed=7"], "eval.validation_seed"),
+    (["eval.validation_episodes=0"], "eval.validation_episodes"),
 ])
 def test_bad_input_names_the_key_without_compiling(args, key):
     with backend_compilations() as compiles, pytest.raises(config.ConfigError) as err:
@@ -256,3 +260,23 @@ def test_a_stage_the_run_does_not_train_is_checked_as_if_it_were(override, match
     config.load(["stage=I", "env.max_obstacles=3"])
     with pytest.raises(config.ConfigError, match=match):
         config.load(["stage=I", override])
+
+
+def test_validation_and_test_episodes_are_disjoint():
+    """The validation and test sets share no episode: no key, and no start (each episode's reset)."""
+    from jaxpursuit.metrics import episode_keys
+
+    cfg = config.load([])
+    (seed_t, n_t), (seed_v, n_v) = (config.episode_set(cfg.eval, split) for split in config.SPLITS)
+    assert (seed_t, n_t) == (cfg.eval.seed, cfg.eval.episodes) and n_v == n_t and seed_v != seed_t
+    test, validation = (np.asarray(jax.random.key_data(episode_keys(jax.random.key(s), n)))
+                        for s, n in ((seed_t, n_t), (seed_v, n_v)))
+    assert not {tuple(k) for k in test} & {tuple(k) for k in validation}
+    env = small_env()
+    params = env.make_params()
+    reset = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))
+    starts = [np.stack([np.asarray(v) for v in (lambda a: (a.x, a.y, a.phi))(reset(episode_keys(
+        jax.random.key(s), n), params)[1].car_a)], 1) for s, n in ((seed_t, n_t), (seed_v, n_v))]
+    assert not {tuple(x) for x in starts[0]} & {tuple(x) for x in starts[1]}
+    with pytest.raises(ValueError, match="split: 'train' is not one of"):
+        config.episode_set(cfg.eval, "train")

@@ -216,7 +216,8 @@ def test_load_actor_reads_the_actors_alone_not_the_buffer(all_run, monkeypatch):
     assert loaded.step == 6 and jax.tree.leaves(loaded.actor)[0].shape[0] == 1
 
 
-def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_would(fresh_programs, tmp_path):
+def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_would(fresh_programs, tmp_path,
+                                                                                   monkeypatch):
     """I (3 chunks of budget) ends at its first check, where its criterion is met; II's criterion is never
     met, so it trains its whole budget. The run equals one with I's budget one chunk and no criteria,
     bit for bit, and a run cut before II's checks and resumed makes the same decisions."""
@@ -226,13 +227,28 @@ def test_a_stage_ending_on_its_criteria_hands_over_what_a_fixed_budget_stage_wou
              "curriculum.stages.I.check_every=32", "curriculum.stages.II.until=[A.time_ratio >= 2,A.win_rate>=0]",
              "curriculum.stages.II.check_every=32"]
     until_cfg = config.load([*until, "run.name=until"])
-    fixed, early = (host_loop.run(c, progress=False) for c in (fixed_cfg, until_cfg))
+    fixed = host_loop.run(fixed_cfg, progress=False)
+    splits, evaluation = [], host_loop.Session.evaluation
+
+    def spy(self, stage, split=config.TEST, *args):
+        splits.append(split)
+        return evaluation(self, stage, split, *args)
+
+    monkeypatch.setattr(host_loop.Session, "evaluation", spy)
+    early = host_loop.run(until_cfg, progress=False)
+    # every check reads the validation episodes, every stage record is of the test episodes as well: I's one
+    # check (met: it is I's validation record), I's test record; II's two checks, its validation and test records
+    assert splits == ["validation", "test", "validation", "validation", "validation", "test"]
     assert [s["env_steps"] for s in early["stages"]] == [s["env_steps"] for s in fixed["stages"]] == [32, 128]
     assert [s["eval"] for s in early["stages"]] == [s["eval"] for s in fixed["stages"]]
+    assert [s["validation"] for s in early["stages"]] == [s["validation"] for s in fixed["stages"]]
+    assert all(s["validation"] != s["eval"] for s in early["stages"])  # other episodes, other figures
+    read = [{k: metrics.figure(s["validation"], k) for k in s["until"]["read"]} for s in early["stages"]]
     assert early["stages"][0]["until"] == {"criteria": ["A.time_ratio >= 0"], "met": True, "checks": 1,
-                                           "stage_env_steps": 32, "budget_env_steps": 96}
+                                           "read": read[0], "stage_env_steps": 32, "budget_env_steps": 96}
     assert early["stages"][1]["until"] == {"criteria": ["A.time_ratio >= 2", "A.win_rate >= 0"], "met": False,
-                                           "checks": 2, "stage_env_steps": 96, "budget_env_steps": 96}
+                                           "checks": 2, "read": read[1], "stage_env_steps": 96, "budget_env_steps": 96}
+    assert list(read[1]) == ["A.time_ratio", "A.win_rate"]
     assert "until" not in fixed["stages"][0]
     # one compilation of each program, by the first run: the second, of the same shapes, reuses them
     assert fixed["compilations"]["train_chunk"] == 1 and fixed["compilations"]["evaluate_policy"] == 1

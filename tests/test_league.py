@@ -188,3 +188,23 @@ def test_the_default_curriculum_s_league_stage_and_paper_observations():
         base = np.asarray(vi.league.base)
         assert base[2] == 1.0 and bool(np.all(base[3:] > 0)) == controllers_in  # random, then the controllers
         assert setup.train_env.pool_size == league.pool_size(8) and setup.env.pool_size == 1
+
+
+@pytest.mark.parametrize("n_rays", [1, 9])
+def test_a_chunk_on_the_papers_observation_traces_without_the_controllers(n_rays):
+    """With env.obs_mode=paper (protocol=paper: n_rays 1) the controllers, which read the egocentric
+    observation, are never built into the pool's policy; the training chunk traces (shapes only, nothing
+    compiles) and B's actions for controller members are zeros."""
+    plain = PursuitEnv(max_obstacles=2, max_steps=20, obs_mode="paper", n_rays=n_rays)
+    agent = SAC(plain.obs_size, plain.action_size, hidden=(8,))
+    env = pool_env(plain, agent, max_snapshots=K)
+    init, chunk = make_train(env, agent, num_envs=4, buffer_size=64, batch_size=8, learning_starts=0,
+                             iters_per_chunk=2, max_snapshots=K)
+    params = env.make_params(n_obstacles_max=2, b_mix=(0.0, 0.0, 0.0, 1.0))
+    runner = jax.eval_shape(init, jax.random.key(0), params)
+    out, _ = jax.eval_shape(chunk, runner, params, lp(), SACHyper.create(), jnp.int32(1))
+    assert out.obs.shape == (4, plain.obs_size)
+    act = league.make_act(agent.deterministic_action, controllers_read=False)
+    pool = env.validate(params).opponent_params
+    a = jax.jit(act)(pool, jnp.ones(plain.obs_size), jnp.int32(0))  # member 0: pure pursuit
+    np.testing.assert_array_equal(np.asarray(a), np.zeros(2))

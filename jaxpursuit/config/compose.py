@@ -23,6 +23,7 @@ from flax.core import FrozenDict
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from jaxpursuit.config import protocols
 from jaxpursuit.config.errors import ConfigError
 from jaxpursuit.config.migration import migrate
 from jaxpursuit.config.resolved import Config
@@ -98,13 +99,25 @@ def _start(base: Base, config_dir: Path) -> Any:
     return migrate(saved, default_tree(config_dir))
 
 
+def _with_protocol(start: dict, name: str | None, fresh: bool, config_dir: Path) -> dict:
+    """The defaults with protocol `name`'s preset (a saved or given config keeps the protocol it ran)."""
+    if name is None or name == start.get("protocol"):
+        if name is not None:
+            protocols.preset(name, config_dir)  # still a known one
+        return start
+    if not fresh:
+        raise ConfigError(f"protocol: this config ran protocol={start.get('protocol')!r}, not {name!r}; a run's "
+                          "protocol cannot change (start a new run.name with the protocol instead)")
+    return protocols.apply(start, name, config_dir)
+
+
 def _merged(overrides: Sequence[str], base: Base, config_dir: Path) -> DictConfig:
     # The frozen schema's nodes are read-only; the root is not, so that the merges below can fill it.
     # unsafe_merge: in place (OmegaConf.merge first copies the whole tree, most of a load's time); each
     # tree merged into is this load's own and is not used again.
     schema = OmegaConf.structured(ConfigSchema, flags={"readonly": False})
     try:
-        start = _start(base, config_dir)
+        start = _with_protocol(_start(base, config_dir), protocols.requested(overrides), base is None, config_dir)
         cfg = OmegaConf.unsafe_merge(schema, start)
         for arg in overrides:  # one at a time, so that an error that knows no key is put on its own override
             try:

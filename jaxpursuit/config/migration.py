@@ -14,6 +14,7 @@ from typing import Any
 
 # Keys added after runs were saved -> the value a saved config without them trained with.
 ADDED = {
+    "protocol": "league",  # the project's game, as every run before the presets played it
     "agent": "sac",
     "sweep": {},
     "train.devices": 1,
@@ -25,6 +26,9 @@ ADDED = {
     "dist.num_processes": 1,
     "dist.process_id": None,
     "eval.table4": None,
+    # the validation episodes (a run saved before them checked its until criteria on eval.seed's episodes)
+    "eval.validation_episodes": None,
+    "eval.validation_seed": 54321,
     # the paper's reward (25), before the levers against standoffs
     "env.k_rel": 0.0,
     "env.stall_cost": 0.0,

@@ -112,8 +112,10 @@ class CurriculumConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    episodes: int = MISSING
+    episodes: int = MISSING  # test episodes: what is reported
     seed: int = MISSING
+    validation_episodes: int | None = MISSING  # validation episodes, what selects (until, screening); None: episodes
+    validation_seed: int = MISSING
     b_mix: list[float] | None = MISSING
     scene: str | None = MISSING
     table4: str | None = MISSING  # the stage whose final actor plays B in the end-of-run Table 4 comparison
@@ -153,6 +155,7 @@ class ConfigSchema:
     """The whole tree's keys and types, as OmegaConf merges into it (`jaxpursuit.config.Config`, what
     `config.load` returns, adds what the values resolve to)."""
 
+    protocol: str = MISSING  # the preset the config started from (configs/protocols/<name>.yaml)
     stage: str = MISSING
     agent: str = MISSING
     seed: int = MISSING

@@ -1,5 +1,6 @@
 """The parts of a validated config that the layers below take: the env's static options and its traced
-values (`env.<field>` holds both), the sweep's per-seed values, and a stage's budget in chunks."""
+values (`env.<field>` holds both), the sweep's per-seed values, a stage's budget in chunks, and the
+episodes of an evaluation split."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from jaxpursuit.config.curriculum import StageSpec
-from jaxpursuit.config.schema import STATIC_TYPES, EnvConfig, TrainConfig
+from jaxpursuit.config.schema import STATIC_TYPES, EnvConfig, EvalConfig, TrainConfig
 
 
 def static_env_options(env: EnvConfig) -> dict[str, Any]:
@@ -46,3 +47,19 @@ def check_chunks(spec: StageSpec, train: TrainConfig) -> int:
     chunks, at least one."""
     every = spec.check_every if spec.check_every is not None else spec.env_steps // 20
     return max(1, every // (train.num_envs * train.iters_per_chunk))
+
+
+# The two disjoint sets of evaluation episodes: what is reported, and what selects.
+TEST, VALIDATION = "test", "validation"
+SPLITS = (TEST, VALIDATION)
+
+
+def episode_set(ev: EvalConfig, split: str) -> tuple[int, int]:
+    """(seed, episodes) of the evaluation split `split`: eval.seed's test episodes or eval.validation_seed's
+    validation episodes (as many as the test ones where null; validation refuses equal seeds, so the sets
+    share no episode)."""
+    if split not in SPLITS:
+        raise ValueError(f"split: {split!r} is not one of {list(SPLITS)}")
+    if split == TEST:
+        return ev.seed, ev.episodes
+    return ev.validation_seed, ev.episodes if ev.validation_episodes is None else ev.validation_episodes

@@ -32,6 +32,8 @@ def validate(cfg: Config) -> None:
     validate_train(cfg, stages)
     validate_agent(cfg, stages)
     need(cfg.eval.episodes >= 1, "eval.episodes", "must be >= 1", cfg.eval.episodes)
+    need(cfg.eval.validation_episodes is None or cfg.eval.validation_episodes >= 1, "eval.validation_episodes",
+         "must be >= 1 or null (as many as eval.episodes)", cfg.eval.validation_episodes)
     need(cfg.eval.table4 is None or cfg.eval.table4 in curriculum.names(cfg.curriculum), "eval.table4",
          f"must be null or a stage of the curriculum {curriculum.names(cfg.curriculum)}", cfg.eval.table4)
     validate_league(cfg, stages)
@@ -52,6 +54,11 @@ def validate_run(cfg: Config, stages: list[curriculum.StageSpec], previous: str 
     need(0 <= cfg.seed <= 2**32 - cfg.seeds, "seed", f"must lie in [0, 2**32 - seeds] = [0, {2**32 - cfg.seeds}]",
          cfg.seed)
     need(0 <= cfg.eval.seed < 2**32, "eval.seed", "must lie in [0, 2**32)", cfg.eval.seed)
+    need(0 <= cfg.eval.validation_seed < 2**32, "eval.validation_seed", "must lie in [0, 2**32)",
+         cfg.eval.validation_seed)
+    need(cfg.eval.validation_seed != cfg.eval.seed, "eval.validation_seed",
+         f"must differ from eval.seed ({cfg.eval.seed}): the validation set would overlap the test set",
+         cfg.eval.validation_seed)
 
 
 def validate_dist(d: DistConfig) -> None:

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxpursuit import config
 from jaxpursuit.baselines import controllers
 from jaxpursuit.config import ConfigError
 from jaxpursuit.experiment import players
@@ -99,41 +100,43 @@ def uniform(roster_: list[Player]) -> list[Player]:
     return [jax.tree.map(lambda x, t: jnp.asarray(np.asarray(x), t.dtype), p, roster_[0]) for p in roster_]
 
 
-def league_verdict(run: str, overrides: Sequence[str], out: Path | None) -> dict:
+def league_verdict(run: str, overrides: Sequence[str], out: Path | None, split: str = config.TEST) -> dict:
     """The run's final actor (seed 0) against each classical controller, as A and as B, over the same
-    fixed-seed episodes (one compiled program); writes league.json/md (default: results_dir/league/)."""
+    fixed-seed episodes of `split` (one compiled program); writes league.json/md (default: results_dir/league/)."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, overrides=overrides)
-    setup, cfg = loaded.setup, loaded.config
+    setup = loaded.setup
+    seed, episodes = config.episode_set(loaded.config.eval, split)
     template_actor = setup.stages[0].eval_params.opponent_params
     final = "final actor"
     ctrl_labels, ctrl_players = classical(setup, loaded.env_params, template_actor)
     labels = [final, *ctrl_labels]
     roster_ = uniform([Player(kind=jnp.int32(ACTOR), actor=jax.tree.map(lambda x: x[0], loaded.actor),
                               controller=controllers.make(setup.env, loaded.env_params)), *ctrl_players])
-    record = players.play_all(setup, loaded.env_params, labels, roster_, cfg.eval.episodes,
-                              jax.random.key(cfg.eval.seed))
-    record.update(run=str(run_dir), checkpoint=loaded.step, seed=cfg.eval.seed, final=final,
+    record = players.play_all(setup, loaded.env_params, labels, roster_, episodes, jax.random.key(seed))
+    record.update(run=str(run_dir), checkpoint=loaded.step, split=split, seed=seed, final=final,
                   verdict=players.verdict(record, final))
-    out = eval_record.results_dir(run_dir) / eval_record.LEAGUE if out is None else Path(out)
+    home = eval_record.results_dir(run_dir) / eval_record.LEAGUE
+    out = eval_record.split_dir(home, split) if out is None else Path(out)
     record["out"] = str(out)
     write_json_atomic(out / "league.json", record)
     write_text_atomic(out / "league.md", tables.verdict_markdown(record))
     return record
 
 
-def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: Path | None) -> dict:
-    """Build the set, play every pairing, write matrix.json/md/png (into `out`, default the run's
-    directory's matrix/, for a policy directory runs/<its name>/matrix/) and return the record."""
+def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: Path | None,
+               split: str = config.TEST) -> dict:
+    """Build the set, play every pairing on the `split` episodes, write matrix.json/md/png (into `out`,
+    default the run's directory's matrix/, for a policy directory runs/<its name>/matrix/) and return the record."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, overrides=overrides)
-    cfg = loaded.config
+    seed, episodes = config.episode_set(loaded.config.eval, split)
     labels, players_, final = roster(run_dir, extra, loaded.setup, loaded.env_params, loaded.actor)
-    record = players.play_all(loaded.setup, loaded.env_params, labels, players_, cfg.eval.episodes,
-                              jax.random.key(cfg.eval.seed))
-    record.update(run=str(run_dir), extra=[str(d) for d in extra], seed=cfg.eval.seed, final=final)
+    record = players.play_all(loaded.setup, loaded.env_params, labels, players_, episodes, jax.random.key(seed))
+    record.update(run=str(run_dir), extra=[str(d) for d in extra], split=split, seed=seed, final=final)
     record["final_vs_classical"] = players.verdict(record, final)
-    out = eval_record.results_dir(run_dir) / eval_record.MATRIX if out is None else Path(out)
+    home = eval_record.results_dir(run_dir) / eval_record.MATRIX
+    out = eval_record.split_dir(home, split) if out is None else Path(out)
     record["out"] = str(out)
     write_json_atomic(out / "matrix.json", record)
     write_text_atomic(out / "matrix.md", tables.matrix_markdown(record))

@@ -12,7 +12,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from jaxpursuit import metrics
+from jaxpursuit import config, metrics
 from jaxpursuit.config import ConfigError
 from jaxpursuit.experiment.compile_counter import CompileCounter
 from jaxpursuit.runs import loading, policy_dir
@@ -75,17 +75,25 @@ def results_dir(run_dir: Path) -> Path:
     return home
 
 
+def split_dir(folder: Path, split: str) -> Path:
+    """Where an evaluation job writes by default: its folder for the test episodes, a validation/ folder
+    inside it for the validation ones (so that neither record replaces the other)."""
+    return folder if split == config.TEST else folder / split
+
+
 def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = None, opponent_run: str | None = None,
-                 out: Path | None = None, plot_episodes: int = 0) -> dict:
-    """Evaluate `run`'s actor with eval.* `overrides`; with `opponent_run`, against that run's actor as B
-    (head to head, seed i against seed i, or one opponent for every seed, among the first run's
-    last-stage obstacles). Writes the record to `out` (default: results_dir/evaluate/eval.json) and, with
-    `plot_episodes` > 0, that many episodes' figures beside it."""
+                 out: Path | None = None, plot_episodes: int = 0, split: str = config.TEST) -> dict:
+    """Evaluate `run`'s actor with eval.* `overrides` on the `split` episodes (test: what is reported;
+    validation: what selects); with `opponent_run`, against that run's actor as B (head to head, seed i
+    against seed i, or one opponent for every seed, among the first run's last-stage obstacles). Writes the
+    record to `out` (default: results_dir/evaluate/eval.json, for validation evaluate/validation/eval.json)
+    and, with `plot_episodes` > 0, that many
+    episodes' figures beside it."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, step, overrides)
-    cfg = loaded.config
+    seed, episodes = config.episode_set(loaded.config.eval, split)
     actor, opponent, env_params = loaded.actor, loaded.opponent, loaded.env_params
-    record = {"checkpoint": loaded.step, "seed": cfg.eval.seed}
+    record = {"checkpoint": loaded.step, "split": split, "seed": seed}
     if opponent_run is not None:
         opp_dir = loading.resolve(opponent_run)
         other = loading.load_actor(opp_dir, key="opponent_run")
@@ -99,12 +107,12 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
         loading.check_same_shapes(opponent, actor, "opponent_run", opp_dir, run_dir)
         env_params = env_params.replace(b_mix=jnp.array(POLICY_B, jnp.float32))
         record.update(run=str(run_dir), opponent_run=str(opp_dir), opponent_checkpoint=other.step)
-    evaluator = jax.jit(loaded.setup.evaluator(cfg.eval.episodes))
+    evaluator = jax.jit(loaded.setup.evaluator(episodes))
     with CompileCounter() as compiled:
-        per_episode = evaluator(actor, opponent, env_params, jax.random.key(cfg.eval.seed))
+        per_episode = evaluator(actor, opponent, env_params, jax.random.key(seed))
     record.update(metrics.summarise_seeds(per_episode))
     record["compilations"] = dict(compiled.counts)
-    home = results_dir(run_dir) / EVALUATION if out is None else None
+    home = split_dir(results_dir(run_dir) / EVALUATION, split) if out is None else None
     plot_dir = home / "plots" if home is not None else Path(out).with_name(f"{Path(out).stem}_plots")
     out = home / "eval.json" if home is not None else Path(out)
     write_json_atomic(out, record)
@@ -112,6 +120,6 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
         from jaxpursuit.report.run_figures import episode_figures  # matplotlib only when asked
 
         record["plots"] = [str(p) for p in episode_figures(
-            loaded.setup, env_params, actor, opponent, jax.random.key(cfg.eval.seed), cfg.eval.episodes, plot_dir,
+            loaded.setup, env_params, actor, opponent, jax.random.key(seed), episodes, plot_dir,
             n=plot_episodes, run_dir=run_dir if opponent_run is None else None)]
     return record

@@ -83,7 +83,10 @@ class Session:
             self.init = jax.jit(programs.init, out_shardings=self.shardings)
             self.chunk_fn = jax.jit(programs.chunk, donate_argnums=0,
                                     out_shardings=(self.shardings, parallel.replicated(0, self.mesh)))
-        self.evaluate = jax.jit(programs.evaluate)
+        self.evaluate = jax.jit(programs.evaluate)  # of the test episodes; the validation ones' where as many
+        episodes = config.episode_set(cfg.eval, config.VALIDATION)[1]
+        self.evaluate_validation = (self.evaluate if episodes == cfg.eval.episodes
+                                    else jax.jit(self.setup.evaluator(episodes)))
         self.state = LoopState()
         self.earlier = LoopState()  # the totals of the sessions before this one
         self.runner: RunnerState | None = None
@@ -199,17 +202,21 @@ class Session:
         self.bar.set_postfix(ep=rec["episodes"], ret=f"{rec['mean_return']:.1f}", p1=f"{rec['time_ratio_A']:.2f}",
                              alpha=f"{rec['alpha']:.3f}", refresh=False)
 
-    def evaluation(self, stage: Stage) -> dict:
-        """The deterministic policy's eval record on the stage's evaluation params and episodes."""
-        per_episode = self.evaluate(*self.replicate((self.runner.agent.actor_params, self.opponent,
-                                                     stage.eval_params, jax.random.key(self.cfg.eval.seed))))
+    def evaluation(self, stage: Stage, split: str = config.TEST, params: Any = None, opponent: Any = None) -> dict:
+        """The deterministic policy's eval record on the stage's evaluation params (or `params`, against
+        `opponent`), over the test episodes (what is reported) or the validation ones (what selects)."""
+        seed, _ = config.episode_set(self.cfg.eval, split)
+        evaluate = self.evaluate if split == config.TEST else self.evaluate_validation
+        per_episode = evaluate(*self.replicate((self.runner.agent.actor_params,
+                                                self.opponent if opponent is None else opponent,
+                                                stage.eval_params if params is None else params, jax.random.key(seed))))
         return summarise_seeds(per_episode)
 
     def until_met(self, stage: Stage) -> dict | None:
-        """A check of the stage's `until` criteria (on the seeds' mean record): the record where all are
-        met, else None. It reads the runner and changes nothing, so a stage that goes on trains as one
-        without criteria would."""
-        record = self.evaluation(stage)
+        """A check of the stage's `until` criteria (on the seeds' mean record of the validation episodes):
+        the record where all are met, else None. It reads the runner and changes nothing, so a stage that
+        goes on trains as one without criteria would."""
+        record = self.evaluation(stage, config.VALIDATION)
         met = all(c.met(record) for c in stage.spec.until)
         shown = ", ".join(f"{c.path} {figure(record, c.path):.3g}" for c in stage.spec.until)
         self.bar.write(f"stage {stage.name} check at {int(self.runner.env_steps[0])} env steps: {shown}: "
@@ -217,17 +224,19 @@ class Session:
         return record if met else None
 
     def end_stage(self, stage: Stage, record: dict | None = None) -> None:
-        """Evaluate the deterministic policy on the stage's evaluation params (`record`, where an until
-        check just made it), keep a stage checkpoint (for curriculum.init_from), write results.json/md and
-        the learning curve, and checkpoint."""
+        """Evaluate the deterministic policy on the stage's evaluation params, on the test episodes (`eval`,
+        reported) and the validation ones (`validation`: `record`, where an until check just made it), keep a
+        stage checkpoint (for curriculum.init_from), write results.json/md and the curves, and checkpoint."""
         early = record is not None
-        record = self.evaluation(stage) if record is None else record
+        validation = self.evaluation(stage, config.VALIDATION) if record is None else record
+        record = self.evaluation(stage)
         env_steps = int(self.runner.env_steps[0])
-        entry = {"name": stage.name, "env_steps": env_steps, "eval": record}
+        entry = {"name": stage.name, "env_steps": env_steps, "eval": record, "validation": validation}
         if stage.spec.until:  # checks come every `every` chunks before the budget's last
             every = config.check_chunks(stage.spec, self.cfg.train)
             budget = self.chunks_per_stage[self.state.stage_index]
             entry["until"] = {"criteria": [str(c) for c in stage.spec.until], "met": early,
+                              "read": {c.path: figure(validation, c.path) for c in stage.spec.until},
                               "checks": (self.state.stage_chunks if early else budget - 1) // every,
                               "stage_env_steps": self.state.stage_chunks * self.steps_per_chunk,
                               "budget_env_steps": budget * self.steps_per_chunk}
@@ -253,15 +262,8 @@ class Session:
     def plot_curves(self) -> None:
         from jaxpursuit.report import curves  # matplotlib is imported only when a stage ends
 
-        plots = self.run_dir / "plots"
-        names = league.member_names(self.cfg.league.max_snapshots)
-        for out, draw in ((plots / "learning_curve.png",
-                           lambda o: curves.learning_curves([self.run_dir], o, labels=[self.run_dir.name])),
-                          (plots / "league.png", lambda o: curves.league_curves(self.run_dir, o, names))):
-            try:
-                draw(out)
-            except Exception as e:  # a figure must never cost the run: say so and go on
-                self.bar.write(f"warning: could not draw {out}: {e}")
+        for warning in curves.run_curves(self.run_dir, league.member_names(self.cfg.league.max_snapshots)):
+            self.bar.write(f"warning: {warning}")
 
     def table4(self) -> dict | None:
         """The paper's Table 4 comparison at the end of a complete run: the final actor as A against the
@@ -275,12 +277,10 @@ class Session:
         versus, _, _ = loading.restore_actor(self.setup, self.stage_ckpt, number)
         last = self.setup.stages[-1]
         params = last.eval_params.replace(b_mix=jnp.asarray(eval_record.POLICY_B, jnp.float32))
-        per_episode = self.evaluate(*self.replicate((self.runner.agent.actor_params, versus, params,
-                                                     jax.random.key(self.cfg.eval.seed))))
-        record = summarise_seeds(per_episode)
+        record, validation = (self.evaluation(last, split, params, versus) for split in config.SPLITS)
         self.bar.write(f"Table 4: the final actor against A after {name} as B: {tables.format_record(record)}")
         return {"name": "table4", "versus": f"A after {name}", "scene": last.name,
-                "env_steps": int(self.runner.env_steps[0]), "eval": record}
+                "env_steps": int(self.runner.env_steps[0]), "eval": record, "validation": validation}
 
     def totals(self) -> LoopState:
         """The loop state with this session's compilations and wall time added to the earlier ones'."""

@@ -241,15 +241,17 @@ def pool_env(env: PursuitEnv, actor_apply: Callable[[Any, jax.Array], jax.Array]
     shapes = jax.eval_shape(lambda: pool_params(env, defaults, init(actor_template, max_snapshots),
                                                 jnp.zeros(pool_size(max_snapshots))))
     template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
-    return env.with_opponent(make_act(actor_apply), template, pool_size(max_snapshots))
+    readable = env.obs_mode == "egocentric"  # the controllers read the egocentric observation alone
+    return env.with_opponent(make_act(actor_apply, readable), template, pool_size(max_snapshots))
 
 
-def make_act(actor_apply: Callable[[Any, jax.Array], jax.Array]) -> Callable[[PoolParams, jax.Array, jax.Array],
-                                                                               jax.Array]:
+def make_act(actor_apply: Callable[[Any, jax.Array], jax.Array], controllers_read: bool = True
+             ) -> Callable[[PoolParams, jax.Array, jax.Array], jax.Array]:
     """act(pool, obs, member) -> B's action: a controller (members 0..2 of the pool) or a snapshot
     running its own gathered parameters. A group that no member is drawn from is not computed (its
     flag is unbatched, so under vmap the cond stays a cond); within a group every env computes both
-    branches' selection, as vmap must."""
+    branches' selection, as vmap must. With `controllers_read` false (an observation the controllers
+    cannot read, env.obs_mode=paper) they are never built: `setup.league_params` gives them no weight."""
 
     def act(pool: PoolParams, obs: jax.Array, member: jax.Array) -> jax.Array:
         zeros = jnp.zeros(obs.shape[:-1] + (2,), obs.dtype)
@@ -263,7 +265,8 @@ def make_act(actor_apply: Callable[[Any, jax.Array], jax.Array]) -> Callable[[Po
             params = jax.tree.map(lambda x: x[jnp.clip(member - N_CONTROLLERS, 0, k - 1)], pool.snapshots)
             return actor_apply(params, obs)
 
-        a_ctrl = jax.lax.cond(pool.use_controllers, by_controller, lambda _: zeros, None)
+        a_ctrl = (jax.lax.cond(pool.use_controllers, by_controller, lambda _: zeros, None) if controllers_read
+                  else zeros)
         a_snap = jax.lax.cond(pool.use_snapshots, by_snapshot, lambda _: zeros, None)
         return jnp.where(member < N_CONTROLLERS, a_ctrl, a_snap)
 

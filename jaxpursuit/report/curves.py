@@ -130,3 +130,16 @@ def league_curves_figure(run: Path, names: Sequence[str]) -> Figure:
 def league_curves(run: Path, out: Path, names: Sequence[str]) -> Path:
     """`league_curves_figure` written to `out` as PNG; returns `out`."""
     return save(league_curves_figure(run, names), out)
+
+
+def run_curves(run: Path, names: Sequence[str]) -> list[str]:
+    """A training run's plots/learning_curve.png and plots/league.png (the league's member `names`), drawn
+    as a stage ends; returns a warning per figure that could not be drawn (a figure never costs the run)."""
+    plots, warnings = Path(run) / "plots", []
+    for out, draw in ((plots / "learning_curve.png", lambda o: learning_curves([run], o, labels=[Path(run).name])),
+                      (plots / "league.png", lambda o: league_curves(run, o, names))):
+        try:
+            draw(out)
+        except Exception as e:  # whatever went wrong in drawing, the run goes on
+            warnings.append(f"could not draw {out}: {e}")
+    return warnings
