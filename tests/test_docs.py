@@ -34,6 +34,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from jaxpursuit.report import intervals
+
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", ROOT / "bench" / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 
@@ -181,6 +183,18 @@ def resolve(record, path: str):
     return record
 
 
+def per_seed(record, path: str) -> list[float] | None:
+    """The per-seed values of a several-seed record's figure at `path`: a stage record's "per_seed"
+    records (python -m jaxpursuit.report seeds' results.json), or a figure's own "per_seed" (its
+    seeds.json); None for one seed."""
+    head, _, rest = path.partition(".")
+    node = record.get(head) if isinstance(record, dict) else None
+    if isinstance(node, dict) and isinstance(node.get("per_seed"), list) and rest:
+        return [resolve(r, rest) for r in node["per_seed"]]
+    whole = resolve(record, path)
+    return whole["per_seed"] if isinstance(whole, dict) and "per_seed" in whole else None
+
+
 def verdict_errors(row_key: str, verdict: str, data: dict[str, object]) -> list[str]:
     """A "met" / "not met" cell against the targets of the row's record."""
     targets = [t for node in data.values() for r in records(node, row_key) if isinstance(r, dict)
@@ -193,8 +207,10 @@ def verdict_errors(row_key: str, verdict: str, data: dict[str, object]) -> list[
             rows = [r for r in records(node, row_key) if resolve(r, t["field"]) is not None]
             if not rows:
                 continue
-            value = resolve(rows[0], t["field"])
-            if "min" in t:
+            value, seeds = resolve(rows[0], t["field"]), per_seed(rows[0], t["field"])
+            if seeds is not None and ("min" in t or "max" in t):  # several seeds: the documented rule
+                ok.append(intervals.met(seeds, t))
+            elif "min" in t:
                 ok.append(value >= t["min"])
             elif "max" in t:
                 ok.append(value <= t["max"])

@@ -1,7 +1,7 @@
 """The results CLI: tables and summaries of committed or fresh runs, for the docs' result pages.
 
     python -m jaxpursuit.report table FILE [table4]         # a run's stages against Tables 2-4 (or Table 4)
-    python -m jaxpursuit.report seeds OUT_DIR RUN_DIR...     # several runs (one per seed) as one result
+    python -m jaxpursuit.report seeds OUT_DIR RUN_DIR... [level=0.95]   # several seeds as one result, with intervals
     python -m jaxpursuit.report standoff RUN OUT.json        # why the last stage's episodes end in standoffs
     python -m jaxpursuit.report variants OUT.json NAME=RUN_DIR ...   # stage VI trained several ways
 
@@ -31,7 +31,12 @@ def main(argv: Sequence[str] | None = None) -> object:
         print(text)
         return text
     if command == "seeds" and len(rest) >= 2:
-        result = seed_summary.combine_runs(Path(rest[0]), [Path(p) for p in rest[1:]])
+        levels = [a for a in rest[1:] if a.startswith("level=")]
+        try:
+            level = float(levels[-1].partition("=")[2]) if levels else seed_summary.intervals.LEVEL
+            result = seed_summary.combine_runs(Path(rest[0]), [Path(p) for p in rest[1:] if p not in levels], level)
+        except ValueError as e:  # a level outside (0, 1), or fewer than 2 seeds: one line naming the key
+            raise SystemExit(f"error: {e}") from None
     elif command == "standoff" and len(rest) == 2:
         from jaxpursuit.report import standoff  # JAX and the run's actor only here
 

@@ -5,6 +5,10 @@
     python -m jaxpursuit.report table docs/results/<run>/summary.json   # wall time, steps, XLA's compilations
     python -m jaxpursuit.report table docs/results/<run>/summary.json table4   # the paper's Table 4 comparison
 
+Over several seeds (`python -m jaxpursuit.report seeds`) each cell is the mean with its 95% interval,
+"mean [low, high]", each target names its worst seed, and a verdict follows the rule of
+`jaxpursuit.report.intervals` (the mean on the target's side, the worst seed within its margin).
+
 The input is a run's `results.json` (a list of stage records) or a policy directory's `policy.json`
 (`{"stages": [...]}`); the paper's figures and the targets come from docs/results/targets.json, and B's
 kind per stage from the run's config.yaml beside the file (else configs/curriculum.yaml). The
@@ -19,6 +23,7 @@ import json
 from pathlib import Path
 
 from jaxpursuit.config import CONFIG_DIR
+from jaxpursuit.report import intervals
 
 
 def root() -> Path:
@@ -44,6 +49,10 @@ def cell(rec: dict, car: str | None, key: str) -> str:
     if key not in where:
         return "–"
     text = pct(where[key])
+    ci = rec.get("interval", {})
+    ci = ci if car is None else ci.get(car, {})
+    if key in ci:  # several seeds: the mean and its interval
+        return f"{text} [{pct(ci[key][0])}, {pct(ci[key][1])}]"
     spread = rec.get("spread", {})
     spread = spread if car is None else spread.get(car, {})
     return f"{text} ± {pct(spread[key])}" if key in spread else text
@@ -55,8 +64,19 @@ def field(record: dict, path: str) -> float:
     return record
 
 
+def seed_values(stage: dict, path: str) -> list[float] | None:
+    """The per-seed values of the figure at `path` ("eval.A.episode_ratio") of a several-seed stage
+    record (its record's "per_seed"), else None."""
+    head, _, rest = path.partition(".")
+    per_seed = stage.get(head, {}).get("per_seed") if isinstance(stage.get(head), dict) else None
+    return None if per_seed is None else [field(r, rest) for r in per_seed]
+
+
 def met(target: dict, stage: dict, by_name: dict) -> bool:
-    value = field(stage, target["field"])
+    """One target of a stage record: over several seeds by the rule of `intervals`, else by its value."""
+    value, seeds = field(stage, target["field"]), seed_values(stage, target["field"])
+    if ("min" in target or "max" in target) and seeds is not None:
+        return intervals.met(seeds, target)
     if "min" in target:
         return value >= target["min"]
     if "max" in target:
@@ -64,14 +84,17 @@ def met(target: dict, stage: dict, by_name: dict) -> bool:
     return value > field(by_name[target["above_stage"]], target["field"])
 
 
-def target_text(target: dict) -> str:
+def target_text(target: dict, stage: dict | None = None) -> str:
+    """A target as the tables show it; of a several-seed stage record, with its worst seed."""
     name = {"A.episode_ratio": "P1", "A.time_ratio": "p1", "A.collision_rate": "A collisions",
             "standoff_rate": "standoffs", "A.win_rate": "A win"}
     what = name[target["field"].removeprefix("eval.")]
+    seeds = None if stage is None else seed_values(stage, target["field"])
+    worst = "" if seeds is None or "above_stage" in target else f" (worst seed {pct(intervals.worst(seeds, target))})"
     if "min" in target:
-        return f"{what} ≥ {pct(target['min'])}"
+        return f"{what} ≥ {pct(target['min'])}{worst}"
     if "max" in target:
-        return f"{what} ≤ {pct(target['max'])}"
+        return f"{what} ≤ {pct(target['max'])}{worst}"
     return f"{what} above {target['above_stage']}"
 
 
@@ -107,7 +130,7 @@ def table(results: Path) -> str:
         rows.append(f"| {s['name']} | {b} | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
                     f"{cell(rec, 'A', 'win_rate')} | {cell(rec, 'A', 'collision_rate')} | "
                     f"{cell(rec, 'B', 'collision_rate')} | {cell(rec, None, 'standoff_rate')} | {paper_text} | "
-                    f"{', '.join(target_text(t) for t in targets)} | {verdict} |")
+                    f"{', '.join(target_text(t, s) for t in targets)} | {verdict} |")
         previous = s["name"]
     return "\n".join(rows)
 
@@ -138,11 +161,6 @@ def table4_table(summary: Path) -> str:
     "mean ± sd"): the final actor as A against the end of stage V's as B."""
     data = json.loads(summary.read_text())
     rec = data["table4"]["eval"]
-    if "mean" in json.dumps(rec)[:200] and isinstance(rec["A"]["episode_ratio"], dict):  # seeds.py's layout
-        rec = {car: {k: v["mean"] for k, v in rec[car].items()} for car in ("A", "B", "ties")} | {
-            "standoff_rate": rec["standoff_rate"]["mean"],
-            "spread": {car: {k: v["sd"] for k, v in rec[car].items()} for car in ("A", "B", "ties")}
-            | {"standoff_rate": rec["standoff_rate"]["sd"]}}
     paper = next(s for s in json.loads(targets_file().read_text())["stages"] if s["name"] == "table4")
     targets = paper["targets"]
     stage = {"eval": rec}
@@ -153,7 +171,7 @@ def table4_table(summary: Path) -> str:
                       f"{cell(rec, 'A', 'win_rate')} | {cell(rec, 'A', 'collision_rate')} | "
                       f"{cell(rec, 'B', 'collision_rate')} | {cell(rec, None, 'standoff_rate')} | "
                       f"P1 {pct(paper['paper']['A']['episode_ratio'])} (Table 4) | "
-                      f"{', '.join(target_text(t) for t in targets)} | {verdict} |"])
+                      f"{', '.join(target_text(t, stage) for t in targets)} | {verdict} |"])
 
 
 def generate(path: Path, header: str | None = None) -> str:

@@ -1,15 +1,17 @@
-"""Several runs of one config (one per seed) as one result: each figure's mean, sample sd (ddof=1), per-seed values.
+"""Several runs of one config (one per seed, or a `seeds=K` run's seeds) as one result: each figure's mean,
+its 95% interval (the stratified bootstrap, `jaxpursuit.report.intervals`), the worst seed, the sample sd.
 
-    python -m jaxpursuit.report seeds OUT_DIR runs/stageall-seed0 runs/stageall-seed1 runs/stageall-seed2
+    python -m jaxpursuit.report seeds OUT_DIR runs/stageall-seed0 runs/stageall-seed1 runs/stageall-seed2 [level=0.95]
 
 Reads each run's summary.json (its stage records and `table4`) and, where `python -m jaxpursuit.evaluate
 run=RUN_DIR league=true` has written it, league/league.json (the final actor against each classical
 controller, as A and as B). Writes OUT_DIR/seeds.json: for every stage and for every controller, the
-runs' records combined by `jaxpursuit.metrics.mean_sd` (each number {mean, sd, per_seed}), `table4` in the
-layout of a several-seed record (means, "spread" the sds), and each run's wall time and
-compilations; OUT_DIR/results.json, the stage records in the layout of a several-seed run's (each figure
-the mean, "spread" its sample sd), which `python -m jaxpursuit.report table` prints as "mean ± sd"; and copies
-each run's summary.json and league.json into OUT_DIR/<run name>/.
+runs' records combined (each number {mean, sd, ci, level, min, max, per_seed}), `table4` in the layout
+of a several-seed record (means, "interval" the intervals, "spread" the sds, "per_seed" the records), and
+each run's wall time and compilations; OUT_DIR/results.json, the stage records in that layout, which
+`python -m jaxpursuit.report table` prints as "mean [low, high]" with the worst seed and the verdict by
+the rule of `intervals`; and copies each run's summary.json and league.json into OUT_DIR/<run name>/.
+A run of several seeds counts as that many (its records' `per_seed`); fewer than 2 seeds in all are refused.
 """
 
 import json
@@ -17,60 +19,90 @@ import shutil
 from pathlib import Path
 
 from jaxpursuit.metrics import mean_sd
+from jaxpursuit.report import intervals
 from jaxpursuit.runs.atomic import write_json_atomic
 
 
-def combine(records: list[dict]) -> dict:
-    """The same layout as one record, each number replaced by {"mean", "sd", "per_seed"}."""
+def combine(records: list, level: float = intervals.LEVEL) -> dict:
+    """The same layout as one record, each number replaced by `intervals.summary` of it over the records."""
     first = records[0]
     if isinstance(first, dict):
-        return {k: combine([r[k] for r in records]) for k in first if all(k in r for r in records)}
+        return {k: combine([r[k] for r in records], level) for k in first if all(k in r for r in records)}
     if isinstance(first, bool) or not isinstance(first, (int, float)):
         return [r for r in records]
-    mean, sd = mean_sd([float(r) for r in records])
-    return {"mean": float(mean), "sd": float(sd), "per_seed": [float(r) for r in records]}
+    return intervals.summary([float(r) for r in records], level)
 
 
-def record_of(records: list[dict]) -> dict:
-    """One eval record of several seeds' records, as `jaxpursuit.metrics.summarise_seeds` lays it out."""
-    def tree(rs, i):
+def record_of(records: list[dict], level: float = intervals.LEVEL) -> dict:
+    """One eval record of several seeds' records, as `jaxpursuit.metrics.summarise_seeds` lays it out (the
+    means, "spread" the sample sds), with "interval" the figures' intervals at `level`."""
+    def tree(rs, part):
         if isinstance(rs[0], dict):
-            return {k: tree([r[k] for r in rs], i) for k in rs[0] if k not in ("episodes", "per_seed", "spread")}
-        return float(mean_sd([float(r) for r in rs])[i])
+            return {k: tree([r[k] for r in rs], part) for k in rs[0]
+                    if k not in ("episodes", "per_seed", "spread", "interval")}
+        values = [float(r) for r in rs]
+        return list(intervals.interval(values, level)) if part == "interval" else float(mean_sd(values)[part])
 
     return {"episodes": records[0]["episodes"], "seeds": len(records), **tree(records, 0),
-            "spread": tree(records, 1), "per_seed": records}
+            "spread": tree(records, 1), "interval": tree(records, "interval"), "level": level,
+            "per_seed": records}
 
 
-def combine_runs(out: Path, runs: list[Path]) -> dict:
-    summaries = [json.loads((r / "summary.json").read_text()) for r in runs]
-    leagues = [json.loads((r / "league" / "league.json").read_text()) if (r / "league" / "league.json").exists()
-               else None for r in runs]
+def per_seed_summaries(summary: dict) -> list[dict]:
+    """A run's summary.json as one summary per seed: itself for one seed; for a `seeds=K` run, its stage
+    records and Table 4 split into the K seeds' records."""
+    k = summary.get("seeds", 1)
+    if k == 1:
+        return [summary]
+    out = []
+    for i in range(k):
+        one = {**summary, "seeds": 1, "stages": [{**s, "eval": s["eval"]["per_seed"][i]} for s in summary["stages"]]}
+        if "table4" in summary:
+            one["table4"] = {**summary["table4"], "eval": summary["table4"]["eval"]["per_seed"][i]}
+        out.append(one)
+    return out
+
+
+def league_file(run: Path) -> Path | None:
+    """A run's league verdict: league/league.json, or league.json beside a committed copy of its summary."""
+    return next((p for p in (run / "league" / "league.json", run / "league.json") if p.exists()), None)
+
+
+def combine_runs(out: Path, runs: list[Path], level: float = intervals.LEVEL) -> dict:
+    intervals.check_level(level)
+    run_summaries = [json.loads((r / "summary.json").read_text()) for r in runs]
+    summaries = [one for s in run_summaries for one in per_seed_summaries(s)]
+    if len(summaries) < 2:
+        raise ValueError(f"seeds: an interval needs at least 2 seeds, got {len(summaries)} (in {len(runs)} run(s))")
+    leagues = [json.loads(p.read_text()) if (p := league_file(r)) is not None else None for r in runs]
     names = [s["name"] for s in summaries[0]["stages"]]
+
+    def stage(sm: dict, name: str) -> dict:
+        return next(s for s in sm["stages"] if s["name"] == name)
+
     result = {
-        "command": f"python -m jaxpursuit.report seeds {out} {' '.join(map(str, runs))}",
-        "runs": [str(r) for r in runs], "seeds": len(runs),
-        "stages": [{"name": n, "eval": combine([next(s for s in sm["stages"] if s["name"] == n)["eval"]
-                                                for sm in summaries])} for n in names],
-        "wall_time_s": combine([s["wall_time_s"] for s in summaries]),
-        "compilations": [s["compilations"] for s in summaries],
+        "command": f"python -m jaxpursuit.report seeds {out} {' '.join(map(str, runs))}"
+                   + ("" if level == intervals.LEVEL else f" level={level}"),
+        "runs": [str(r) for r in runs], "seeds": len(summaries), "level": level,
+        "stages": [{"name": n, "eval": combine([stage(sm, n)["eval"] for sm in summaries], level)} for n in names],
+        "wall_time_s": [s["wall_time_s"] for s in run_summaries],
+        "compilations": [s["compilations"] for s in run_summaries],
     }
     if all("table4" in s for s in summaries):
         result["table4"] = {"versus": summaries[0]["table4"]["versus"],
-                            "eval": record_of([s["table4"]["eval"] for s in summaries])}
-    if all(lg is not None for lg in leagues):
+                            "eval": record_of([s["table4"]["eval"] for s in summaries], level)}
+    if len(leagues) == len(summaries) and all(lg is not None for lg in leagues):
         result["versus_controllers"] = {"episodes": leagues[0]["episodes"],
-                                        "verdict": combine([lg["verdict"] for lg in leagues])}
+                                        "verdict": combine([lg["verdict"] for lg in leagues], level)}
     out.mkdir(parents=True, exist_ok=True)
-    for run, lg in zip(runs, leagues, strict=True):
+    for run in runs:
         (out / run.name).mkdir(exist_ok=True)
-        shutil.copy(run / "summary.json", out / run.name / "summary.json")
-        if lg is not None:
-            shutil.copy(run / "league" / "league.json", out / run.name / "league.json")
+        for src, name in ((run / "summary.json", "summary.json"), (league_file(run), "league.json")):
+            if src is not None and src.resolve() != (out / run.name / name).resolve():
+                shutil.copy(src, out / run.name / name)
     write_json_atomic(out / "seeds.json", result)
-    stages = [{"name": n, "env_steps": next(s for s in summaries[0]["stages"] if s["name"] == n)["env_steps"],
-               "eval": record_of([next(s for s in sm["stages"] if s["name"] == n)["eval"] for sm in summaries])}
-              for n in names]
+    stages = [{"name": n, "env_steps": stage(summaries[0], n)["env_steps"],
+               "eval": record_of([stage(sm, n)["eval"] for sm in summaries], level)} for n in names]
     write_json_atomic(out / "results.json", stages)
     return result
 

@@ -55,19 +55,26 @@ def until_line(stage: dict) -> str:
     return f"- stage {stage['name']} ({'; '.join(u['criteria'])}): {when}."
 
 
+def share(v: float | dict) -> str:
+    """A rate as the verdict tables show it; over several seeds (`report seeds`' {mean, ci, ...}) the mean
+    with its interval."""
+    if isinstance(v, dict):
+        return f"{v['mean']:.0%} [{v['ci'][0]:.0%}, {v['ci'][1]:.0%}]"
+    return f"{v:.0%}"
+
+
 def verdict_rows(verdict: dict) -> list[str]:
     """A player against each classical controller, as A and as B: P1 (P3), win / draw / loss, its
-    collisions and the standoffs."""
+    collisions and the standoffs (one run's, or several seeds' with their intervals)."""
     rows = ["| controller | as | P1 (P3 as B) | win | draw | loss | own collisions | standoffs |",
             "|---|---|---:|---:|---:|---:|---:|---:|"]
     for label, v in verdict.items():
         for side, p1 in (("A", v["P1_as_A"]), ("B", v["P1_as_B"])):
             if f"win_as_{side}" not in v:  # a matrix made before the outcome measures
-                rows.append(f"| {label} | {side} | {p1:.0%} | – | – | – | – | – |")
+                rows.append(f"| {label} | {side} | {share(p1)} | – | – | – | – | – |")
                 continue
-            rows.append(f"| {label} | {side} | {p1:.0%} | {v[f'win_as_{side}']:.0%} | {v[f'draw_as_{side}']:.0%} | "
-                        f"{v[f'loss_as_{side}']:.0%} | {v[f'collision_as_{side}']:.0%} | "
-                        f"{v[f'standoff_as_{side}']:.0%} |")
+            rows.append(f"| {label} | {side} | {share(p1)} | " + " | ".join(
+                share(v[f"{k}_as_{side}"]) for k in ("win", "draw", "loss", "collision", "standoff")) + " |")
     return rows
 
 
