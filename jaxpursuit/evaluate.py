@@ -7,6 +7,7 @@
     python -m jaxpursuit.evaluate matrix=true run=runs/<name> extra=runs/<baseline>   # cross-play
     python -m jaxpursuit.evaluate run=runs/<name> league=true   # the final actor against every controller
     python -m jaxpursuit.evaluate run=runs/<name> split=validation   # to select on: validation episodes
+    python -m jaxpursuit.evaluate run=runs/<name> exploit=true [exploit_steps=1000000]   # a best response
 
 The record goes to `out` when given, else to runs/<name>/evaluate/eval.json (the evaluation's own folder:
 training's files, its eval.json included, are never written over). `run=` also takes a policy directory,
@@ -17,6 +18,9 @@ evaluation episodes, an animation of the first and the learning curve into runs/
 (with `out`: next to it, in <out stem>_plots/). `league=true` plays the final actor
 against each classical controller as A and as B and prints one table of P1, win, draw and loss rates,
 collisions and standoffs (runs/<name>/league/league.{json,md}, or into the directory `out`).
+`exploit=true` trains a fresh learner from scratch against the final actor, frozen, for `exploit_steps` env
+steps in the final stage's game, and plays the two both ways (runs/<name>/exploit/exploit.json, its metrics
+and learning curve; `jaxpursuit.jobs.exploit`).
 Every evaluation plays the run's test episodes (`eval.seed`, `eval.episodes`: what is reported) unless
 `split=validation` asks for its validation episodes (`eval.validation_seed`, `eval.validation_episodes`:
 what a choice between runs, variants or checkpoints reads); `seed=` and `episodes=` set the split's own.
@@ -37,19 +41,34 @@ from jaxpursuit.runs.checkpoint import CheckpointError
 USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [checkpoint=<step>] [seed=<n>] "
          "[b_mix=[<straight>,<circle>,<random>,<policy>]] [scene=<stage>] [opponent_run=runs/<other> out=<file.json>] "
          "[plots=true [plot_episodes=3]] | matrix=true [run=...] [extra=<run>,...] [episodes=100] [out=<dir>] | "
-         "league=true run=... [episodes=100] [out=<dir>]; any of them [split=test|validation]")
+         "league=true run=... [episodes=100] [out=<dir>] | exploit=true run=... [exploit_steps=1000000] [out=<dir>]; "
+         "any of them [split=test|validation]")
 
 
 def parse(argv: Sequence[str] | None) -> dict[str, str]:
     out = arguments.parse(argv, ("run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out",
-                                 "plots", "plot_episodes", "matrix", "extra", "league", "split"), USAGE,
-                          ints=("episodes", "checkpoint", "seed"), doc=__doc__)
-    for flag in ("matrix", "league"):
+                                 "plots", "plot_episodes", "matrix", "extra", "league", "split", "exploit",
+                                 "exploit_steps"), USAGE,
+                          ints=("episodes", "checkpoint", "seed", "exploit_steps"), doc=__doc__)
+    for flag in ("matrix", "league", "exploit"):
         if out.get(flag, "false") not in ("true", "false"):
             raise SystemExit(f"{flag}: true or false, got {out[flag]!r}")
     if out.get("split", config.TEST) not in config.SPLITS:
         raise SystemExit(f"split: one of {list(config.SPLITS)} (test: what is reported; validation: what "
                          f"selects), got {out['split']!r}")
+    if out.get("exploit") == "true":
+        clash = sorted(set(out) - {"exploit", "exploit_steps", "run", "episodes", "seed", "out", "split"})
+        if clash:
+            raise SystemExit(f"{clash[0]}: not with exploit=true (it takes run, exploit_steps, episodes, seed, out, "
+                             "split)")
+        if "run" not in out:
+            raise SystemExit("run: required with exploit=true (a run directory, a policy directory or shipped)")
+        if int(out.get("exploit_steps", 1)) < 1:
+            raise SystemExit(f"exploit_steps: must be >= 1 (the best response's budget in env steps), got "
+                             f"{out['exploit_steps']}")
+        return out
+    if "exploit_steps" in out:
+        raise SystemExit("exploit_steps: only with exploit=true")
     if out.get("league") == "true":
         clash = sorted(set(out) - {"league", "run", "episodes", "seed", "out", "split"})
         if clash:
@@ -92,6 +111,13 @@ def main(argv: Sequence[str] | None = None) -> dict:
         overrides.append(f"eval.b_mix={b_mix}")
     out = Path(args["out"]) if "out" in args else None
     try:
+        if args.get("exploit") == "true":
+            from jaxpursuit.jobs import exploit  # the training job's modules only here
+
+            record = exploit.exploit_run(args["run"], overrides, out, int(args.get("exploit_steps",
+                                                                                exploit.EXPLOIT_STEPS)), split)
+            print(tables.exploit_markdown(record))
+            return record
         if args.get("league") == "true":
             record = crossplay.league_verdict(args["run"], overrides, out, split)
             print(tables.verdict_markdown(record))

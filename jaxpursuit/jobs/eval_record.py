@@ -22,9 +22,9 @@ POLICY_B = (0.0, 0.0, 0.0, 1.0)  # b_mix: B is always the opponent actor
 
 
 # The evaluation jobs' own folders in a run's directory (training writes none of them): the evaluation
-# record and its figures, the league verdict, the cross-play matrix.
-EVALUATION, LEAGUE, MATRIX = "evaluate", "league", "matrix"
-OWN_FOLDERS = (EVALUATION, LEAGUE, MATRIX)
+# record and its figures, the league verdict, the cross-play matrix, the best response (jobs.exploit).
+EVALUATION, LEAGUE, MATRIX, EXPLOIT = "evaluate", "league", "matrix", "exploit"
+OWN_FOLDERS = (EVALUATION, LEAGUE, MATRIX, EXPLOIT)
 
 
 def holds_a_training_run(directory: Path) -> bool:

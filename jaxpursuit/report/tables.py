@@ -103,3 +103,15 @@ def matrix_markdown(record: dict) -> str:
     lines += ["## A's collision rate\n", table("collision_A"), "## B's collision rate\n", table("collision_B"),
               f"## {final} against the classical controllers\n", *verdict_rows(record["final_vs_classical"])]
     return "\n".join(lines) + "\n"
+
+
+def exploit_markdown(record: dict) -> str:
+    """`evaluate exploit=true`'s table: the frozen final actor against its best response, both ways."""
+    rows = [f"# {record['run']}'s final actor against a best response trained {record['exploit_steps']} env steps "
+            "against it\n", "| the final actor | P1 (P3 as B) | win | own collisions | standoffs |",
+            "|---|---:|---:|---:|---:|"]
+    for key, side in (("frozen_as_A", "as A, the best response B"), ("frozen_as_B", "as B, the best response A")):
+        v = record[key]
+        rows.append(f"| {side} | {v['episode_ratio']:.0%} | {v['win_rate']:.0%} | {v['collision_rate']:.0%} | "
+                    f"{v['standoff_rate']:.0%} |")
+    return "\n".join(rows) + "\n"
