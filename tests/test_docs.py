@@ -314,9 +314,13 @@ def _generated_blocks(text: str) -> list[tuple[str, str]]:
     the script makes: the stage table against the paper and a run's summary row."""
     table = _table_script()
     out = []
-    for m in re.finditer(r"<!-- results: (\S+)[^>]*-->\n(\| [^\n]*)\n(?:\|[^\n]*\n?)*", text):
-        if m.group(2) in (table.STAGE_HEADER, table.SUMMARY_HEADER, table.TABLE4_HEADER):
-            out.append((m.group(0).rstrip("\n"), table.generate(ROOT / m.group(1), m.group(2))))
+    for m in re.finditer(r"<!-- results: (\S+)([^>]*)-->\n(\| [^\n]*)\n(?:\|[^\n]*\n?)*", text):
+        if m.group(3) in (table.STAGE_HEADER, table.SUMMARY_HEADER, table.TABLE4_HEADER):
+            out.append((m.group(0).rstrip("\n"), table.generate(ROOT / m.group(1), m.group(3))))
+        elif m.group(3) == table.PROTOCOLS_HEADER:  # its line names both protocols' seeds.json
+            second = m.group(2).split()[0]
+            out.append((m.group(0).rstrip("\n"), table.protocols_table(ROOT / Path(m.group(1)).parent,
+                                                                        ROOT / Path(second).parent)))
     return out
 
 

@@ -88,3 +88,49 @@ def test_help_lists_every_command(capsys):
     assert done.value.code == 0
     out = capsys.readouterr().out
     assert all(f"jaxpursuit.report {c} " in out for c in ("table", "seeds", "standoff", "variants"))
+
+
+def test_protocols_sets_the_paper_beside_two_seed_summaries_with_intervals_and_verdicts(monkeypatch, capsys):
+    monkeypatch.chdir(ROOT)
+    other = ROOT / "docs" / "results" / "stageall-seeds0-2"
+    text = report_cli.main(["protocols", str(other), str(SEEDS)])
+    lines = text.splitlines()
+    assert lines[1] == paper_table.PROTOCOLS_HEADER and len(lines) == 3 + len(paper_table.PROTOCOL_ROWS)
+    row = dict(zip(("figure", "paper", "a", "a_verdict", "b", "b_verdict"),
+                   (c.strip() for c in lines[9].strip("|").split("|")), strict=True))
+    assert row["figure"] == "Table 4: P1 of the final actor, B A after V" and row["paper"] == "85%"
+    table4 = json.loads((SEEDS / "seeds.json").read_text())["table4"]["eval"]
+    seeds = [r["A"]["episode_ratio"] for r in table4["per_seed"]]
+    assert row["b"] == "84.7% [81%, 88%], worst 81%" and sorted(seeds) == [0.81, 0.85, 0.88]
+    assert row["b_verdict"] == "**not met**"  # the mean 84.7% < 85%
+    assert capsys.readouterr().out.strip() == text
+
+
+def test_variants_over_seeds_are_chosen_on_validation_and_reported_on_test(tmp_path):
+    """Two variants of three seeds each (the committed seeds' copies, one variant's VI validation records
+    made better than the other's): the selection reads validation alone, the table shows test figures."""
+    config_yaml = ROOT / "docs" / "results" / "stageall-seed0-capture" / "config.yaml"
+    runs: dict[str, list] = {"a": [], "b": []}
+    for name, p1 in (("a", 0.6), ("b", 0.7)):
+        for copy in sorted(SEEDS.glob("stageall-seed*")):
+            run = tmp_path / name / copy.name
+            (run / "league").mkdir(parents=True)
+            summary = json.loads((copy / "summary.json").read_text())
+            summary["stages"][-1]["validation"] = {**summary["stages"][-1]["eval"],
+                                                   "A": {**summary["stages"][-1]["eval"]["A"], "episode_ratio": p1}}
+            (run / "summary.json").write_text(json.dumps(summary))
+            shutil.copy(copy / "league.json", run / "league" / "league.json")
+            shutil.copy(config_yaml, run / "config.yaml")
+            runs[name].append(run)
+    out = tmp_path / "variants.json"
+    result = report_cli.main(["variants", str(out), *(f"{k}={','.join(map(str, v))}" for k, v in runs.items())])
+    assert result["selected"]["variant"] == "b" and result["selected"]["by"] == "validation A.episode_ratio"
+    assert result["selected"]["scores"] == pytest.approx({"a": 0.6, "b": 0.7})
+    a = result["variants"][0]
+    assert a["seeds"] == 3 and a["vi_eval"]["A"]["episode_ratio"] == pytest.approx(0.8466667, abs=1e-6)  # test
+    table = paper_table_rows(report_cli.variants.markdown(result))
+    assert table[0][0] == "a" and table[1][0] == "**b**" and table[0][7] == "85% [81%, 88%]"
+
+
+def paper_table_rows(markdown: str) -> list[list[str]]:
+    return [[c.strip() for c in line.strip("|").split("|")] for line in markdown.splitlines()[2:]]

@@ -2,8 +2,9 @@
 
     python -m jaxpursuit.report table FILE [table4]         # a run's stages against Tables 2-4 (or Table 4)
     python -m jaxpursuit.report seeds OUT_DIR RUN_DIR... [level=0.95]   # several seeds as one result, with intervals
+    python -m jaxpursuit.report protocols PAPER_DIR LEAGUE_DIR  # the paper beside both protocols' seeds
     python -m jaxpursuit.report standoff RUN OUT.json        # why the last stage's episodes end in standoffs
-    python -m jaxpursuit.report variants OUT.json NAME=RUN_DIR ...   # stage VI trained several ways
+    python -m jaxpursuit.report variants OUT.json NAME=RUN_DIR[,...] ...   # stage VI trained several ways
 
 Run from the repository's root: the tables' result lines name files from there.
 """
@@ -30,6 +31,10 @@ def main(argv: Sequence[str] | None = None) -> object:
         text = paper_table.table4_table(Path(rest[0])) if rest[1:] else paper_table.generate(Path(rest[0]))
         print(text)
         return text
+    if command == "protocols" and len(rest) == 2:
+        text = paper_table.protocols_table(Path(rest[0]), Path(rest[1]))
+        print(text)
+        return text
     if command == "seeds" and len(rest) >= 2:
         levels = [a for a in rest[1:] if a.startswith("level=")]
         try:
@@ -43,7 +48,7 @@ def main(argv: Sequence[str] | None = None) -> object:
         result = standoff.standoff_record(rest[0], Path(rest[1]))
     elif command == "variants" and len(rest) >= 2 and all("=" in a for a in rest[1:]):
         runs = dict(a.split("=", 1) for a in rest[1:])
-        result = variants.collect(Path(rest[0]), {k: Path(v) for k, v in runs.items()})
+        result = variants.collect(Path(rest[0]), {k: [Path(p) for p in v.split(",") if p] for k, v in runs.items()})
         print(variants.markdown(result))
         return result
     else:

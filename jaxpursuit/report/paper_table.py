@@ -180,3 +180,48 @@ def generate(path: Path, header: str | None = None) -> str:
         return table4_table(path)
     return summary_table(path) if path.name == "summary.json" else table(path)
 
+
+
+# The figures set side by side for the paper and each protocol: (label, stage record or "table4", figure).
+PROTOCOL_ROWS = (("Table 2: p1 after II", "II", "A.time_ratio"), ("Table 2: P1 after II", "II", "A.episode_ratio"),
+                 ("Table 3: p1 after IV", "IV", "A.time_ratio"), ("Table 3: P1 after IV", "IV", "A.episode_ratio"),
+                 ("A collisions after IV", "IV", "A.collision_rate"),
+                 ("Table 4: P1 after V, B A after IV", "V", "A.episode_ratio"),
+                 ("Table 4: P1 of the final actor, B A after V", "table4", "A.episode_ratio"),
+                 ("A collisions after VI", "VI", "A.collision_rate"), ("standoffs after VI", "VI", "standoff_rate"))
+PROTOCOLS_HEADER = "| figure | the paper | `protocol=paper` | | `protocol=league` | |"
+HIGHER_IS_WORSE = ("collision_rate", "standoff_rate")
+
+
+def seed_cell(values: list[float], target: dict | None, figure: str) -> str:
+    """Several seeds' figure: the mean, its interval and the worst seed (by the target's side, else by the
+    figure's: more collisions or standoffs is worse)."""
+    s = intervals.summary(values)
+    side = target if target is not None else ({"max": 0} if figure.endswith(HIGHER_IS_WORSE) else {"min": 0})
+    return f"{pct(s['mean'])} [{pct(s['ci'][0])}, {pct(s['ci'][1])}], worst {pct(intervals.worst(values, side))}"
+
+
+def protocols_table(paper_run: Path, league_run: Path) -> str:
+    """The paper's figures beside those of `protocol=paper` and `protocol=league` over their seeds (each a
+    `python -m jaxpursuit.report seeds` directory: its seeds.json), each with its verdict by the rule of
+    `intervals` where the figure has a target (docs/results/targets.json)."""
+    paper = {s["name"]: s for s in json.loads(targets_file().read_text())["stages"]}
+    runs = [json.loads((Path(p) / "seeds.json").read_text()) for p in (paper_run, league_run)]
+    files = [(Path(p) / "seeds.json").resolve().relative_to(root()) for p in (paper_run, league_run)]
+    lines = [f"<!-- results: {files[0]} {files[1]} {targets_file().relative_to(root())} -->",
+             PROTOCOLS_HEADER, "|---|---:|---:|---|---:|---|"]
+    for label, where, figure in PROTOCOL_ROWS:
+        car, _, key = figure.rpartition(".")
+        given = paper.get(where, {}).get("paper", {}).get(car, {}).get(key)
+        target = next((t for t in paper.get(where, {}).get("targets", [])
+                       if t["field"] == f"eval.{figure}" and ("min" in t or "max" in t)), None)
+        cells = [label, "–" if given is None else pct(given)]
+        for data in runs:
+            record = data["table4"]["eval"] if where == "table4" else next(
+                s["eval"] for s in data["stages"] if s["name"] == where)
+            values = ([field(r, figure) for r in record["per_seed"]] if where == "table4"
+                      else field(record, figure)["per_seed"])
+            cells += [seed_cell(values, target, figure),
+                      "" if target is None else ("met" if intervals.met(values, target) else "**not met**")]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

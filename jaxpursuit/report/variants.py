@@ -1,13 +1,18 @@
-"""Stage VI trained several ways from one end of stage V: which B, which reward; one record per variant.
+"""Stage VI trained several ways from one end of stage V: which B, which reward; one record per variant,
+over one seed or several, chosen on validation episodes and reported on test episodes.
 
-    python -m jaxpursuit.train stage=I..V run.name=base                              # once
+    python -m jaxpursuit.train stage=I..V run.name=base seed=<k>                     # once per seed
     python -m jaxpursuit.train stage=VI curriculum.init_from=runs/base run.name=<name> <overrides>
     python -m jaxpursuit.evaluate run=runs/<name> league=true                        # for each variant
-    python -m jaxpursuit.report variants OUT.json name=RUN_DIR ...                    # this file
+    python -m jaxpursuit.evaluate run=runs/<name> league=true split=validation       # to choose on
+    python -m jaxpursuit.report variants OUT.json name=RUN_DIR[,RUN_DIR...] ...       # this file
 
 For each variant: its stage VI's settings (read from its saved config.yaml; `vi_env` is the stage's own
-env values whole), its end-of-VI evaluation (the final actor against A after V, VI's 100 episodes) and its
-final actor against each classical controller as A and as B (its league/league.json).
+env values whole; its runs must agree), its end-of-VI evaluation on the test episodes (the final actor
+against A after V) and its final actor against each classical controller as A and as B (league/league.json),
+one run's records or, over several seeds, their means with intervals (`seed_summary`). `selected` names
+the variant with the highest mean P1 against A after V on the validation episodes (each run's VI
+`validation` record), the one choice this comparison makes; none where a run has no validation record.
 """
 
 import json
@@ -15,7 +20,10 @@ from pathlib import Path
 
 import yaml
 
+from jaxpursuit.report import seed_summary
 from jaxpursuit.runs.atomic import write_json_atomic
+
+SELECT_BY = "A.episode_ratio"  # of VI's validation record: P1 against A after V
 
 
 def vi_settings(run: Path) -> dict:
@@ -34,32 +42,64 @@ def pct(x: float) -> str:
     return f"{100 * x:.0f}%"
 
 
+def mean_of(x: float | dict) -> float:
+    """A figure of one run, or the mean of several seeds' ({mean, ...})."""
+    return x["mean"] if isinstance(x, dict) else x
+
+
+def shown(x: float | dict) -> str:
+    return f"{pct(x['mean'])} [{pct(x['ci'][0])}, {pct(x['ci'][1])}]" if isinstance(x, dict) else pct(x)
+
+
 def markdown(result: dict) -> str:
-    """The Results page's table of the variants: against A after V, and against proportional navigation."""
+    """The Results page's table of the variants: against A after V, and against proportional navigation;
+    over several seeds each cell is the mean [its interval], and the selected variant is in bold."""
     lines = ["| variant | VI's B | k_rel | stall_cost | capture_reward | collision_penalty | v_min | P1 vs A(V) "
              "| win vs A(V) | A collisions | standoffs | P1 as A vs PN | win as A vs PN | A collisions vs PN "
              "| P3 as B vs PN |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    chosen = (result.get("selected") or {}).get("variant")
     for v in result["variants"]:
         e, pn = v["vi_eval"], v["versus_controllers"]["prop. navigation"]
-        lines.append(f"| {v['variant']} | {'league' if v['league'] else 'A after V'} | {v['k_rel']:g} | "
+        if "interval" in e:  # several seeds' stage record: means, with "interval"
+            e = {car: {k: {"mean": x, "ci": e["interval"][car][k]} for k, x in e[car].items()} for car in ("A",)} | {
+                "standoff_rate": {"mean": e["standoff_rate"], "ci": e["interval"]["standoff_rate"]}}
+        name = f"**{v['variant']}**" if v["variant"] == chosen else v["variant"]
+        lines.append(f"| {name} | {'league' if v['league'] else 'A after V'} | {v['k_rel']:g} | "
                      f"{v['stall_cost']:g} | {v.get('capture_reward', 0.0):g} | {v.get('collision_penalty', 50.0):g} | "
                      f"{v.get('v_min', 0.0):g} | "
-                     f"{pct(e['A']['episode_ratio'])} | {pct(e['A']['win_rate'])} | {pct(e['A']['collision_rate'])} | "
-                     f"{pct(e['standoff_rate'])} | {pct(pn['P1_as_A'])} | {pct(pn['win_as_A'])} | "
-                     f"{pct(pn['collision_as_A'])} | {pct(pn['P1_as_B'])} |")
+                     f"{shown(e['A']['episode_ratio'])} | {shown(e['A']['win_rate'])} | "
+                     f"{shown(e['A']['collision_rate'])} | {shown(e['standoff_rate'])} | {shown(pn['P1_as_A'])} | "
+                     f"{shown(pn['win_as_A'])} | {shown(pn['collision_as_A'])} | {shown(pn['P1_as_B'])} |")
     return "\n".join(lines)
 
 
-def collect(out: Path, runs: dict[str, Path]) -> dict:
-    variants = []
-    for name, run in runs.items():
-        summary = json.loads((run / "summary.json").read_text())
-        league = json.loads((run / "league" / "league.json").read_text())
-        variants.append({"variant": name, **vi_settings(run), "vi_eval": summary["stages"][-1]["eval"],
-                         "versus_controllers": league["verdict"]})
+def variant(name: str, runs: list[Path]) -> dict:
+    settings = [vi_settings(r) for r in runs]
+    if any(s != settings[0] for s in settings):
+        raise ValueError(f"{name}: its runs differ in stage VI's settings: {[str(r) for r in runs]}")
+    summaries = [json.loads((r / "summary.json").read_text()) for r in runs]
+    verdicts = [json.loads((r / "league" / "league.json").read_text())["verdict"] for r in runs]
+    tests = [s["stages"][-1]["eval"] for s in summaries]
+    validation = [s["stages"][-1].get("validation") for s in summaries]
+    one = len(runs) == 1
+    out = {"variant": name, **settings[0], "runs": [str(r) for r in runs], "seeds": len(runs),
+           "vi_eval": tests[0] if one else seed_summary.record_of(tests),
+           "versus_controllers": verdicts[0] if one else seed_summary.combine(verdicts)}
+    if all(v is not None for v in validation):
+        out["vi_validation"] = validation[0] if one else seed_summary.record_of(validation)
+    return out
+
+
+def collect(out: Path, runs: dict[str, list[Path]]) -> dict:
+    variants = [variant(name, dirs) for name, dirs in runs.items()]
     result = {"command": "python -m jaxpursuit.report variants " + str(out) + " " +
-              " ".join(f"{k}={v}" for k, v in runs.items()), "variants": variants}
+              " ".join(f"{k}={','.join(map(str, v))}" for k, v in runs.items()), "variants": variants,
+              "selected": None}
+    if all("vi_validation" in v for v in variants):
+        car, key = SELECT_BY.split(".")
+        scores = {v["variant"]: mean_of(v["vi_validation"][car][key]) for v in variants}
+        result["selected"] = {"variant": max(scores, key=scores.get), "by": f"validation {SELECT_BY}",
+                              "scores": scores}
     write_json_atomic(out, result)
     return result
-
