@@ -72,3 +72,26 @@ def test_bad_input_is_refused(tmp_path):
     with pytest.raises(SystemExit, match="x must be"):
         plotting.main([f"runs={run}", f"out={tmp_path / 'x.png'}", "x=time"])
     assert plotting.main([f"runs={run}", f"out={tmp_path / 'x.png'}"]).exists()
+
+
+def test_seed_curves_draw_each_groups_mean_and_the_range_of_its_seeds(tmp_path):
+    groups = [[write_run(tmp_path / f"{name}{k}", stages) for k in range(3)]
+              for name, stages in (("prog", ["I", "II"]), ("base", ["baseline", "baseline"]))]
+    fig = curves.seed_curves_figure(groups, ["progressive", "non-progressive"])
+    ax = fig.axes[0]
+    assert [line.get_label() for line in ax.get_lines()] == ["progressive (3 seeds)", "non-progressive (3 seeds)"]
+    assert len(ax.collections) == 2  # one band per curve
+    # the seeds are the same hand-made run here (one rng seed), so their mean is each one's smoothed curve
+    lines = [json.loads(x) for x in (groups[0][0] / "metrics.jsonl").read_text().splitlines()[:-1]]
+    kept = [r for r in lines if r["episodes"] > 0]
+    ys = curves.smooth_stages(np.array([r["mean_return"] for r in kept]), [r["stage"] for r in kept],
+                              max(1, len(kept) // 20))
+    np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), ys)
+    out = plotting.main([f"runs={','.join(str(r) for g in groups for r in g)}", "seeds=3",
+                         "labels=progressive,non-progressive", f"out={tmp_path / 'fig6.png'}"])
+    assert out.read_bytes().startswith(PNG)
+    with pytest.raises(SystemExit, match="seeds: 6 runs do not split into curves of 4 seeds each"):
+        plotting.main([f"runs={','.join(str(r) for g in groups for r in g)}", "seeds=4", f"out={tmp_path / 'x.png'}"])
+    with pytest.raises(SystemExit, match="labels: 1 labels for 2 curves"):
+        plotting.main([f"runs={','.join(str(r) for g in groups for r in g)}", "seeds=3", "labels=a",
+                       f"out={tmp_path / 'x.png'}"])

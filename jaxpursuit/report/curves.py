@@ -5,6 +5,8 @@ that ended in it, and how many) and draws the return per episode against episode
 line per run on one axis: the raw per-chunk values faint, a moving average over about 5% of the run
 on top (within each stage), a band of one sample standard deviation (ddof=1) over the seeds for a
 `seeds=K` run, and the stage boundaries of a curriculum run as dotted lines named by stage.
+`seed_curves` draws one curve per group of runs (the seeds of one config, trained apart): the mean over
+them against env steps, smoothed, with a band from the lowest to the highest seed.
 """
 
 from __future__ import annotations
@@ -88,6 +90,40 @@ def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | Non
                     title: str = "Return per episode during training") -> Path:
     """`learning_curves_figure` written to `out` as PNG (the paper's Figure 6); returns `out`."""
     return save(learning_curves_figure(runs, labels, x, title), out)
+
+
+def seed_curves_figure(groups: Sequence[Sequence[Path]], labels: Sequence[str],
+                       title: str = "Return per episode during training, over seeds") -> Figure:
+    """One curve per group of runs (the seeds of one config): at each chunk that every run of the group
+    logged, the mean over them of the chunk's return per episode (each run smoothed over about 5% of it,
+    within stages), and a band from the lowest seed to the highest."""
+    fig = Figure(figsize=(8, 4.5), dpi=120)
+    ax = fig.subplots()
+    for i, (runs, label) in enumerate(zip(groups, labels, strict=True)):
+        curves = []
+        for run in runs:
+            lines = [r for r in MetricsLog(Path(run) / "metrics.jsonl").read() if r["episodes"] > 0]
+            if not lines:
+                raise ValueError(f"{run}: no finished episodes in metrics.jsonl to plot")
+            ys = np.array([r["mean_return"] for r in lines])
+            smoothed = smooth_stages(ys, [r["stage"] for r in lines], max(1, len(ys) // 20))
+            curves.append(dict(zip((r["env_steps"] for r in lines), smoothed, strict=True)))
+        steps = sorted(set.intersection(*(set(c) for c in curves)))
+        ys = np.array([[c[s] for s in steps] for c in curves])
+        ax.plot(steps, ys.mean(axis=0), color=f"C{i}", linewidth=2.0, label=f"{label} ({len(runs)} seeds)")
+        ax.fill_between(steps, ys.min(axis=0), ys.max(axis=0), color=f"C{i}", alpha=0.2, linewidth=0)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("return per episode")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def seed_curves(groups: Sequence[Sequence[Path]], out: Path, labels: Sequence[str]) -> Path:
+    """`seed_curves_figure` written to `out` as PNG; returns `out`."""
+    return save(seed_curves_figure(groups, labels), out)
 
 
 def league_curves_figure(run: Path, names: Sequence[str]) -> Figure:
