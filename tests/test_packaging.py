@@ -19,7 +19,8 @@ def test_the_built_wheel_trains_evaluates_and_exports_without_the_checkout(tmp_p
     assert build.returncode == 0, build.stderr[-3000:]
     (wheel,) = wheels.glob("jaxpursuit-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
-    assert {f"jaxpursuit/configs/{n}.yaml" for n in ("train", "env", "sac", "crossq", "curriculum")} <= set(names)
+    assert {f"jaxpursuit/configs/{n}.yaml" for n in ("train", "env", "sac", "crossq", "curriculum",
+                                                      "protocols/paper", "protocols/league")} <= set(names)
     assert "jaxpursuit/runs/shipped/stageall-seed0/policy.msgpack" in names
     site = tmp_path / "site"
     install = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site),
@@ -31,9 +32,11 @@ def test_the_built_wheel_trains_evaluates_and_exports_without_the_checkout(tmp_p
     code = f"""
 import json, sys
 import jaxpursuit
+import jaxpursuit.config
 from jaxpursuit import evaluate, export, train
 assert jaxpursuit.__file__.startswith({str(site)!r}), jaxpursuit.__file__
 summary = train.main({run!r})
+assert jaxpursuit.config.load(["protocol=paper"]).env.obs_mode == "paper"  # the presets came with the wheel
 record = evaluate.main(["run=shipped", "out=shipped-eval.json"])  # 100 episodes: test_policy's program
 export.main(["run=shipped", "out=actor.npz"])
 print(json.dumps({{"complete": summary["complete"], "episodes": record["episodes"]}}))
