@@ -12,7 +12,8 @@ sweep: {}              # per-seed values of traced learner keys, e.g. seeds=3 sw
 resume: false          # continue runs/<name> from its last complete checkpoint
 
 run:
-  name: null           # null = "stage<stage>-seed<seed>" ("-seeds<first>-<last>" for seeds > 1)
+  name: null           # null = "stage<stage>-seed<seed>" ("stageall-paper-seed0" for protocol=paper, "-baseline"
+                       # for curriculum=none, "-seeds<first>-<last>" for seeds > 1)
   dir: runs            # run directories live here: runs/<name>/{config.yaml, metrics.jsonl, checkpoints/, ...}
 
 train:

@@ -32,6 +32,8 @@ def main(argv: Sequence[str] | None = None) -> Path:
     if k < 1 or len(runs) % k:
         raise SystemExit(f"seeds: {len(runs)} runs do not split into curves of {k} seeds each")
     curves = len(runs) // k
+    if k > 1 and args.get("x", "env_steps") != "env_steps":
+        raise SystemExit("x: curves over seeds are drawn against env steps (x=env_steps)")
     if labels is not None and len(labels) != curves:
         raise SystemExit(f"labels: {len(labels)} labels for {curves} curves")
     try:

@@ -280,3 +280,19 @@ def test_validation_and_test_episodes_are_disjoint():
     assert not {tuple(x) for x in starts[0]} & {tuple(x) for x in starts[1]}
     with pytest.raises(ValueError, match="split: 'train' is not one of"):
         config.episode_set(cfg.eval, "train")
+
+
+def test_a_resume_keeps_the_validation_episodes_that_until_checks_read(tmp_path):
+    args = [f"run.dir={tmp_path}", "run.name=r", "stage=I", "curriculum.stages.I.until=[A.episode_ratio >= 0.9]"]
+    saved = tmp_path / "r" / config.SAVED_CONFIG
+    saved.parent.mkdir()
+    saved.write_text(config.to_yaml(config.load(args)))
+    assert config.training_config([*args, "resume=true", "eval.seed=7"]).eval.seed == 7  # the test set may change
+    with pytest.raises(config.ConfigError, match="^eval.validation_episodes: cannot change on resume"):
+        config.training_config([*args, "resume=true", "eval.episodes=50"])  # null: the validation count follows
+    with pytest.raises(config.ConfigError, match="^eval.validation_seed: cannot change on resume"):
+        config.training_config([*args, "resume=true", "eval.validation_seed=8"])
+    plain = [f"run.dir={tmp_path}", "run.name=p", "stage=I"]  # no until: nothing reads the validation episodes
+    (tmp_path / "p").mkdir()
+    (tmp_path / "p" / config.SAVED_CONFIG).write_text(config.to_yaml(config.load(plain)))
+    assert config.training_config([*plain, "resume=true", "eval.episodes=50"]).eval.episodes == 50

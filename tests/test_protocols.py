@@ -116,3 +116,19 @@ def test_an_old_run_config_migrates_to_the_league_protocol():
 def test_the_preset_files_are_package_data():
     text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
     assert re.search(r'"configs/protocols/\*\.yaml"', text)
+
+
+def test_a_paper_run_is_named_for_its_protocol():
+    assert config.load(["protocol=paper", "stage=all"]).run.name == "stageall-paper-seed0"
+    assert config.load(["stage=all"]).run.name == "stageall-seed0"
+
+
+def test_the_defaults_own_protocol_is_applied_as_its_preset(tmp_path):
+    import shutil
+
+    configs = tmp_path / "configs"
+    shutil.copytree(config.CONFIG_DIR, configs)
+    train = configs / "train.yaml"
+    train.write_text(train.read_text().replace("protocol: league ", "protocol: paper  "))
+    cfg = config.load([], config_dir=configs)
+    assert cfg.protocol == "paper" and cfg.env.obs_mode == "paper" and cfg.curriculum.stages["VI"].league is False

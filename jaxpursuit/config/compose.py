@@ -100,15 +100,14 @@ def _start(base: Base, config_dir: Path) -> Any:
 
 
 def _with_protocol(start: dict, name: str | None, fresh: bool, config_dir: Path) -> dict:
-    """The defaults with protocol `name`'s preset (a saved or given config keeps the protocol it ran)."""
-    if name is None or name == start.get("protocol"):
-        if name is not None:
-            protocols.preset(name, config_dir)  # still a known one
-        return start
-    if not fresh:
+    """The defaults with the preset of protocol `name` (else of the defaults' own `protocol`); a saved or
+    given config keeps the protocol it ran."""
+    if fresh:
+        return protocols.apply(start, name or start["protocol"], config_dir)
+    if name is not None and name != start.get("protocol"):
         raise ConfigError(f"protocol: this config ran protocol={start.get('protocol')!r}, not {name!r}; a run's "
                           "protocol cannot change (start a new run.name with the protocol instead)")
-    return protocols.apply(start, name, config_dir)
+    return start
 
 
 def _merged(overrides: Sequence[str], base: Base, config_dir: Path) -> DictConfig:
@@ -157,8 +156,9 @@ def load(overrides: Sequence[str] = (), base: Base = None, config_dir: Path = CO
     merged = _merged(overrides, base, config_dir)
     if merged.run.name is None:
         baseline = "" if merged.curriculum.progressive else "-baseline"
+        protocol = "" if merged.protocol == "league" else f"-{merged.protocol}"  # league: the default's name
         seeds = f"seed{merged.seed}" if merged.seeds == 1 else f"seeds{merged.seed}-{merged.seed + merged.seeds - 1}"
-        merged = OmegaConf.merge(merged, {"run": {"name": f"stage{merged.stage}{baseline}-{seeds}"}})
+        merged = OmegaConf.merge(merged, {"run": {"name": f"stage{merged.stage}{protocol}{baseline}-{seeds}"}})
     tree = OmegaConf.to_object(merged)
     cfg = Config(**{f.name: _frozen(getattr(tree, f.name)) for f in dataclasses.fields(tree)})
     if join is not None:

@@ -26,7 +26,8 @@ ADDED = {
     "dist.num_processes": 1,
     "dist.process_id": None,
     "eval.table4": None,
-    # the validation episodes (a run saved before them checked its until criteria on eval.seed's episodes)
+    # the validation episodes: a run saved before them checked its until criteria on eval.seed's episodes,
+    # so one resumed mid-stage checks the rest of that stage on these (its reported test episodes stay)
     "eval.validation_episodes": None,
     "eval.validation_seed": 54321,
     # the paper's reward (25), before the levers against standoffs

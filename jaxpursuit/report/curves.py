@@ -109,6 +109,8 @@ def seed_curves_figure(groups: Sequence[Sequence[Path]], labels: Sequence[str],
             smoothed = smooth_stages(ys, [r["stage"] for r in lines], max(1, len(ys) // 20))
             curves.append(dict(zip((r["env_steps"] for r in lines), smoothed, strict=True)))
         steps = sorted(set.intersection(*(set(c) for c in curves)))
+        if not steps:
+            raise ValueError(f"{label}: its runs share no logged env step (other num_envs or iters_per_chunk?)")
         ys = np.array([[c[s] for s in steps] for c in curves])
         ax.plot(steps, ys.mean(axis=0), color=f"C{i}", linewidth=2.0, label=f"{label} ({len(runs)} seeds)")
         ax.fill_between(steps, ys.min(axis=0), ys.max(axis=0), color=f"C{i}", alpha=0.2, linewidth=0)

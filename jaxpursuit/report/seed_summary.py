@@ -54,11 +54,15 @@ def per_seed_summaries(summary: dict) -> list[dict]:
     k = summary.get("seeds", 1)
     if k == 1:
         return [summary]
+
+    def split(entry: dict, i: int) -> dict:  # seed i's records of a stage (or Table 4) entry
+        return {**entry, **{key: entry[key]["per_seed"][i] for key in ("eval", "validation") if key in entry}}
+
     out = []
     for i in range(k):
-        one = {**summary, "seeds": 1, "stages": [{**s, "eval": s["eval"]["per_seed"][i]} for s in summary["stages"]]}
+        one = {**summary, "seeds": 1, "stages": [split(s, i) for s in summary["stages"]]}
         if "table4" in summary:
-            one["table4"] = {**summary["table4"], "eval": summary["table4"]["eval"]["per_seed"][i]}
+            one["table4"] = split(summary["table4"], i)
         out.append(one)
     return out
 

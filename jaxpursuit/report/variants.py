@@ -4,7 +4,6 @@ over one seed or several, chosen on validation episodes and reported on test epi
     python -m jaxpursuit.train stage=I..V run.name=base seed=<k>                     # once per seed
     python -m jaxpursuit.train stage=VI curriculum.init_from=runs/base run.name=<name> <overrides>
     python -m jaxpursuit.evaluate run=runs/<name> league=true                        # for each variant
-    python -m jaxpursuit.evaluate run=runs/<name> league=true split=validation       # to choose on
     python -m jaxpursuit.report variants OUT.json name=RUN_DIR[,RUN_DIR...] ...       # this file
 
 For each variant: its stage VI's settings (read from its saved config.yaml; `vi_env` is the stage's own
@@ -78,7 +77,11 @@ def variant(name: str, runs: list[Path]) -> dict:
     settings = [vi_settings(r) for r in runs]
     if any(s != settings[0] for s in settings):
         raise ValueError(f"{name}: its runs differ in stage VI's settings: {[str(r) for r in runs]}")
-    summaries = [json.loads((r / "summary.json").read_text()) for r in runs]
+    summaries = [one for r in runs
+                 for one in seed_summary.per_seed_summaries(json.loads((r / "summary.json").read_text()))]
+    if len(summaries) != len(runs):
+        raise ValueError(f"{name}: a run of several seeds (seeds=K) has one league verdict, of its seed 0; pass "
+                         "one run per seed")
     verdicts = [json.loads((r / "league" / "league.json").read_text())["verdict"] for r in runs]
     tests = [s["stages"][-1]["eval"] for s in summaries]
     validation = [s["stages"][-1].get("validation") for s in summaries]
