@@ -284,8 +284,9 @@ README_TABLE = "docs/results/stageall-seed0-capture/results.json docs/results/ta
 
 
 def _readme_results_table() -> str:
-    """The README's table against the paper, with its line and the command that made it."""
-    text = (ROOT / "README.md").read_text()
+    """The Results page's table of the default run against the paper, with its line and the command that
+    made it."""
+    text = (ROOT / "docs" / "results.md").read_text()
     start = text.index(f"<!-- results: {README_TABLE} -->")
     return "`python -m jaxpursuit.train stage=all`\n\n" + text[start:text.index("\n\n", start)]
 
@@ -346,7 +347,7 @@ def test_the_table_script_prints_a_table_the_check_accepts():
     table = _table_script()
     printed = table.table(ROOT / "docs" / "results" / "stageall-seed0-capture" / "results.json")
     assert not [e for t in tables("`python -m jaxpursuit.train stage=all`\n\n" + printed) for e in check(t)]
-    assert printed in (ROOT / "README.md").read_text()
+    assert printed in (ROOT / "docs" / "results.md").read_text()
 
 
 def test_the_results_copy_is_the_shipped_policy_s_record():
