@@ -46,6 +46,25 @@ def smooth_stages(y: np.ndarray, stages: Sequence[str], window: int) -> np.ndarr
     return out
 
 
+def finished_lines(run: Path) -> list[dict]:
+    """A run's metrics lines with finished episodes (ValueError, naming the run, where there are none)."""
+    lines = [r for r in MetricsLog(Path(run) / "metrics.jsonl").read() if r["episodes"] > 0]
+    if not lines:
+        raise ValueError(f"{run}: no finished episodes in metrics.jsonl to plot")
+    return lines
+
+
+def finished_figure(fig: Figure, ax, xlabel: str, title: str) -> Figure:
+    """The learning curves' axes labelled, titled, gridded and with their legend."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("return per episode")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
 def learning_curves_figure(runs: Sequence[Path], labels: Sequence[str] | None = None, x: str = "episodes",
                            title: str = "Return per episode during training") -> Figure:
     """The runs' learning curves on one axis (the paper's Figure 6): per run its raw line (faint), its
@@ -56,9 +75,7 @@ def learning_curves_figure(runs: Sequence[Path], labels: Sequence[str] | None = 
     fig = Figure(figsize=(8, 4.5), dpi=120)
     ax = fig.subplots()
     for i, (run, label) in enumerate(zip(runs, labels, strict=True)):
-        lines = [r for r in MetricsLog(Path(run) / "metrics.jsonl").read() if r["episodes"] > 0]
-        if not lines:
-            raise ValueError(f"{run}: no finished episodes in metrics.jsonl to plot")
+        lines = finished_lines(run)
         color = f"C{i}"
         xs = np.cumsum([r["episodes"] for r in lines]) if x == "episodes" else np.array([r["env_steps"] for r in lines])
         ys = np.array([r["mean_return"] for r in lines])
@@ -77,13 +94,7 @@ def learning_curves_figure(runs: Sequence[Path], labels: Sequence[str] | None = 
                 ax.axvline(at, color=color, linestyle=":", linewidth=1.0)
             ax.text(at, 0.99 - 0.05 * i, f" {stages[j]}", color=color, va="top", fontsize=8,
                     transform=ax.get_xaxis_transform())
-    ax.set_xlabel("episodes" if x == "episodes" else "env steps")
-    ax.set_ylabel("return per episode")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    return fig
+    return finished_figure(fig, ax, "episodes" if x == "episodes" else "env steps", title)
 
 
 def learning_curves(runs: Sequence[Path], out: Path, labels: Sequence[str] | None = None, x: str = "episodes",
@@ -102,9 +113,7 @@ def seed_curves_figure(groups: Sequence[Sequence[Path]], labels: Sequence[str],
     for i, (runs, label) in enumerate(zip(groups, labels, strict=True)):
         curves = []
         for run in runs:
-            lines = [r for r in MetricsLog(Path(run) / "metrics.jsonl").read() if r["episodes"] > 0]
-            if not lines:
-                raise ValueError(f"{run}: no finished episodes in metrics.jsonl to plot")
+            lines = finished_lines(run)
             ys = np.array([r["mean_return"] for r in lines])
             smoothed = smooth_stages(ys, [r["stage"] for r in lines], max(1, len(ys) // 20))
             curves.append(dict(zip((r["env_steps"] for r in lines), smoothed, strict=True)))
@@ -114,13 +123,7 @@ def seed_curves_figure(groups: Sequence[Sequence[Path]], labels: Sequence[str],
         ys = np.array([[c[s] for s in steps] for c in curves])
         ax.plot(steps, ys.mean(axis=0), color=f"C{i}", linewidth=2.0, label=f"{label} ({len(runs)} seeds)")
         ax.fill_between(steps, ys.min(axis=0), ys.max(axis=0), color=f"C{i}", alpha=0.2, linewidth=0)
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("return per episode")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    return fig
+    return finished_figure(fig, ax, "env steps", title)
 
 
 def seed_curves(groups: Sequence[Sequence[Path]], out: Path, labels: Sequence[str]) -> Path:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import yaml
 
-from jaxpursuit.report import seed_summary
+from jaxpursuit.report import seed_summary, tables
 from jaxpursuit.runs.atomic import write_json_atomic
 
 SELECT_BY = "A.episode_ratio"  # of VI's validation record: P1 against A after V
@@ -46,10 +46,6 @@ def mean_of(x: float | dict) -> float:
     return x["mean"] if isinstance(x, dict) else x
 
 
-def shown(x: float | dict) -> str:
-    return f"{pct(x['mean'])} [{pct(x['ci'][0])}, {pct(x['ci'][1])}]" if isinstance(x, dict) else pct(x)
-
-
 def markdown(result: dict) -> str:
     """The Results page's table of the variants: against A after V, and against proportional navigation;
     over several seeds each cell is the mean [its interval], and the selected variant is in bold."""
@@ -67,9 +63,9 @@ def markdown(result: dict) -> str:
         lines.append(f"| {name} | {'league' if v['league'] else 'A after V'} | {v['k_rel']:g} | "
                      f"{v['stall_cost']:g} | {v.get('capture_reward', 0.0):g} | {v.get('collision_penalty', 50.0):g} | "
                      f"{v.get('v_min', 0.0):g} | "
-                     f"{shown(e['A']['episode_ratio'])} | {shown(e['A']['win_rate'])} | "
-                     f"{shown(e['A']['collision_rate'])} | {shown(e['standoff_rate'])} | {shown(pn['P1_as_A'])} | "
-                     f"{shown(pn['win_as_A'])} | {shown(pn['collision_as_A'])} | {shown(pn['P1_as_B'])} |")
+                     + " | ".join(tables.share(x) for x in (
+                         e["A"]["episode_ratio"], e["A"]["win_rate"], e["A"]["collision_rate"], e["standoff_rate"],
+                         pn["P1_as_A"], pn["win_as_A"], pn["collision_as_A"], pn["P1_as_B"])) + " |")
     return "\n".join(lines)
 
 
