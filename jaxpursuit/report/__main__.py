@@ -5,6 +5,8 @@
     python -m jaxpursuit.report protocols PAPER_DIR LEAGUE_DIR  # the paper beside both protocols' seeds
     python -m jaxpursuit.report standoff RUN OUT.json        # why the last stage's episodes end in standoffs
     python -m jaxpursuit.report variants OUT.json NAME=RUN_DIR[,...] ...   # stage VI trained several ways
+    python -m jaxpursuit.report headtohead OUT.json NAME=FILE,... OTHER=FILE,...  # two runs' head to head
+    python -m jaxpursuit.report exploit OUT.json FILE...     # final actors against best responses, over seeds
 
 Run from the repository's root: the tables' result lines name files from there.
 """
@@ -16,7 +18,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from jaxpursuit.report import paper_table, seed_summary, variants
+from jaxpursuit.report import matchups, paper_table, seed_summary, variants
 
 USAGE = __doc__.split("\n\n")[1].strip("\n")
 
@@ -50,6 +52,20 @@ def main(argv: Sequence[str] | None = None) -> object:
         runs = dict(a.split("=", 1) for a in rest[1:])
         result = variants.collect(Path(rest[0]), {k: [Path(p) for p in v.split(",") if p] for k, v in runs.items()})
         print(variants.markdown(result))
+        return result
+    elif command in ("headtohead", "exploit") and len(rest) >= 2:
+        try:
+            if command == "headtohead" and all("=" in a for a in rest[1:]):
+                pairs = dict(a.split("=", 1) for a in rest[1:])
+                result = matchups.head_to_head(Path(rest[0]), {k: [Path(p) for p in v.split(",") if p]
+                                                               for k, v in pairs.items()})
+            elif command == "exploit":
+                result = matchups.exploit(Path(rest[0]), [Path(p) for p in rest[1:]])
+            else:
+                raise SystemExit(f"usage:\n{USAGE}\nbad arguments: {' '.join(args)!r}")
+        except ValueError as e:  # fewer than 2 seeds, or unpaired records: one line naming the key
+            raise SystemExit(f"error: {e}") from None
+        print(matchups.markdown(result))
         return result
     else:
         raise SystemExit(f"usage:\n{USAGE}\nbad arguments: {' '.join(args)!r}")
