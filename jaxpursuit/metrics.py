@@ -179,6 +179,13 @@ def summarise(per_episode: dict) -> dict:
     }
 
 
+def side(record: dict, car: str) -> dict:
+    """One player's outcome in a summarised record where it plays `car` ("A" or "B"): its episode ratio
+    (P1, or P3 as B, eq 33), win and collision rates, and the record's standoff rate."""
+    return {"episode_ratio": record[car]["episode_ratio"], "win_rate": record[car]["win_rate"],
+            "collision_rate": record[car]["collision_rate"], "standoff_rate": record["standoff_rate"]}
+
+
 def mean_sd(values: Sequence[float] | np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(mean, sample standard deviation with ddof=1) along `axis`; the sd of a single value is 0."""
     x = np.asarray(values, dtype=float)

@@ -53,16 +53,15 @@ def main(argv: Sequence[str] | None = None) -> object:
         result = variants.collect(Path(rest[0]), {k: [Path(p) for p in v.split(",") if p] for k, v in runs.items()})
         print(variants.markdown(result))
         return result
-    elif command in ("headtohead", "exploit") and len(rest) >= 2:
+    elif (command == "headtohead" and len(rest) >= 2 and all("=" in a for a in rest[1:])) or (
+            command == "exploit" and len(rest) >= 2):
         try:
-            if command == "headtohead" and all("=" in a for a in rest[1:]):
+            if command == "headtohead":
                 pairs = dict(a.split("=", 1) for a in rest[1:])
                 result = matchups.head_to_head(Path(rest[0]), {k: [Path(p) for p in v.split(",") if p]
                                                                for k, v in pairs.items()})
-            elif command == "exploit":
-                result = matchups.exploit(Path(rest[0]), [Path(p) for p in rest[1:]])
             else:
-                raise SystemExit(f"usage:\n{USAGE}\nbad arguments: {' '.join(args)!r}")
+                result = matchups.exploit(Path(rest[0]), [Path(p) for p in rest[1:]])
         except ValueError as e:  # fewer than 2 seeds, or unpaired records: one line naming the key
             raise SystemExit(f"error: {e}") from None
         print(matchups.markdown(result))

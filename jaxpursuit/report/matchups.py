@@ -16,18 +16,13 @@ import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from jaxpursuit.metrics import side
 from jaxpursuit.report import intervals
 from jaxpursuit.report.tables import share
 from jaxpursuit.runs.atomic import write_json_atomic
 
-FIGURES = ("episode_ratio", "win_rate", "collision_rate", "standoff_rate")
+FIGURES = ("episode_ratio", "win_rate", "collision_rate", "standoff_rate")  # metrics.side's
 SIDES = ("as_A", "as_B")
-
-
-def side(record: dict, car: str) -> dict:
-    """One player's figures in an eval record where it plays `car` ("A" or "B")."""
-    return {"episode_ratio": record[car]["episode_ratio"], "win_rate": record[car]["win_rate"],
-            "collision_rate": record[car]["collision_rate"], "standoff_rate": record["standoff_rate"]}
 
 
 def over_seeds(per_seed: Sequence[dict], level: float = intervals.LEVEL) -> dict:
