@@ -86,8 +86,12 @@ def launch(root, name):
 
 
 def lines_now(run_dir):
-    path = run_dir / "metrics.jsonl"
-    return len(path.read_text().splitlines()) if path.exists() else 0
+    """Lines in the run's metrics.jsonl now; 0 while there is none (a run that starts with no checkpoint to
+    resume from removes an earlier session's file, which may happen between a look and a read)."""
+    try:
+        return len((run_dir / "metrics.jsonl").read_text().splitlines())
+    except FileNotFoundError:
+        return 0
 
 
 def test_killed_at_random_points_and_resumed_the_run_equals_an_uninterrupted_one(reference, tmp_path):
