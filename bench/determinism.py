@@ -54,6 +54,8 @@ CASES = {
     "Eigen single-threaded": ({"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"},
                               [], "XLA_FLAGS"),
     "fast math": ({"XLA_FLAGS": "--xla_cpu_enable_fast_math=true"}, [], "XLA_FLAGS"),
+    "backend optimisation level 0 (the test suite's)": ({"XLA_FLAGS": "--xla_backend_optimization_level=0"}, [],
+                                                        "XLA_FLAGS"),
     "2 host devices (1 used)": ({"XLA_FLAGS": "--xla_force_host_platform_device_count=2"}, [], "XLA_FLAGS"),
     "matmul precision highest": ({"JAX_DEFAULT_MATMUL_PRECISION": "highest"}, [], "jax config"),
     "threefry partitionable off": ({"JAX_THREEFRY_PARTITIONABLE": "false"}, [], "jax config: the random bits"),

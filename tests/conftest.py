@@ -8,13 +8,37 @@ import os
 import subprocess
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-import pytest
-from hypothesis import settings
+# The suite's programs are compiled with LLVM's optimisations off (XLA's backend level 0, before jax makes
+# its CPU client, so the xdist workers, subprocesses and notebook kernels inherit it): XLA compiling
+# small programs over and over is most of the suite's CPU time, and level 0 compiles them in about two
+# thirds of the time. What a program computes does not change, only its float rounding, as on another
+# CPU (no FMA contraction, other vector widths): the suite holds at both levels. The tests that compare
+# with a record made at the default level run at that level (`production_environ`);
+# JAXPURSUIT_SUITE_XLA=default runs the whole suite there.
+SUITE_XLA_FLAG = "--xla_backend_optimization_level=0"
+if os.environ.get("JAXPURSUIT_SUITE_XLA") != "default" and "xla_backend_optimization_level" not in os.environ.get(
+        "XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {SUITE_XLA_FLAG}".strip()
 
-from jaxpursuit.env import PursuitEnv
+import jax  # noqa: E402  (after XLA_FLAGS)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+from jaxpursuit.env import PursuitEnv  # noqa: E402
+
+
+def production_environ() -> dict[str, str]:
+    """This process's environment with XLA's default optimisation level: for a subprocess that must
+    compute as a user's run does (bit for bit on this CPU), not as the suite's faster-compiled programs."""
+    environ = dict(os.environ)
+    flags = environ.get("XLA_FLAGS", "").replace(SUITE_XLA_FLAG, "").strip()
+    if flags:
+        environ["XLA_FLAGS"] = flags
+    else:
+        environ.pop("XLA_FLAGS", None)
+    return environ
 
 
 @pytest.hookimpl(trylast=True)  # after pytest's tmp_path plugin has set up its factory

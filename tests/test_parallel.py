@@ -63,7 +63,7 @@ def test_two_processes_of_two_devices_train_and_resume_as_one_device_does(one_de
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = str(s.getsockname()[1])
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    env = {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"}
     procs = [subprocess.Popen([sys.executable, "-c", TWO_PROCESSES, json.dumps(TINY), str(tmp_path), port, str(i)],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in (0, 1)]
     outs = [p.communicate(timeout=400) for p in procs]

@@ -2,12 +2,15 @@
 on fixed seeds."""
 
 import json
+import subprocess
+import sys
 
 import jax
 import numpy as np
 
 from jaxpursuit import metrics
 from jaxpursuit.runs import loading, policy_dir
+from tests.conftest import production_environ
 
 
 def test_shipped_policy_is_small_and_documented():
@@ -44,16 +47,30 @@ def test_shipped_policy_beats_an_untrained_actor():
 STEP_TOL = {"mean_length": 0.05, "time_ratio": 5e-4, "mean_return": 0.05}
 
 
+REPLAY = """
+import json, sys
+import jax
+from jaxpursuit import metrics
+from jaxpursuit.runs import loading
+loaded = loading.load_actor("shipped")
+run = jax.jit(loaded.setup.evaluator(int(sys.argv[1])))
+per_episode = run(loaded.actor, loaded.opponent, loaded.env_params, jax.random.key(loaded.config.eval.seed))
+print(json.dumps(metrics.summarise_seeds(per_episode)))
+"""
+
+
 def test_the_shipped_policy_still_plays_its_recorded_evaluation():
     """The actor as loaded now (its layers renamed since it was trained) gives the very stage VI record
-    stored beside it: the same 100 episodes, the same outcomes, and the step figures within STEP_TOL."""
-    loaded = loading.load_actor("shipped")
+    stored beside it: the same 100 episodes, the same outcomes, and the step figures within STEP_TOL. It
+    runs in a process of its own at XLA's default optimisation level, as the record was made (the suite's
+    level 0 rounds as a CPU without FMA would: the same outcomes, 42 steps of the 17,443 moved)."""
     info = json.loads((policy_dir.SHIPPED / "policy.json").read_text())
     recorded = info["stages"][-1]["eval"]
-    cfg = loaded.config
-    run = jax.jit(loaded.setup.evaluator(recorded["episodes"]))
-    got = metrics.summarise_seeds(run(loaded.actor, loaded.opponent, loaded.env_params, jax.random.key(cfg.eval.seed)))
     n = recorded["episodes"]
+    out = subprocess.run([sys.executable, "-c", REPLAY, str(n)], env=production_environ(), capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
 
     def same(path: str, want: float) -> bool:
         value, tol = metrics.figure(got, path), STEP_TOL.get(path.rsplit(".", 1)[-1])
