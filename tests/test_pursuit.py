@@ -146,20 +146,19 @@ def drive_into_wall(states, envs):
     return states.replace(car_a=car)
 
 
-@pytest.mark.parametrize("n,max_steps,crashes,truncate_all", [(8, 3, (1, 0, 3, 0), False),
-                                                                (64, 40, (2, 0, 5, 1), False),
-                                                                (64, 40, (0, 0, 0, 0), True)])
-def test_vmapped_step_equals_loop_over_envs(n, max_steps, crashes, truncate_all):
-    """8 envs: a cap of 1 draw, so 3 crashes at once overflow into the full draw-and-select; 64 envs:
-    compacted draws (2 done, within the cap of 2, then 5, which overflows) and all envs truncating at once
-    (every episode one step from the time limit; the same compiled env as the case before)."""
-    env = small_env(max_steps=max_steps)
+@pytest.mark.parametrize("n,steps_left,crashes", [(8, 3, (1, 0, 3, 0)), (64, 40, (2, 0, 5, 1)),
+                                                   (64, 1, (0, 0, 0, 0))])
+def test_vmapped_step_equals_loop_over_envs(n, steps_left, crashes):
+    """8 envs: a cap of 1 draw, so 3 crashes at once overflow into the full draw-and-select, and then all 8
+    truncate at once (3 steps left); 64 envs: compacted draws (2 done, within the cap of 2, then 5, which
+    overflows) and all envs truncating at once (every episode one step from the time limit). One compiled
+    env for all three: the episodes start `steps_left` steps from its limit."""
+    env = small_env()
     params = env.make_params(n_obstacles_min=1, n_obstacles_max=K_SMALL, obstacle_size_min=3.0,
                              obstacle_size_max=8.0, b_mix=(0.3, 0.3, 0.4, 0.0))
     _, _, _, vreset, vstep = jitted(env)
     _, states = vreset(jax.random.split(jax.random.key(1), n), params)
-    if truncate_all:
-        states = states.replace(time=jnp.full(n, max_steps - 1, jnp.int32))
+    states = states.replace(time=jnp.full(n, env.max_steps - steps_left, jnp.int32))
     key = jax.random.key(2)
     step_single = jax.jit(lambda k, s, a: loop_reference(env, params, k, s, a))
     saw_done = 0
@@ -212,11 +211,12 @@ def test_batched_auto_reset_skips_the_draw_when_no_env_is_done():
 
 
 def test_reset_state_after_done_is_a_fresh_episode():
-    env = small_env(max_steps=2)
+    env = small_env()
     params = env.make_params()
     _, _, _, vreset, vstep = jitted(env)
-    n = 96
+    n = 64
     _, states = vreset(jax.random.split(jax.random.key(0), n), params)
+    states = states.replace(time=jnp.full(n, env.max_steps - 2, jnp.int32))  # two steps from the limit
     keys = jax.random.split(jax.random.key(5), n)
     _, states, _, _, _ = vstep(keys, states, jnp.zeros((n, 2)), params)
     obs, states2, _, done, info = vstep(keys, states, jnp.zeros((n, 2)), params)
@@ -227,11 +227,12 @@ def test_reset_state_after_done_is_a_fresh_episode():
 
 
 def test_step_transition_returns_pre_reset_observation():
-    env = small_env(max_steps=2)
+    env = small_env()
     params = env.make_params()
     reset, step_env, _, _, _ = jitted(env)
     _, s = reset(jax.random.key(0), params)
     _, s, _, _, _ = step_env(jax.random.key(0), s, jnp.zeros(2), params)
+    s = s.replace(time=jnp.asarray(env.max_steps - 1, jnp.int32))  # the next step reaches the limit
     trans = jax.jit(env.step_transition)
     obs, s2, _, done, _, final = trans(jax.random.key(9), s, jnp.zeros(2), params)
     obs_env, *_ = step_env(jax.random.key(9), s, jnp.zeros(2), params)

@@ -284,7 +284,7 @@ def test_a_policys_evaluation_and_a_training_run_never_write_over_each_other(ord
     run = [*TINY, "run.dir=runs", "run.name=stageall-seed0"]
 
     def evaluate_shipped():
-        return evaluate.main(["run=shipped"])  # 100 episodes: the program tests/test_policy.py compiles
+        return evaluate.main(["run=shipped", "episodes=4"])  # where it writes is the test, not its 100 episodes
 
     steps = [lambda: evaluate_shipped(), lambda: train.main(run)]
     for step in steps if order == "evaluate then train" else steps[::-1]:

@@ -1,6 +1,12 @@
 """The gymnax env: a real gymnax `Environment` under gymnax's own wrappers, jitted and vmapped; the same
 steps as `PursuitEnv`; the installed gymnax's step convention and registry; rejax's SAC learning on it."""
 
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+
 import jax
 import numpy as np
 import pytest
@@ -13,7 +19,7 @@ from gymnax.wrappers.purerl import FlattenObservationWrapper, LogWrapper  # noqa
 from jaxpursuit.env import PursuitEnv  # noqa: E402
 from jaxpursuit.wrappers import gymnax as pursuit_gymnax  # noqa: E402
 from jaxpursuit.wrappers.gymnax import ENV_ID, SPLIT_DONE, PursuitGymnax, PursuitGymnaxParams  # noqa: E402
-from tests.conftest import import_without  # noqa: E402
+from tests.conftest import import_without, production_environ  # noqa: E402
 
 ENV = PursuitEnv(max_obstacles=4, n_rays=3, max_steps=25)
 PARAMS = ENV.make_params(n_obstacles_min=2, n_obstacles_max=4, b_mix=(0.3, 0.3, 0.4, 0.0))
@@ -97,23 +103,42 @@ def test_steps_as_pursuit_env_under_gymnax_wrappers_jitted_and_vmapped():
     assert obs.shape == (N, ENV.obs_size) and finished >= N  # every env reached at least one auto-reset
 
 
+REJAX_SAC = """
+import json
+import jax
+import rejax
+from rejax.evaluate import evaluate
+from jaxpursuit.wrappers import gymnax as pursuit_gymnax
+
+env, params = pursuit_gymnax.make(stage="I")
+algo = rejax.SAC.create(env=env, env_params=params, num_envs=1, total_timesteps=4000, fill_buffer=1000,
+                        eval_freq=4000, batch_size=256, hidden_layer_sizes=(64, 64), learning_rate=1e-3)
+_, (lengths, returns) = jax.jit(algo.train)(jax.random.key(0))
+
+
+def random_act(obs, key):
+    return jax.random.uniform(key, (2,), minval=-1.0, maxval=1.0)
+
+
+_, random_returns = evaluate(random_act, jax.random.key(1), env, params, 128, params.max_steps_in_episode)
+print(json.dumps([float(returns[-1].mean()), float(random_returns.mean())]))
+"""
+
+
 def test_rejax_sac_trains_on_it_and_beats_random_actions():
-    rejax = pytest.importorskip("rejax")  # the bench extra's peer, installed with dev
+    """rejax's own SAC, 4000 env steps, then its own evaluation (128 episodes of its deterministic actor)
+    against uniform random actions. Its time goes on running (3000 updates, 384 episodes), not compiling, so
+    it runs in a process of its own at XLA's default optimisation level (98 CPU s at the suite's level 0,
+    69 there)."""
+    if importlib.util.find_spec("rejax") is None:  # found, not imported: the subprocess imports it
+        pytest.skip("rejax, the bench extra's peer (installed with dev), is not installed")
     if SPLIT_DONE:  # dev pins gymnax < 1.0, so this runs in the suite; with gymnax 1.x rejax itself cannot step
         pytest.skip("rejax 0.1.3 unpacks the five-value step of gymnax < 1.0")
-    from rejax.evaluate import evaluate
-
-    env, params = pursuit_gymnax.make(stage="I")
-    algo = rejax.SAC.create(env=env, env_params=params, num_envs=1, total_timesteps=4000, fill_buffer=1000,
-                            eval_freq=4000, batch_size=256, hidden_layer_sizes=(64, 64), learning_rate=1e-3)
-    _, (lengths, returns) = jax.jit(algo.train)(jax.random.key(0))
-    trained = float(returns[-1].mean())  # rejax's own evaluation: 128 episodes of its deterministic actor
-
-    def random_act(obs, key):
-        return jax.random.uniform(key, (2,), minval=-1.0, maxval=1.0)
-
-    _, random_returns = evaluate(random_act, jax.random.key(1), env, params, 128, params.max_steps_in_episode)
-    assert trained > float(random_returns.mean()) + 10.0, (trained, float(random_returns.mean()))
+    out = subprocess.run([sys.executable, "-c", REJAX_SAC], env=production_environ(), capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    trained, random_return = json.loads(out.stdout.strip().splitlines()[-1])
+    assert trained > random_return + 10.0, (trained, random_return)
 
 
 def test_missing_gymnax_names_the_extra(monkeypatch):
@@ -139,10 +164,6 @@ assert isinstance(env, pursuit_gymnax.PursuitGymnax) and obs.shape == (21,) and 
 def test_gymnax_1_makes_it_by_name_as_the_readme_shows(tmp_path):
     """`gymnax.make("Pursuit-v0")` under gymnax 1.x, the version the gymnax extra installs: that gymnax alone
     (from the package index, as the install itself) on top of this environment, in a subprocess."""
-    import os
-    import subprocess
-    import sys
-
     target = tmp_path / "gymnax1"
     pip = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(target),
                           f"gymnax=={GYMNAX_1}"], capture_output=True, text=True, timeout=300)
