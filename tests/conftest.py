@@ -8,17 +8,18 @@ import os
 import subprocess
 from pathlib import Path
 
-# The suite's programs are compiled with LLVM's optimisations off (XLA's backend level 0, before jax makes
-# its CPU client, so the xdist workers, subprocesses and notebook kernels inherit it): XLA compiling
-# small programs over and over is most of the suite's CPU time, and level 0 compiles them in about two
-# thirds of the time. What a program computes does not change, only its float rounding, as on another
-# CPU (no FMA contraction, other vector widths): the suite holds at both levels. The tests that compare
-# with a record made at the default level run at that level (`production_environ`);
-# JAXPURSUIT_SUITE_XLA=default runs the whole suite there.
-SUITE_XLA_FLAG = "--xla_backend_optimization_level=0"
-if os.environ.get("JAXPURSUIT_SUITE_XLA") != "default" and "xla_backend_optimization_level" not in os.environ.get(
-        "XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {SUITE_XLA_FLAG}".strip()
+# The suite's programs are compiled with LLVM's optimisations off (XLA's backend level 0), and run their
+# matmuls on one thread (Eigen's), set before jax makes its CPU client, so that the xdist workers,
+# subprocesses and notebook kernels inherit them. XLA compiling small programs over and over is most of
+# the suite's CPU time, and level 0 compiles them in about two thirds of the time; the workers already
+# keep every core busy, so a process's own threads only wait on each other. What a program computes does
+# not change, only its float rounding, as on another CPU (no FMA contraction, other vector widths, other
+# blocking): the suite holds either way. The tests that compare with a record made with the defaults run
+# with them (`production_environ`); JAXPURSUIT_SUITE_XLA=default runs the whole suite with them.
+SUITE_XLA_FLAGS = ("--xla_backend_optimization_level=0", "--xla_cpu_multi_thread_eigen=false")
+if os.environ.get("JAXPURSUIT_SUITE_XLA") != "default":
+    _flags = os.environ.get("XLA_FLAGS", "")
+    os.environ["XLA_FLAGS"] = " ".join([_flags, *(f for f in SUITE_XLA_FLAGS if f.split("=")[0] not in _flags)]).strip()
 
 import jax  # noqa: E402  (after XLA_FLAGS)
 import jax.numpy as jnp  # noqa: E402
@@ -30,10 +31,10 @@ from jaxpursuit.env import PursuitEnv  # noqa: E402
 
 
 def production_environ() -> dict[str, str]:
-    """This process's environment with XLA's default optimisation level: for a subprocess that must
-    compute as a user's run does (bit for bit on this CPU), not as the suite's faster-compiled programs."""
+    """This process's environment without the suite's XLA flags: for a subprocess that must compute as a
+    user's run does (bit for bit on this CPU), not as the suite's faster-compiled programs."""
     environ = dict(os.environ)
-    flags = environ.get("XLA_FLAGS", "").replace(SUITE_XLA_FLAG, "").strip()
+    flags = " ".join(f for f in environ.get("XLA_FLAGS", "").split() if f not in SUITE_XLA_FLAGS)
     if flags:
         environ["XLA_FLAGS"] = flags
     else:
