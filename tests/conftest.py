@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import json
 import os
 import subprocess
+import sys
 from pathlib import Path
+from typing import Any
 
 # The suite's programs are compiled with LLVM's optimisations off (XLA's backend level 0), and run their
 # matmuls on one thread (Eigen's), set before jax makes its CPU client, so that the xdist workers,
@@ -40,6 +43,15 @@ def production_environ() -> dict[str, str]:
     else:
         environ.pop("XLA_FLAGS", None)
     return environ
+
+
+def run_at_defaults(script: str, *args: str, timeout: float) -> Any:
+    """Run `python -c script args...` in a process of its own at XLA's default flags
+    (`production_environ`) and return the JSON of its last line of output."""
+    out = subprocess.run([sys.executable, "-c", script, *args], env=production_environ(), capture_output=True,
+                         text=True, timeout=timeout)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 @pytest.hookimpl(trylast=True)  # after pytest's tmp_path plugin has set up its factory

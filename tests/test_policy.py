@@ -2,15 +2,13 @@
 on fixed seeds."""
 
 import json
-import subprocess
-import sys
 
 import jax
 import numpy as np
 
 from jaxpursuit import metrics
 from jaxpursuit.runs import loading, policy_dir
-from tests.conftest import production_environ
+from tests.conftest import run_at_defaults
 
 
 def test_shipped_policy_is_small_and_documented():
@@ -67,10 +65,7 @@ def test_the_shipped_policy_still_plays_its_recorded_evaluation():
     info = json.loads((policy_dir.SHIPPED / "policy.json").read_text())
     recorded = info["stages"][-1]["eval"]
     n = recorded["episodes"]
-    out = subprocess.run([sys.executable, "-c", REPLAY, str(n)], env=production_environ(), capture_output=True,
-                         text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-3000:]
-    got = json.loads(out.stdout.strip().splitlines()[-1])
+    got = run_at_defaults(REPLAY, str(n), timeout=300)
 
     def same(path: str, want: float) -> bool:
         value, tol = metrics.figure(got, path), STEP_TOL.get(path.rsplit(".", 1)[-1])

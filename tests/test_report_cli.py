@@ -129,7 +129,8 @@ def test_variants_over_seeds_are_chosen_on_validation_and_reported_on_test(tmp_p
     a = result["variants"][0]
     assert a["seeds"] == 3 and a["vi_eval"]["A"]["episode_ratio"] == pytest.approx(0.8466667, abs=1e-6)  # test
     table = paper_table_rows(report_cli.variants.markdown(result))
-    assert table[0][0] == "a" and table[1][0] == "**b**" and table[0][7] == "85% [81%, 88%]"
+    assert table[0][0] == "a" and table[1][0] == "**b**" and [table[0][7], table[1][7]] == ["60%", "70%"]
+    assert table[0][8] == "85% [81%, 88%], worst 81%"  # test episodes: the committed seeds' own figures
 
 
 def paper_table_rows(markdown: str) -> list[list[str]]:

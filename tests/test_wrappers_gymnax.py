@@ -2,7 +2,6 @@
 steps as `PursuitEnv`; the installed gymnax's step convention and registry; rejax's SAC learning on it."""
 
 import importlib.util
-import json
 import os
 import subprocess
 import sys
@@ -19,7 +18,7 @@ from gymnax.wrappers.purerl import FlattenObservationWrapper, LogWrapper  # noqa
 from jaxpursuit.env import PursuitEnv  # noqa: E402
 from jaxpursuit.wrappers import gymnax as pursuit_gymnax  # noqa: E402
 from jaxpursuit.wrappers.gymnax import ENV_ID, SPLIT_DONE, PursuitGymnax, PursuitGymnaxParams  # noqa: E402
-from tests.conftest import import_without, production_environ  # noqa: E402
+from tests.conftest import import_without, run_at_defaults  # noqa: E402
 
 ENV = PursuitEnv(max_obstacles=4, n_rays=3, max_steps=25)
 PARAMS = ENV.make_params(n_obstacles_min=2, n_obstacles_max=4, b_mix=(0.3, 0.3, 0.4, 0.0))
@@ -134,10 +133,7 @@ def test_rejax_sac_trains_on_it_and_beats_random_actions():
         pytest.skip("rejax, the bench extra's peer (installed with dev), is not installed")
     if SPLIT_DONE:  # dev pins gymnax < 1.0, so this runs in the suite; with gymnax 1.x rejax itself cannot step
         pytest.skip("rejax 0.1.3 unpacks the five-value step of gymnax < 1.0")
-    out = subprocess.run([sys.executable, "-c", REJAX_SAC], env=production_environ(), capture_output=True, text=True,
-                         timeout=600)
-    assert out.returncode == 0, out.stderr[-3000:]
-    trained, random_return = json.loads(out.stdout.strip().splitlines()[-1])
+    trained, random_return = run_at_defaults(REJAX_SAC, timeout=600)
     assert trained > random_return + 10.0, (trained, random_return)
 
 

@@ -47,24 +47,31 @@ def mean_of(x: float | dict) -> float:
 
 
 def markdown(result: dict) -> str:
-    """The Results page's table of the variants: against A after V, and against proportional navigation;
-    over several seeds each cell is the mean [its interval], and the selected variant is in bold."""
-    lines = ["| variant | VI's B | k_rel | stall_cost | capture_reward | collision_penalty | v_min | P1 vs A(V) "
-             "| win vs A(V) | A collisions | standoffs | P1 as A vs PN | win as A vs PN | A collisions vs PN "
-             "| P3 as B vs PN |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    """The Results page's table of the variants: the validation P1 that selects (its mean over the seeds),
+    then test figures against A after V and against proportional navigation; over several seeds each test
+    cell is the mean [its interval], P1 with its worst seed too, and the selected variant is in bold."""
+    lines = ["| variant | VI's B | k_rel | stall_cost | capture_reward | collision_penalty | v_min "
+             "| validation P1 vs A(V) | P1 vs A(V) | win vs A(V) | A collisions | standoffs | P1 as A vs PN "
+             "| win as A vs PN | A collisions vs PN | P3 as B vs PN |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     chosen = (result.get("selected") or {}).get("variant")
     for v in result["variants"]:
         e, pn = v["vi_eval"], v["versus_controllers"]["prop. navigation"]
+        picked = v.get("vi_validation")
+        validation = "–" if picked is None else tables.share(picked["A"]["episode_ratio"])
+        p1 = tables.share(e["A"]["episode_ratio"])
         if "interval" in e:  # several seeds' stage record: means, with "interval"
+            worst = min(r["A"]["episode_ratio"] for r in e["per_seed"])
+            p1 = f"{tables.share({'mean': e['A']['episode_ratio'], 'ci': e['interval']['A']['episode_ratio']})}, " \
+                 f"worst {worst:.0%}"
             e = {car: {k: {"mean": x, "ci": e["interval"][car][k]} for k, x in e[car].items()} for car in ("A",)} | {
                 "standoff_rate": {"mean": e["standoff_rate"], "ci": e["interval"]["standoff_rate"]}}
         name = f"**{v['variant']}**" if v["variant"] == chosen else v["variant"]
         lines.append(f"| {name} | {'league' if v['league'] else 'A after V'} | {v['k_rel']:g} | "
                      f"{v['stall_cost']:g} | {v.get('capture_reward', 0.0):g} | {v.get('collision_penalty', 50.0):g} | "
-                     f"{v.get('v_min', 0.0):g} | "
+                     f"{v.get('v_min', 0.0):g} | {validation} | {p1} | "
                      + " | ".join(tables.share(x) for x in (
-                         e["A"]["episode_ratio"], e["A"]["win_rate"], e["A"]["collision_rate"], e["standoff_rate"],
+                         e["A"]["win_rate"], e["A"]["collision_rate"], e["standoff_rate"],
                          pn["P1_as_A"], pn["win_as_A"], pn["collision_as_A"], pn["P1_as_B"])) + " |")
     return "\n".join(lines)
 
