@@ -119,7 +119,8 @@ def test_variants_over_seeds_are_chosen_on_validation_and_reported_on_test(tmp_p
             summary["stages"][-1]["validation"] = {**summary["stages"][-1]["eval"],
                                                    "A": {**summary["stages"][-1]["eval"]["A"], "episode_ratio": p1}}
             (run / "summary.json").write_text(json.dumps(summary))
-            shutil.copy(copy / "league.json", run / "league" / "league.json")
+            # b's verdicts lie beside their summaries, as in a committed copy of a run
+            shutil.copy(copy / "league.json", run / ("league.json" if name == "b" else "league/league.json"))
             shutil.copy(config_yaml, run / "config.yaml")
             runs[name].append(run)
     out = tmp_path / "variants.json"
@@ -131,6 +132,16 @@ def test_variants_over_seeds_are_chosen_on_validation_and_reported_on_test(tmp_p
     table = paper_table_rows(report_cli.variants.markdown(result))
     assert table[0][0] == "a" and table[1][0] == "**b**" and [table[0][7], table[1][7]] == ["60%", "70%"]
     assert table[0][8] == "85% [81%, 88%], worst 81%"  # test episodes: the committed seeds' own figures
+
+
+def test_variants_refuse_a_run_without_a_league_verdict(tmp_path):
+    run = tmp_path / "vi"
+    run.mkdir()
+    source = ROOT / "docs" / "results" / "stageall-seed0-capture"
+    for f in ("summary.json", "config.yaml"):
+        shutil.copy(source / f, run / f)
+    with pytest.raises(SystemExit, match=r"default: .*vi has no league verdict: run python -m jaxpursuit.evaluate"):
+        report_cli.main(["variants", str(tmp_path / "variants.json"), f"default={run}"])
 
 
 def paper_table_rows(markdown: str) -> list[list[str]]:

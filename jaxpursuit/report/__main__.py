@@ -50,7 +50,11 @@ def main(argv: Sequence[str] | None = None) -> object:
         result = standoff.standoff_record(rest[0], Path(rest[1]))
     elif command == "variants" and len(rest) >= 2 and all("=" in a for a in rest[1:]):
         runs = dict(a.split("=", 1) for a in rest[1:])
-        result = variants.collect(Path(rest[0]), {k: [Path(p) for p in v.split(",") if p] for k, v in runs.items()})
+        try:
+            result = variants.collect(Path(rest[0]), {k: [Path(p) for p in v.split(",") if p]
+                                                      for k, v in runs.items()})
+        except ValueError as e:  # runs that differ in VI's settings, or a run without its verdict
+            raise SystemExit(f"error: {e}") from None
         print(variants.markdown(result))
         return result
     elif (command == "headtohead" and len(rest) >= 2 and all("=" in a for a in rest[1:])) or (

@@ -6,12 +6,13 @@ over one seed or several, chosen on validation episodes and reported on test epi
     python -m jaxpursuit.evaluate run=runs/<name> league=true                        # for each variant
     python -m jaxpursuit.report variants OUT.json name=RUN_DIR[,RUN_DIR...] ...       # this file
 
-For each variant: its stage VI's settings (read from its saved config.yaml; `vi_env` is the stage's own
-env values whole; its runs must agree), its end-of-VI evaluation on the test episodes (the final actor
-against A after V) and its final actor against each classical controller as A and as B (league/league.json),
-one run's records or, over several seeds, their means with intervals (`seed_summary`). `selected` names
-the variant with the highest mean P1 against A after V on the validation episodes (each run's VI
-`validation` record), the one choice this comparison makes; none where a run has no validation record.
+For each variant: its stage VI's settings (read from its saved config.yaml; `vi_env` is the stage's own env
+values whole; its runs must agree), its end-of-VI evaluation on the test episodes (the final actor against A
+after V) and its final actor against each classical controller as A and as B (league/league.json, or
+league.json beside a committed copy's summary), one run's records or, over several seeds, their means with
+intervals (`seed_summary`). `selected` names the variant with the highest mean P1 against A after V on the
+validation episodes (each run's VI `validation` record), the one choice this comparison makes; none where a
+run has no validation record.
 """
 
 import json
@@ -85,7 +86,11 @@ def variant(name: str, runs: list[Path]) -> dict:
     if len(summaries) != len(runs):
         raise ValueError(f"{name}: a run of several seeds (seeds=K) has one league verdict, of its seed 0; pass "
                          "one run per seed")
-    verdicts = [json.loads((r / "league" / "league.json").read_text())["verdict"] for r in runs]
+    leagues = [seed_summary.league_file(r) for r in runs]
+    if None in leagues:
+        raise ValueError(f"{name}: {runs[leagues.index(None)]} has no league verdict: run "
+                         "python -m jaxpursuit.evaluate run=<it> league=true")
+    verdicts = [json.loads(p.read_text())["verdict"] for p in leagues]
     tests = [s["stages"][-1]["eval"] for s in summaries]
     validation = [s["stages"][-1].get("validation") for s in summaries]
     one = len(runs) == 1
