@@ -60,13 +60,12 @@ def markdown(result: dict) -> str:
         e, pn = v["vi_eval"], v["versus_controllers"]["prop. navigation"]
         picked = v.get("vi_validation")
         validation = "–" if picked is None else tables.share(picked["A"]["episode_ratio"])
-        p1 = tables.share(e["A"]["episode_ratio"])
+        worst = ""
         if "interval" in e:  # several seeds' stage record: means, with "interval"
-            worst = min(r["A"]["episode_ratio"] for r in e["per_seed"])
-            p1 = f"{tables.share({'mean': e['A']['episode_ratio'], 'ci': e['interval']['A']['episode_ratio']})}, " \
-                 f"worst {worst:.0%}"
+            worst = f", worst {min(r['A']['episode_ratio'] for r in e['per_seed']):.0%}"
             e = {car: {k: {"mean": x, "ci": e["interval"][car][k]} for k, x in e[car].items()} for car in ("A",)} | {
                 "standoff_rate": {"mean": e["standoff_rate"], "ci": e["interval"]["standoff_rate"]}}
+        p1 = tables.share(e["A"]["episode_ratio"]) + worst
         name = f"**{v['variant']}**" if v["variant"] == chosen else v["variant"]
         lines.append(f"| {name} | {'league' if v['league'] else 'A after V'} | {v['k_rel']:g} | "
                      f"{v['stall_cost']:g} | {v.get('capture_reward', 0.0):g} | {v.get('collision_penalty', 50.0):g} | "
