@@ -146,3 +146,49 @@ def test_variants_refuse_a_run_without_a_league_verdict(tmp_path):
 
 def paper_table_rows(markdown: str) -> list[list[str]]:
     return [[c.strip() for c in line.strip("|").split("|")] for line in markdown.splitlines()[2:]]
+
+
+VALIDATION = ROOT / "docs" / "results" / "vi-variants-validation"
+RERUN = ROOT / "docs" / "results" / "stageall-seeds1-2-rerun"
+
+
+def test_seeds_reads_a_curriculum_continued_by_a_second_run_as_one(tmp_path):
+    """BASE+CONTINUATION: base's stages I-V, then the continuation's VI (its init_from run), whose own
+    evaluation is Table 4; the wall time to V's end plus the continuation's; the continuation's verdict."""
+    pairs = [(VALIDATION / "capture-floor-seed0", VALIDATION / "floor-seed0"),
+             (RERUN / "stageall-seed1", VALIDATION / "floor-seed1")]
+    out = tmp_path / "out"
+    result = report_cli.main(["seeds", str(out), *(f"{b}+{c}" for b, c in pairs)])
+    base, cont = (json.loads((d / "summary.json").read_text()) for d in pairs[1])
+    composed = json.loads((out / "floor-seed1" / "summary.json").read_text())
+    assert [s["name"] for s in composed["stages"]] == ["I", "II", "III", "IV", "V", "VI"]
+    assert composed["stages"][:5] == base["stages"][:5] and composed["stages"][5] == cont["stages"][0]
+    assert composed["table4"]["eval"] == cont["stages"][0]["eval"] != base["table4"]["eval"]
+    assert composed["table4"]["versus"] == "A after V"
+    assert composed["wall_time_s"] == pytest.approx(base["stage_ends"][4]["wall_s"] + cont["wall_time_s"])
+    assert composed["composed_from"] == [str(p) for p in pairs[1]]
+    p1 = result["table4"]["eval"]["per_seed"]
+    assert [r["A"]["episode_ratio"] for r in p1] == [json.loads((c / "summary.json").read_text())["stages"][0]
+                                                     ["eval"]["A"]["episode_ratio"] for _, c in pairs]
+    league = json.loads((VALIDATION / "floor-seed1" / "league" / "league.json").read_text())
+    assert json.loads((out / "floor-seed1" / "league.json").read_text()) == league
+    assert result["versus_controllers"]["verdict"]["pure pursuit"]["win_as_A"]["per_seed"][1] == \
+        league["verdict"]["pure pursuit"]["win_as_A"]
+    # Read again from its copies (single runs now), the summary is the same result.
+    again = report_cli.main(["seeds", str(tmp_path / "again"), *(str(out / c.name) for _, c in pairs)])
+    assert {k: v for k, v in again.items() if k not in ("command", "runs")} == \
+        {k: v for k, v in result.items() if k not in ("command", "runs")}
+
+
+def test_a_continuation_that_does_not_end_the_base_is_refused(tmp_path):
+    base = RERUN / "stageall-seed1"
+    with pytest.raises(SystemExit, match=r"^error: continued: the continuation's stages \['I'"):
+        report_cli.main(["seeds", str(tmp_path / "out"), f"{base}+{base}", f"{base}+{VALIDATION / 'floor-seed1'}"])
+    odd = tmp_path / "odd"
+    odd.mkdir()
+    summary = json.loads((base / "summary.json").read_text())
+    summary["table4"]["eval"] = summary["stages"][4]["eval"]  # a Table 4 other than VI's own evaluation
+    (odd / "summary.json").write_text(json.dumps(summary))
+    with pytest.raises(SystemExit, match="^error: continued: the base's Table 4 is not its last stage's"):
+        report_cli.main(["seeds", str(tmp_path / "out"), f"{odd}+{VALIDATION / 'floor-seed1'}",
+                         f"{base}+{VALIDATION / 'floor-seed1'}"])

@@ -2,6 +2,7 @@
 
     python -m jaxpursuit.report table FILE [table4]         # a run's stages against Tables 2-4 (or Table 4)
     python -m jaxpursuit.report seeds OUT_DIR RUN_DIR... [level=0.95]   # several seeds as one result, with intervals
+                                           # (a RUN_DIR may be BASE+CONTINUATION: a curriculum's init_from run)
     python -m jaxpursuit.report protocols PAPER_DIR LEAGUE_DIR  # the paper beside both protocols' seeds
     python -m jaxpursuit.report standoff RUN OUT.json        # why the last stage's episodes end in standoffs
     python -m jaxpursuit.report variants OUT.json NAME=RUN_DIR[,...] ...   # stage VI trained several ways

@@ -12,6 +12,12 @@ each run's wall time and compilations; OUT_DIR/results.json, the stage records i
 `python -m jaxpursuit.report table` prints as "mean [low, high]" with the worst seed and the verdict by
 the rule of `intervals`; and copies each run's summary.json and league.json into OUT_DIR/<run name>/.
 A run of several seeds counts as that many (its records' `per_seed`); fewer than 2 seeds in all are refused.
+
+A run may be given as BASE+CONTINUATION: a curriculum whose last stages were trained by a second run from the
+first's end of the stage before (`python -m jaxpursuit.train stage=VI curriculum.init_from=BASE ...`), which
+gives bit for bit what one run of the whole curriculum with the continuation's settings gives
+(tests/test_curriculum.py). Its summary is `continued`'s, copied as OUT_DIR/<continuation's name>/summary.json
+with the continuation's league.json.
 """
 
 import json
@@ -72,13 +78,53 @@ def league_file(run: Path) -> Path | None:
     return next((p for p in (run / "league" / "league.json", run / "league.json") if p.exists()), None)
 
 
+def continued(base: dict, continuation: dict) -> dict:
+    """One curriculum's summary from the run `base` and the run `continuation` that went on from base's end of
+    the stage before its first: base's stages before that one, then the continuation's; the wall time base's
+    at that stage's end plus the continuation's; Table 4 the continuation's last stage's own record, where
+    base's Table 4 is its last stage's (the stage's evaluation plays the same B: A at the stage's start)."""
+    names = [s["name"] for s in continuation["stages"]]
+    before = [s["name"] for s in base["stages"]]
+    if names != before[len(before) - len(names):] or len(names) >= len(before):
+        raise ValueError(f"continued: the continuation's stages {names} are not the last of the base's {before}")
+    kept = len(before) - len(names)
+    if "table4" in base and any(base["table4"].get(k) != base["stages"][-1].get(k) for k in ("eval", "validation")):
+        raise ValueError("continued: the base's Table 4 is not its last stage's evaluation, so the "
+                         "continuation's last stage cannot stand for it")
+    end = base["stage_ends"][kept - 1]
+    throughput = ("env_steps_per_s", "updates_per_s", "chunks")  # the continuation's own, not the curriculum's
+    summary = {**{k: v for k, v in continuation.items() if k not in throughput},
+               "stages": [*base["stages"][:kept], *continuation["stages"]],
+               "stage_ends": [*base["stage_ends"][:kept], *continuation["stage_ends"]],
+               "wall_time_s": end["wall_s"] + continuation["wall_time_s"],
+               "compile_s": base["compile_s"] + continuation["compile_s"],  # two processes compile
+               "compilations": {k: base["compilations"].get(k, 0) + continuation["compilations"].get(k, 0)
+                                for k in {**base["compilations"], **continuation["compilations"]}}}
+    if "table4" in base:
+        last = continuation["stages"][-1]
+        summary["table4"] = {**base["table4"], "env_steps": last["env_steps"], "eval": last["eval"],
+                             **({"validation": last["validation"]} if "validation" in last else {})}
+    return summary
+
+
+def read_run(arg: Path) -> tuple[str, dict, Path]:
+    """A run's name, summary and directory (for its league verdict); BASE+CONTINUATION as `continued`'s."""
+    base, plus, rest = str(arg).partition("+")
+    if not plus:
+        return arg.name, json.loads((arg / "summary.json").read_text()), arg
+    cont = Path(rest)
+    summary = continued(*(json.loads((Path(p) / "summary.json").read_text()) for p in (base, cont)))
+    return cont.name, {**summary, "composed_from": [base, rest]}, cont
+
+
 def combine_runs(out: Path, runs: list[Path], level: float = intervals.LEVEL) -> dict:
     intervals.check_level(level)
-    run_summaries = [json.loads((r / "summary.json").read_text()) for r in runs]
+    read = [read_run(r) for r in runs]
+    run_summaries = [s for _, s, _ in read]
     summaries = [one for s in run_summaries for one in per_seed_summaries(s)]
     if len(summaries) < 2:
         raise ValueError(f"seeds: an interval needs at least 2 seeds, got {len(summaries)} (in {len(runs)} run(s))")
-    leagues = [json.loads(p.read_text()) if (p := league_file(r)) is not None else None for r in runs]
+    leagues = [json.loads(p.read_text()) if (p := league_file(d)) is not None else None for _, _, d in read]
     names = [s["name"] for s in summaries[0]["stages"]]
 
     def stage(sm: dict, name: str) -> dict:
@@ -99,11 +145,14 @@ def combine_runs(out: Path, runs: list[Path], level: float = intervals.LEVEL) ->
         result["versus_controllers"] = {"episodes": leagues[0]["episodes"],
                                         "verdict": combine([lg["verdict"] for lg in leagues], level)}
     out.mkdir(parents=True, exist_ok=True)
-    for run in runs:
-        (out / run.name).mkdir(exist_ok=True)
-        for src, name in ((run / "summary.json", "summary.json"), (league_file(run), "league.json")):
-            if src is not None and src.resolve() != (out / run.name / name).resolve():
-                shutil.copy(src, out / run.name / name)
+    for name, summary, run in read:
+        (out / name).mkdir(exist_ok=True)
+        if "composed_from" in summary:
+            write_json_atomic(out / name / "summary.json", summary)
+        for src, file in ((None if "composed_from" in summary else run / "summary.json", "summary.json"),
+                          (league_file(run), "league.json")):
+            if src is not None and src.resolve() != (out / name / file).resolve():
+                shutil.copy(src, out / name / file)
     write_json_atomic(out / "seeds.json", result)
     stages = [{"name": n, "env_steps": stage(summaries[0], n)["env_steps"],
                "eval": record_of([stage(sm, n)["eval"] for sm in summaries], level)} for n in names]
