@@ -28,10 +28,11 @@
 #          are met the stage ends there. A figure is one of the eval record's (A.*, B.*, ties.*, standoff_rate,
 #          mean_length; with seeds > 1 the seeds' mean). The budget stays the cap; nothing recompiles.
 #   VI's env: k_rel 1 (A's reward also pays for B's attack index on A: zero-sum in I1), a stall cost of
-#          0.3 per step at standstill, a capture worth 100 that ends the episode (capture_reward) and a
-#          speed floor of 1 m/s (v_min, v_init_min); with the paper's reward (25) the self-play stages end
-#          in standoffs, and with a capture but no floor too: the cars park overlapping
-#          (docs/results.md). The paper's game, stages and reward: protocol=paper (configs/protocols/paper.yaml).
+#          0.3 per step at standstill and a speed floor of 1 m/s (v_min, v_init_min); with the paper's reward
+#          (25) the self-play stages end in standoffs. A capture worth 100 that ends the episode
+#          (env.capture_reward=100) was the default before; chosen on validation episodes over 3 seeds, VI
+#          without it wins (docs/results.md#vi-on-validation-episodes). The paper's game, stages and
+#          reward: protocol=paper (configs/protocols/paper.yaml).
 progressive: true        # false: the non-progressive baseline - the selected stages' total budget spent
                          # directly in the last one's scene against random B (the paper's Figure 6)
 init_from: null          # a run directory: a run starting at a later stage (stage=III) continues from that
@@ -45,4 +46,4 @@ stages:
   IV:  {b_mix: [0.0, 0.0, 1.0, 0.0], n_obstacles: [8, 15],  obstacle_size: [4.0, 8.0],  start_size: 60.0, env_steps: 800000, target_entropy: null, collision_penalty: 100.0}
   V:   {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [10, 17], obstacle_size: [4.0, 9.0],  start_size: 70.0, env_steps: 800000, target_entropy: null}
   VI:  {b_mix: [0.0, 0.0, 0.0, 1.0], n_obstacles: [12, 15], obstacle_size: [6.0, 20.0], start_size: 80.0, env_steps: 1000000, target_entropy: null, reset_buffer: true, league: true, collision_penalty: 100.0,
-         env: {k_rel: 1.0, stall_cost: 0.3, capture_reward: 100.0, v_min: 1.0, v_init_min: 1.0}}
+         env: {k_rel: 1.0, stall_cost: 0.3, v_min: 1.0, v_init_min: 1.0}}

@@ -160,7 +160,7 @@ def test_non_progressive_baseline_spends_the_whole_budget_in_the_last_scene():
     assert spec.env_overrides == {"b_mix": (0.0, 0.0, 1.0, 0.0), "n_obstacles_min": 12, "n_obstacles_max": 15,
                                   "obstacle_size_min": 6.0, "obstacle_size_max": 20.0, "start_size": 80.0,
                                   "collision_penalty": 100.0, "k_rel": 1.0, "stall_cost": 0.3,
-                                  "capture_reward": 100.0, "v_min": 1.0, "v_init_min": 1.0}
+                                  "v_min": 1.0, "v_init_min": 1.0}
     assert not spec.league
     assert config.load(["stage=all", "curriculum=none"]) == cfg  # the spelling, the same config
     with pytest.raises(config.ConfigError, match="curriculum: only curriculum=none"):

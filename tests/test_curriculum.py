@@ -69,7 +69,8 @@ def test_a_later_stage_continues_from_the_end_of_the_one_before(all_run, tmp_pat
         config.load(base)
     with pytest.raises(config.ConfigError, match="no checkpoint of the end of stage V"):
         host_loop.run(config.load([*base, f"curriculum.init_from={tmp_path / 'nothing'}"]), progress=False)
-    cfg = config.load([*base, f"curriculum.init_from={root / 'all'}", "run.name=six"])
+    # Another seed: a continuation's keys come with the runner from the checkpoint, so `seed` changes nothing.
+    cfg = config.load([*base, f"curriculum.init_from={root / 'all'}", "run.name=six", "seed=5"])
     summary = host_loop.run(cfg, progress=False)
     (stage,) = summary["stages"]
     assert stage["name"] == "VI" and stage["env_steps"] == 160 + 32  # counters continue from the end of V

@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+import yaml
 
 from jaxpursuit.report import __main__ as report_cli
 from jaxpursuit.report import paper_table
@@ -192,3 +193,24 @@ def test_a_continuation_that_does_not_end_the_base_is_refused(tmp_path):
     with pytest.raises(SystemExit, match="^error: continued: the base's Table 4 is not its last stage's"):
         report_cli.main(["seeds", str(tmp_path / "out"), f"{odd}+{VALIDATION / 'floor-seed1'}",
                          f"{base}+{VALIDATION / 'floor-seed1'}"])
+
+
+def test_the_committed_default_seeds_play_the_default_config():
+    """docs/results/stageall-seeds0-2-floor is the default's result: each seed's stages I-V come from a run
+    of the default's stages, and its VI (the continuation) has the default's VI, value by value (an explicit
+    capture_reward of 0 being the env's default)."""
+    from jaxpursuit import config
+
+    def vi(stage: dict) -> dict:
+        env = {k: v for k, v in (stage.get("env") or {}).items() if not (k == "capture_reward" and v == 0.0)}
+        return {**stage, "env": env}
+
+    default = config.as_dict(config.load(["stage=all"]))["curriculum"]["stages"]
+    copies = sorted((ROOT / "docs" / "results" / "stageall-seeds0-2-floor").glob("floor-seed*"))
+    assert len(copies) == 3
+    for copy in copies:
+        base, cont = json.loads((copy / "summary.json").read_text())["composed_from"]
+        stages = yaml.safe_load((ROOT / base / "config.yaml").read_text())["curriculum"]["stages"]
+        assert {k: v for k, v in stages.items() if k != "VI"} == {k: v for k, v in default.items() if k != "VI"}, base
+        assert vi(yaml.safe_load((ROOT / cont / "config.yaml").read_text())["curriculum"]["stages"]["VI"]) == \
+            vi(default["VI"]), cont
