@@ -11,9 +11,9 @@
 
 The record goes to `out` when given, else to runs/<name>/evaluate/eval.json (the evaluation's own folder:
 training's files, its eval.json included, are never written over). `run=` also takes a policy directory,
-and `run=shipped` the policy shipped in the package (A after the default stage=all); their record and
-plots go to runs/policy-<policy name>/, a name that no training run gets by default (and refused where
-one lives). `plots=true` writes the trajectory and time-series figures of the first `plot_episodes` (3)
+and `run=shipped` the policy shipped in the package (A after stage=all with the previous default, seed 0);
+their record and plots go to runs/policy-<policy name>/, a name that no training run gets by default (and
+refused where one lives). `plots=true` writes the trajectory and time-series figures of the first `plot_episodes` (3)
 evaluation episodes, an animation of the first and the learning curve into runs/<name>/evaluate/plots/
 (with `out`: next to it, in <out stem>_plots/). `league=true` plays the final actor
 against each classical controller as A and as B and prints one table of P1, win, draw and loss rates,

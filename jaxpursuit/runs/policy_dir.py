@@ -4,7 +4,8 @@
     <dir>/policy.msgpack  A's actor and the opponent actor B faced last (flax serialization), one entry per seed
     <dir>/policy.json     where it came from: run, checkpoint, the command, the last eval records
 
-`SHIPPED` is the one shipped in the package (A after the default stage=all).
+`SHIPPED` is the one shipped in the package (A after stage=all with the previous default, VI with a capture
+reward, seed 0; its config.yaml keeps that game).
 """
 
 from __future__ import annotations
