@@ -193,6 +193,17 @@ def test_a_continuation_that_does_not_end_the_base_is_refused(tmp_path):
     with pytest.raises(SystemExit, match="^error: continued: the base's Table 4 is not its last stage's"):
         report_cli.main(["seeds", str(tmp_path / "out"), f"{odd}+{VALIDATION / 'floor-seed1'}",
                          f"{base}+{VALIDATION / 'floor-seed1'}"])
+    # A continuation's copy is not written over its own summary; a run named with a "+" is one run.
+    cont = tmp_path / "runs" / "floor-seed1"
+    shutil.copytree(VALIDATION / "floor-seed1", cont)
+    with pytest.raises(SystemExit, match="^error: seeds: .* is the continuation's own summary"):
+        report_cli.main(["seeds", str(tmp_path / "runs"), f"{base}+{cont}", f"{base}+{cont}"])
+    assert json.loads((cont / "summary.json").read_text()) == json.loads((VALIDATION / "floor-seed1" /
+                                                                          "summary.json").read_text())
+    plus = tmp_path / "capture+floor"
+    shutil.copytree(base, plus)
+    result = report_cli.main(["seeds", str(tmp_path / "out3"), str(plus), str(base)])
+    assert result["seeds"] == 2 and (tmp_path / "out3" / "capture+floor" / "summary.json").exists()
 
 
 def test_the_committed_default_seeds_play_the_default_config():

@@ -85,7 +85,7 @@ def continued(base: dict, continuation: dict) -> dict:
     base's Table 4 is its last stage's (the stage's evaluation plays the same B: A at the stage's start)."""
     names = [s["name"] for s in continuation["stages"]]
     before = [s["name"] for s in base["stages"]]
-    if names != before[len(before) - len(names):] or len(names) >= len(before):
+    if not names or names != before[len(before) - len(names):] or len(names) >= len(before):
         raise ValueError(f"continued: the continuation's stages {names} are not the last of the base's {before}")
     kept = len(before) - len(names)
     if "table4" in base and any(base["table4"].get(k) != base["stages"][-1].get(k) for k in ("eval", "validation")):
@@ -99,10 +99,14 @@ def continued(base: dict, continuation: dict) -> dict:
                "wall_time_s": end["wall_s"] + continuation["wall_time_s"],
                "compile_s": base["compile_s"] + continuation["compile_s"],  # two processes compile
                "compilations": {k: base["compilations"].get(k, 0) + continuation["compilations"].get(k, 0)
-                                for k in {**base["compilations"], **continuation["compilations"]}}}
+                                for k in {**base["compilations"], **continuation["compilations"]}},
+               "sessions": base.get("sessions", 1) + continuation.get("sessions", 1),
+               "complete": bool(base.get("complete", True) and continuation.get("complete", True)),
+               "interrupted": continuation.get("interrupted") or base.get("interrupted")}
     if "table4" in base:
         last = continuation["stages"][-1]
-        summary["table4"] = {**base["table4"], "env_steps": last["env_steps"], "eval": last["eval"],
+        summary["table4"] = {**{k: v for k, v in base["table4"].items() if k != "validation"},
+                             "env_steps": last["env_steps"], "eval": last["eval"],
                              **({"validation": last["validation"]} if "validation" in last else {})}
     return summary
 
@@ -110,7 +114,7 @@ def continued(base: dict, continuation: dict) -> dict:
 def read_run(arg: Path) -> tuple[str, dict, Path]:
     """A run's name, summary and directory (for its league verdict); BASE+CONTINUATION as `continued`'s."""
     base, plus, rest = str(arg).partition("+")
-    if not plus:
+    if not plus or (arg / "summary.json").exists():  # a run whose own name holds a "+" (capture+floor)
         return arg.name, json.loads((arg / "summary.json").read_text()), arg
     cont = Path(rest)
     summary = continued(*(json.loads((Path(p) / "summary.json").read_text()) for p in (base, cont)))
@@ -148,6 +152,9 @@ def combine_runs(out: Path, runs: list[Path], level: float = intervals.LEVEL) ->
     for name, summary, run in read:
         (out / name).mkdir(exist_ok=True)
         if "composed_from" in summary:
+            if (out / name / "summary.json").resolve() == (run / "summary.json").resolve():
+                raise ValueError(f"seeds: {out / name / 'summary.json'} is the continuation's own summary; "
+                                 "write the combination into another OUT_DIR")
             write_json_atomic(out / name / "summary.json", summary)
         for src, file in ((None if "composed_from" in summary else run / "summary.json", "summary.json"),
                           (league_file(run), "league.json")):
