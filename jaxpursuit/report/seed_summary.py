@@ -148,16 +148,20 @@ def combine_runs(out: Path, runs: list[Path], level: float = intervals.LEVEL) ->
     if len(leagues) == len(summaries) and all(lg is not None for lg in leagues):
         result["versus_controllers"] = {"episodes": leagues[0]["episodes"],
                                         "verdict": combine([lg["verdict"] for lg in leagues], level)}
+    for name, summary, run in read:  # refused before anything is written
+        dest = out / name / "summary.json"
+        if "composed_from" in summary and dest.resolve() == (run / "summary.json").resolve():
+            raise ValueError(f"seeds: {dest} is the continuation's own summary; write the combination into "
+                             "another OUT_DIR")
     out.mkdir(parents=True, exist_ok=True)
     for name, summary, run in read:
         (out / name).mkdir(exist_ok=True)
+        copies = [(league_file(run), "league.json")]
         if "composed_from" in summary:
-            if (out / name / "summary.json").resolve() == (run / "summary.json").resolve():
-                raise ValueError(f"seeds: {out / name / 'summary.json'} is the continuation's own summary; "
-                                 "write the combination into another OUT_DIR")
             write_json_atomic(out / name / "summary.json", summary)
-        for src, file in ((None if "composed_from" in summary else run / "summary.json", "summary.json"),
-                          (league_file(run), "league.json")):
+        else:
+            copies.append((run / "summary.json", "summary.json"))
+        for src, file in copies:
             if src is not None and src.resolve() != (out / name / file).resolve():
                 shutil.copy(src, out / name / file)
     write_json_atomic(out / "seeds.json", result)
