@@ -8,6 +8,8 @@ static:
   n_rays: 9               # lidar rays per car: ray 0 is the paper's front ray along psi (the one I2 uses), 8 more fan out in front
   max_steps: 500          # episode length M (50 s at dt = 0.1)
   obs_mode: egocentric    # or "paper" for eq (22); see docs in jaxpursuit/env/observation.py
+  shield_horizon: 20      # steps (2 s) over which the safety filter predicts a path (jaxpursuit/env/shield.py)
+  shield_mode: nearest    # what replaces an unsafe action: "nearest" safe one of a grid, or "backup" (the safest brake-and-turn)
 
 params:
   # Indices and reward, eqs (6)-(8), (24), (25).
@@ -67,3 +69,9 @@ params:
   b_avoid: 1.0            # strength of B's avoidance layer (0 = off)
   b_avoid_dist: 8.0       # obstacles and walls closer than this to the look-ahead point push B away
   b_avoid_lookahead: 1.0  # seconds of travel to the look-ahead point
+  # The safety filter (jaxpursuit/env/shield.py), switched by value (no recompilation): true replaces an
+  # action whose predicted path would hit an obstacle or wall by the nearest safe one.
+  shield: false           # A's actions
+  shield_b: false         # B's actions (its policy, scripted maneuvers or a controller alike)
+  shield_penalty: 0.0     # subtracted from A's reward per step its filter replaces its action
+  shield_margin: 0.1      # m: the clearance beyond the car's disc that a predicted path must keep

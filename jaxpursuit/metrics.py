@@ -21,6 +21,11 @@ sum "wins" it. Beside P1 each record also gives the outcome of each episode (`ou
   attack sector within attack_dist for capture_time seconds in a row.
 - standoff_rate: the share of episodes whose last STANDOFF_TIME seconds both cars spent under
   STANDOFF_SPEED (an episode shorter than that is no standoff).
+- A.clearance (B.clearance): over the episodes, the median and 5th percentile of each episode's smallest
+  clearance, the distance from that car's disc to the nearest obstacle or wall (<= 0: it collided), so
+  that near misses show before they become crashes.
+- A.intervention_rate (B.intervention_rate): the share of that car's steps in which the safety filter
+  (`jaxpursuit.env.shield`, on where EnvParams.shield / shield_b) replaced its action; 0 with it off.
 
 Over several seeds, `summarise_seeds` gives each figure's mean and its sample standard deviation
 (ddof=1, `mean_sd`): with 3 seeds the population formula would understate the spread by 1.22x.
@@ -53,7 +58,9 @@ def empty_counts(episodes: int) -> dict:
     zeros_b = jnp.zeros(episodes, bool)
     return {"steps": zeros_i, "m1": zeros_i, "m2": zeros_i, "m3": zeros_i, "advantage": jnp.zeros(episodes),
             "return": jnp.zeros(episodes), "collision_A": zeros_b, "collision_B": zeros_b,
-            "hold_A": zeros_i, "hold_B": zeros_i, "capture_A": zeros_b, "capture_B": zeros_b, "slow": zeros_i}
+            "hold_A": zeros_i, "hold_B": zeros_i, "capture_A": zeros_b, "capture_B": zeros_b, "slow": zeros_i,
+            "clearance_A": jnp.full(episodes, jnp.inf), "clearance_B": jnp.full(episodes, jnp.inf),
+            "shield_A": zeros_i, "shield_B": zeros_i}
 
 
 def holds(info: dict, params: EnvParams) -> tuple[jax.Array, jax.Array]:
@@ -88,6 +95,10 @@ def count_step(acc: dict, alive: jax.Array, info: dict, reward: jax.Array, param
         "capture_A": acc["capture_A"] | rewards.captured(run_a, params),
         "capture_B": acc["capture_B"] | rewards.captured(run_b, params),
         "slow": run(acc["slow"], slow),
+        "clearance_A": jnp.where(alive, jnp.minimum(acc["clearance_A"], info["clearance_A"]), acc["clearance_A"]),
+        "clearance_B": jnp.where(alive, jnp.minimum(acc["clearance_B"], info["clearance_B"]), acc["clearance_B"]),
+        "shield_A": acc["shield_A"] + live * info["shield_A"],
+        "shield_B": acc["shield_B"] + live * info["shield_B"],
     }
 
 
@@ -145,9 +156,10 @@ def make_evaluator(env: PursuitEnv, act: Act, episodes: int) -> Callable[[Any, E
 
 # The figures of an `eval` record (`summarise`), as dotted paths: what a stage's `until` criteria may name.
 RECORD_FIGURES = ("A.time_ratio", "A.episode_ratio", "A.collision_rate", "A.mean_return", "A.win_rate",
-                  "A.capture_rate", "B.time_ratio", "B.episode_ratio", "B.collision_rate", "B.win_rate",
-                  "B.capture_rate", "ties.time_ratio", "ties.episode_ratio", "ties.draw_rate", "standoff_rate",
-                  "mean_length")
+                  "A.capture_rate", "A.clearance.median", "A.clearance.p5", "A.intervention_rate",
+                  "B.time_ratio", "B.episode_ratio", "B.collision_rate", "B.win_rate", "B.capture_rate",
+                  "B.clearance.median", "B.clearance.p5", "B.intervention_rate",
+                  "ties.time_ratio", "ties.episode_ratio", "ties.draw_rate", "standoff_rate", "mean_length")
 
 
 def figure(record: dict, path: str) -> float:
@@ -167,16 +179,29 @@ def summarise(per_episode: dict) -> dict:
         return float(np.mean(x))
 
     win_a, win_b = outcomes(adv, e["collision_A"], e["collision_B"])
+    total = float(np.sum(e["steps"]))
+
+    def safety(car: str) -> dict:
+        return {"clearance": clearance_figures(e[f"clearance_{car}"]),
+                "intervention_rate": float(np.sum(e[f"shield_{car}"])) / max(total, 1.0)}
+
     return {
         "episodes": int(len(steps)),
         "A": {"time_ratio": f(e["m1"] / steps), "episode_ratio": f(adv > 0), "collision_rate": f(e["collision_A"]),
-              "mean_return": f(e["return"]), "win_rate": f(win_a), "capture_rate": f(e["capture_A"])},
+              "mean_return": f(e["return"]), "win_rate": f(win_a), "capture_rate": f(e["capture_A"]),
+              **safety("A")},
         "B": {"time_ratio": f(e["m3"] / steps), "episode_ratio": f(adv < 0), "collision_rate": f(e["collision_B"]),
-              "win_rate": f(win_b), "capture_rate": f(e["capture_B"])},
+              "win_rate": f(win_b), "capture_rate": f(e["capture_B"]), **safety("B")},
         "ties": {"time_ratio": f(e["m2"] / steps), "episode_ratio": f(adv == 0), "draw_rate": f(~win_a & ~win_b)},
         "standoff_rate": f(e["standoff"]),
         "mean_length": f(e["steps"]),
     }
+
+
+def clearance_figures(smallest: np.ndarray) -> dict:
+    """The median and 5th percentile (linear interpolation) of the episodes' smallest clearances (m)."""
+    x = np.asarray(smallest, dtype=float)
+    return {"median": float(np.median(x)), "p5": float(np.percentile(x, 5))}
 
 
 def side(record: dict, car: str) -> dict:

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpursuit.env import EnvParams
+from jaxpursuit.env import CarState, EnvParams, Obstacles, PursuitEnv
 from jaxpursuit.metrics import (
     RECORD_FIGURES,
     STANDOFF_SPEED,
@@ -28,8 +28,9 @@ PARAMS = EnvParams.create()  # dt 0.1 s, capture_time 2 s (20 steps), attack_dis
 def counts(**given):
     """Per-episode counts as an evaluation returns them, with no captures or standoffs unless given."""
     n = len(next(iter(given.values())))
-    none = np.zeros(n, bool)
-    return {"capture_A": none, "capture_B": none, "standoff": none, **{k: np.asarray(v) for k, v in given.items()}}
+    none, far, zero = np.zeros(n, bool), np.full(n, 10.0), np.zeros(n, int)
+    return {"capture_A": none, "capture_B": none, "standoff": none, "clearance_A": far, "clearance_B": far,
+            "shield_A": zero, "shield_B": zero, **{k: np.asarray(v) for k, v in given.items()}}
 
 
 def test_summarise_hand_values():
@@ -53,7 +54,8 @@ def tally(deltas, alive=None, **info):
     no = jnp.zeros(shape, bool)
     steps = {"I1_A": deltas, "I1_B": jnp.zeros(shape), "collision_A": no, "collision_B": no, "in_sector_A": no,
              "in_sector_B": no, "distance": jnp.full(shape, 20.0), "speed_A": jnp.full(shape, 5.0),
-             "speed_B": jnp.full(shape, 5.0)}
+             "speed_B": jnp.full(shape, 5.0), "clearance_A": jnp.full(shape, 10.0),
+             "clearance_B": jnp.full(shape, 10.0), "shield_A": no, "shield_B": no}
     steps.update({k: jnp.asarray(v) for k, v in info.items()})
     acc = empty_counts(shape[0])
     for t in range(shape[1]):
@@ -243,9 +245,8 @@ def test_record_figures_are_the_paths_of_an_eval_record():
     """`until` criteria are checked against RECORD_FIGURES: it must list every figure summarise writes."""
     n = 3
     zeros, false = np.zeros(n, np.float32), np.zeros(n, bool)
-    record = summarise({"steps": np.full(n, 5), "advantage": np.array([1.0, -1.0, 0.0]), "m1": zeros,
-                                "m2": zeros, "m3": zeros, "return": zeros, "collision_A": false,
-                                "collision_B": false, "capture_A": false, "capture_B": false, "standoff": false})
+    record = summarise(counts(steps=np.full(n, 5), advantage=np.array([1.0, -1.0, 0.0]), m1=zeros, m2=zeros,
+                              m3=zeros, collision_A=false, collision_B=false, **{"return": zeros}))
 
     def paths(tree, prefix=""):
         return [p for k, v in tree.items() for p in (paths(v, f"{prefix}{k}.") if isinstance(v, dict)
@@ -253,3 +254,33 @@ def test_record_figures_are_the_paths_of_an_eval_record():
 
     assert sorted(paths(record)) == sorted([*RECORD_FIGURES, "episodes"])
     assert figure(record, "A.episode_ratio") == pytest.approx(1 / 3)
+
+
+def test_clearance_is_exact_on_a_hand_made_episode():
+    """A at (0, 0) heading +y at 5 m/s, coasting past one circle at (10, 10): its smallest clearance is
+    10 - r - car_radius, reached at y = 10 (step 20); B is parked far away. Two episodes, r = 2 and 4."""
+    env = PursuitEnv(max_obstacles=1, max_steps=40)
+    params = env.make_params(n_obstacles_min=1, n_obstacles_max=1)
+    step = jax.jit(env.step_env)
+    f = jnp.float32
+    acc = empty_counts(2)
+    for radius, episode in ((2.0, 0), (4.0, 1)):
+        _, state = env.reset(jax.random.key(0), params)
+        state = state.replace(
+            car_a=CarState(x=f(0.0), y=f(0.0), phi=f(np.pi / 2), v=f(5.0), delta=f(0.0)),
+            car_b=CarState(x=f(-30.0), y=f(-30.0), phi=f(0.0), v=f(0.0), delta=f(0.0)),
+            obstacles=Obstacles.make(np.array([[10.0, 10.0]]), np.array([[radius, radius]]), np.zeros(1),
+                                     np.zeros(1, int), np.ones(1, bool)))
+        for _ in range(40):
+            _, state, reward, done, info = step(jax.random.key(0), state, jnp.zeros(2), params,
+                                                jnp.array([-1.0, 0.0]))
+            one = {k: jnp.stack([v, v]) for k, v in info.items()}
+            alive = jnp.arange(2) == episode
+            acc = count_step(acc, alive, one, jnp.stack([reward, reward]), params)
+            if bool(done):
+                break
+    record = summarise(jax.device_get(finish_counts(acc, params)))
+    assert np.asarray(acc["clearance_A"]) == pytest.approx([6.5, 4.5], abs=1e-4)
+    assert record["A"]["clearance"]["median"] == pytest.approx(5.5, abs=1e-4)
+    assert record["A"]["clearance"]["p5"] == pytest.approx(4.5 + 0.05 * 2.0, abs=1e-4)
+    assert record["A"]["intervention_rate"] == 0.0 and record["A"]["collision_rate"] == 0.0

@@ -15,7 +15,8 @@ from jaxpursuit.env.params import DEFAULTS
 from jaxpursuit.env.scene import Obstacles
 
 INFO_KEYS = {"I1_A", "I1_B", "I2_A", "lidar_A", "distance", "penalty", "collision_A", "collision_B", "in_sector_A",
-             "in_sector_B", "capture_A", "capture_B", "speed_A", "speed_B", "terminated", "truncated"}
+             "in_sector_B", "capture_A", "capture_B", "speed_A", "speed_B", "clearance_A", "clearance_B",
+             "shield_A", "shield_B", "terminated", "truncated"}
 
 
 def test_api_shapes_and_info(env, params):
@@ -206,7 +207,8 @@ def test_batched_auto_reset_skips_the_draw_when_no_env_is_done():
     jaxpr = jax.make_jaxpr(jax.vmap(env.step, in_axes=(0, 0, 0, None)))(
         jax.random.split(jax.random.key(1), n), states, jnp.zeros((n, 2)), params).jaxpr
     draws = [[hash_ops(b.jaxpr) for b in e.params["branches"]] for e in all_eqns(jaxpr) if e.primitive.name == "cond"]
-    assert len(draws) == 2 and all(max(d) > 0 for d in draws), draws  # the compacted draw and the overflow
+    draws = [d for d in draws if max(d) > 0]  # the safety filter's conds draw nothing
+    assert len(draws) == 2, draws  # the compacted draw and the overflow
     assert all(min(d) == 0 for d in draws), f"a conditional draw draws in both branches: {draws}"
 
 

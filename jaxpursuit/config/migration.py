@@ -36,6 +36,13 @@ ADDED = {
     "env.stall_speed": 2.0,
     "env.capture_time": 2.0,
     "env.capture_reward": 0.0,
+    # no safety filter before it existed
+    "env.shield_horizon": 20,
+    "env.shield_mode": "nearest",
+    "env.shield": False,
+    "env.shield_b": False,
+    "env.shield_penalty": 0.0,
+    "env.shield_margin": 0.1,
 }
 # Sections added later that no older run used (it trained SAC, without a league): the current defaults'.
 ADDED_SECTIONS = ("crossq", "league")

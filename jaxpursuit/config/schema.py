@@ -26,7 +26,8 @@ AGENTS = ("sac", "crossq")  # agent=<name>: SAC (agents/sac.py) or CrossQ (agent
 # train.num_envs) and the env's values (shared by every seed's envs and evaluation) are not among them.
 SWEEPABLE = ("sac.lr", "sac.gamma", "sac.tau", "sac.target_entropy", "train.updates_per_iter")
 # The env's static options (PursuitEnv arguments: shapes and modes); every other env.* key is an EnvParams field.
-STATIC_TYPES = {"max_obstacles": int, "n_rays": int, "max_steps": int, "obs_mode": str}
+STATIC_TYPES = {"max_obstacles": int, "n_rays": int, "max_steps": int, "obs_mode": str, "shield_horizon": int,
+                "shield_mode": str}
 
 
 @dataclass(frozen=True)
@@ -137,6 +138,8 @@ class LeagueConfig:
 def _param_type(name: str) -> Any:
     if name in params_lib.VECTOR_FIELDS:
         return list[float]
+    if name in params_lib.BOOL_FIELDS:
+        return bool
     return int if name in params_lib.INT_FIELDS else float
 
 

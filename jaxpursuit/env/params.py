@@ -20,6 +20,8 @@ B_STRAIGHT, B_CIRCLE, B_RANDOM, B_POLICY = 0, 1, 2, 3
 B_KINDS = ("straight", "circle", "random", "policy")
 
 INT_FIELDS = ("n_obstacles_min", "n_obstacles_max")
+# Switches: float32 leaves holding 0 or 1 (a config spells them true/false).
+BOOL_FIELDS = ("shield", "shield_b")
 VECTOR_FIELDS = {"b_mix": (len(B_KINDS),)}
 
 # name -> default. Units: metres, seconds, radians, m/s, m/s^2.
@@ -86,6 +88,13 @@ DEFAULTS: dict[str, Any] = {
     "b_avoid": 1.0,
     "b_avoid_dist": 8.0,
     "b_avoid_lookahead": 1.0,
+    # The safety filter (env/shield.py): on for A (shield) and for B (shield_b), 0 = off; the penalty
+    # subtracted from A's reward per step its filter replaces its action; the clearance (m) a predicted
+    # path must keep beyond the car's disc to count as safe.
+    "shield": 0.0,
+    "shield_b": 0.0,
+    "shield_penalty": 0.0,
+    "shield_margin": 0.1,
 }
 
 
@@ -151,6 +160,10 @@ class EnvParams:
     b_avoid: jax.Array
     b_avoid_dist: jax.Array
     b_avoid_lookahead: jax.Array
+    shield: jax.Array
+    shield_b: jax.Array
+    shield_penalty: jax.Array
+    shield_margin: jax.Array
     b_pool: Any = None
     opponent_params: Any = None
 
@@ -235,7 +248,7 @@ def validate(params: EnvParams, max_obstacles: int, has_policy_opponent: bool = 
                  "attack_dist", "b_avoid_dist", "b_maneuver_period_min", "b_circle_radius_min", "stall_speed"):
         need(v[name] > 0, name, "must be > 0")
     for name in ("w4", "start_clearance", "collision_penalty", "b_avoid_lookahead", "b_speed_min", "v_init_min",
-                 "k_rel", "stall_cost", "capture_time", "capture_reward"):
+                 "k_rel", "stall_cost", "capture_time", "capture_reward", "shield_penalty", "shield_margin"):
         need(v[name] >= 0, name, "must be >= 0")
     for lo, hi in (("x_min", "x_max"), ("y_min", "y_max")):
         need(v[lo] < v[hi], lo, f"must be < {hi}")
@@ -254,6 +267,8 @@ def validate(params: EnvParams, max_obstacles: int, has_policy_opponent: bool = 
     need((v["b_varying_prob"] >= 0) & (v["b_varying_prob"] <= 1), "b_varying_prob", "must lie in [0, 1]")
     need((v["attack_angle"] > 0) & (v["attack_angle"] <= np.pi), "attack_angle", "must lie in (0, pi]")
     need((v["lidar_fov"] > 0) & (v["lidar_fov"] <= 2 * np.pi + 1e-6), "lidar_fov", "must lie in (0, 2*pi]")
+    for name in BOOL_FIELDS:
+        need((v[name] == 0) | (v[name] == 1), name, "must be 0 or 1 (false or true)")
     need(v["b_mix"] >= 0, "b_mix", "must be non-negative")
     need(np.sum(v["b_mix"], axis=-1) > 0, "b_mix", "must have a positive sum")
     need(v["b_speed_max"] <= v["v_max"], "b_speed_max", "must be <= v_max")

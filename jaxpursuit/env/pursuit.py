@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxpursuit.env import dynamics, fastmath, hashrng, observation, opponents, rewards, scene, subbatch
+from jaxpursuit.env import dynamics, fastmath, hashrng, observation, opponents, rewards, scene, shield, subbatch
 from jaxpursuit.env import params as params_lib
 from jaxpursuit.env.dynamics import CarState
 from jaxpursuit.env.params import B_POLICY, EnvParams
@@ -55,6 +55,9 @@ class PursuitEnv:
         pool_size: members of a pool opponent (an opponent league): an episode whose B is the policy
             draws its member from ``EnvParams.b_pool`` at reset, and B plays
             ``apply(params, obs, member)``; 1 (default) is one policy, ``apply(params, obs)``.
+        shield_horizon: steps over which the safety filter (`jaxpursuit.env.shield`) predicts a path; the
+            filter itself is switched on by value (``EnvParams.shield``, ``shield_b``), never recompiling.
+        shield_mode: what replaces an unsafe action, one of `shield.MODES`.
     """
 
     action_size = 2
@@ -68,11 +71,19 @@ class PursuitEnv:
         opponent_apply: OpponentApply | None = None,
         opponent_params: Any = None,
         pool_size: int = 1,
+        shield_horizon: int = 20,
+        shield_mode: str = "nearest",
     ) -> None:
         for name, value, least in (("max_obstacles", max_obstacles, 0), ("n_rays", n_rays, 1),
-                                   ("max_steps", max_steps, 1), ("pool_size", pool_size, 1)):
+                                   ("max_steps", max_steps, 1), ("pool_size", pool_size, 1),
+                                   ("shield_horizon", shield_horizon, 1)):
             if not isinstance(value, int) or isinstance(value, bool) or value < least:
                 raise ValueError(f"PursuitEnv.{name} must be an int >= {least}, got {value!r}")
+        if shield_horizon > max_steps:
+            raise ValueError(f"PursuitEnv.shield_horizon must be <= max_steps={max_steps} (an episode), got "
+                             f"{shield_horizon}")
+        if shield_mode not in shield.MODES:
+            raise ValueError(f"PursuitEnv.shield_mode must be one of {list(shield.MODES)}, got {shield_mode!r}")
         self.obs_size = observation.obs_size(obs_mode, n_rays)
         if (opponent_apply is None) != (opponent_params is None):
             raise ValueError("PursuitEnv.opponent_apply and opponent_params must be given together")
@@ -83,12 +94,14 @@ class PursuitEnv:
         self.opponent_apply = opponent_apply
         self._opponent_template = opponent_params
         self.pool_size = pool_size
+        self.shield_horizon = shield_horizon
+        self.shield_mode = shield_mode
 
     def with_opponent(self, opponent_apply: OpponentApply, opponent_params: Any, pool_size: int = 1) -> PursuitEnv:
         """This env's static options with another policy opponent (its apply function, a params template)."""
         return PursuitEnv(max_obstacles=self.max_obstacles, n_rays=self.n_rays, max_steps=self.max_steps,
                           obs_mode=self.obs_mode, opponent_apply=opponent_apply, opponent_params=opponent_params,
-                          pool_size=pool_size)
+                          pool_size=pool_size, shield_horizon=self.shield_horizon, shield_mode=self.shield_mode)
 
     # ------------------------------------------------------------------ params
     @property
@@ -162,6 +175,8 @@ class PursuitEnv:
         accel_a, steer_a = self._physical(action, params)
         accel_b = jnp.clip(accel_b, params.a_min, params.a_max)
         steer_b = jnp.clip(steer_b, params.delta_min, params.delta_max)
+        accel_a, steer_a, shield_a = self._shielded(params.shield, state.car_a, accel_a, steer_a, state, params)
+        accel_b, steer_b, shield_b = self._shielded(params.shield_b, state.car_b, accel_b, steer_b, state, params)
 
         def move(car, accel, steer):
             return dynamics.step_car(car, accel, steer, params.l_r, params.l_f, params.dt, params.v_min, params.v_max)
@@ -172,7 +187,8 @@ class PursuitEnv:
         car_a, ca, sa, car_b, cb, sb = jax.lax.optimization_barrier((car_a, ca, sa, car_b, cb, sb))
         obstacles = state.obstacles
         lidar_a = scene.cast_lidar(car_a.x, car_a.y, ca, sa, self.n_rays, obstacles, params)
-        collision_a, collision_b, b_push = self._sense(car_a, car_b, obstacles, params)
+        clear_a, clear_b, b_push = self._sense(car_a, car_b, obstacles, params)
+        collision_a, collision_b = clear_a <= 0.0, clear_b <= 0.0
 
         pa, pb = (car_a.x, car_a.y, ca, sa), (car_b.x, car_b.y, cb, sb)
         i1_a = rewards.attack_index(*pa, *pb, params)
@@ -187,6 +203,7 @@ class PursuitEnv:
         capture_a, capture_b = rewards.captured(held_a, params), rewards.captured(held_b, params)
         capture = capture_a.astype(jnp.float32) - capture_b.astype(jnp.float32)
         reward = rewards.reward(i1_a, i2_a, penalty, collision_a, params, i1_b, car_a.v, capture)
+        reward = reward - params.shield_penalty * shield_a.astype(jnp.float32)
 
         time = state.time + 1
         # A capture ends the game only where it is rewarded; with capture_reward = 0 it is only measured.
@@ -208,6 +225,10 @@ class PursuitEnv:
             "capture_B": capture_b,
             "speed_A": car_a.v,
             "speed_B": car_b.v,
+            "clearance_A": clear_a,
+            "clearance_B": clear_b,
+            "shield_A": shield_a,
+            "shield_B": shield_b,
             "terminated": terminated,
             "truncated": truncated,
         }
@@ -271,10 +292,24 @@ class PursuitEnv:
     @staticmethod
     def _sense(car_a: CarState, car_b: CarState, obstacles: Obstacles,
                params: EnvParams) -> tuple[jax.Array, jax.Array, jax.Array]:
-        """Both cars' collisions and B's avoidance field at its position (opponents.body_sense)."""
-        collision_a = scene.clearance(car_a.x, car_a.y, obstacles, params) <= params.car_radius
+        """Both cars' clearances (the distance from the car's disc to the nearest obstacle or wall: a
+        collision where <= 0) and B's avoidance field at its position (opponents.body_sense)."""
+        clear_a = scene.clearance(car_a.x, car_a.y, obstacles, params) - params.car_radius
         clear_b, b_push = opponents.body_sense(car_b.x, car_b.y, obstacles, params)
-        return collision_a, clear_b <= params.car_radius, b_push
+        return clear_a, clear_b - params.car_radius, b_push
+
+    def _shielded(self, on: jax.Array, car: CarState, accel: jax.Array, steer: jax.Array, state: EnvState,
+                  params: EnvParams) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """(accel, steer, intervened): the safety filter's control where `on` (a value of params), else the
+        proposed one. The predicate is unbatched under a vmap over envs, so with the filter off it costs nothing."""
+
+        def filtered(op):
+            return shield.filter_controls(*op, params, self.shield_horizon, self.shield_mode)
+
+        def unfiltered(op):
+            return op[1], op[2], jnp.zeros((), bool)
+
+        return jax.lax.cond(on > 0, filtered, unfiltered, (car, accel, steer, state.obstacles))
 
     @staticmethod
     def _physical(action: jax.Array, params: EnvParams) -> tuple[jax.Array, jax.Array]:

@@ -1,0 +1,195 @@
+"""The safety filter (jaxpursuit/env/shield.py and its NumPy twin agents/numpy_shield.py)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from jaxpursuit.agents import numpy_shield
+from jaxpursuit.env import CarState, Obstacles, PursuitEnv, shield
+from jaxpursuit.experiment.compile_counter import CompileCounter, named
+
+ENV = PursuitEnv(max_obstacles=4, max_steps=200)
+PARAMS = ENV.make_params(n_obstacles_min=0, n_obstacles_max=4)
+H = 12
+
+
+def car(x, y, phi, v):
+    f = jnp.float32
+    return CarState(x=f(x), y=f(y), phi=f(phi), v=f(v), delta=f(0.0))
+
+
+def scene(obs):
+    """Up to 4 obstacles (cx, cy, hx, hy, angle, kind), padded with unused slots."""
+    rows = list(obs) + [(0.0, 0.0, 1.0, 1.0, 0.0, 0)] * (4 - len(obs))
+    a = np.asarray(rows, np.float64)
+    mask = np.arange(4) < len(obs)
+    return Obstacles.make(a[:, :2], a[:, 2:4], a[:, 4], a[:, 5].astype(int), mask), {
+        "centers": a[mask, :2], "sizes": a[mask, 2:4], "angles": a[mask, 4], "kinds": a[mask, 5].astype(int)}
+
+
+obstacle = st.tuples(st.floats(-12, 12), st.floats(-12, 12), st.floats(0.5, 5), st.floats(0.5, 5),
+                     st.floats(-3.1, 3.1), st.integers(0, 1))
+situation = st.fixed_dictionaries({
+    "x": st.floats(-4, 4), "y": st.floats(-4, 4), "phi": st.floats(-3.1, 3.1), "v": st.floats(0, 10),
+    "obstacles": st.lists(obstacle, min_size=1, max_size=4),
+    "action": st.tuples(st.floats(-1, 1), st.floats(-1, 1))})
+
+filter_jit = jax.jit(lambda c, a, s, o: shield.filter_controls(c, a, s, o, PARAMS, H, "nearest"))
+safe_jit = jax.jit(lambda c, a, s, o: shield.is_safe(c, a, s, o, PARAMS, H))
+margin_jit = jax.jit(jax.vmap(lambda c, a, s, o: shield.margin(c, a, s, o, PARAMS, H), in_axes=(None, 0, 0, None)))
+
+
+def clear_start(c, obstacles):
+    return float(shield.scene.clearance(c.x, c.y, obstacles, PARAMS)) > float(PARAMS.car_radius)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(situation)
+def test_filter_returns_a_safe_action_where_one_exists(s):
+    c = car(s["x"], s["y"], s["phi"], s["v"])
+    obstacles, _ = scene(s["obstacles"])
+    assume(clear_start(c, obstacles))
+    u = jnp.asarray(s["action"], jnp.float32)
+    accel, steer = shield.to_physical(u, PARAMS)
+    grid_a, grid_s = shield.to_physical(jnp.asarray(shield.GRID, jnp.float32), PARAMS)
+    some_safe = bool(safe_jit(c, accel, steer, obstacles)) or bool(
+        jnp.any(margin_jit(c, grid_a, grid_s, obstacles) > PARAMS.shield_margin))
+    new_a, new_s, intervened = filter_jit(c, accel, steer, obstacles)
+    if bool(safe_jit(c, accel, steer, obstacles)):  # a safe proposal comes back unchanged
+        assert not bool(intervened)
+        assert float(new_a) == float(accel) and float(new_s) == float(steer)
+    else:
+        assert bool(intervened)
+    if some_safe:
+        assert bool(safe_jit(c, new_a, new_s, obstacles))
+        # and its first step is clear: exactly the env's own collision check
+        moved, _, _ = shield.dynamics.step_car(c, new_a, new_s, PARAMS.l_r, PARAMS.l_f, PARAMS.dt, PARAMS.v_min,
+                                               PARAMS.v_max)
+        assert float(shield.scene.clearance(moved.x, moved.y, obstacles, PARAMS)) > float(PARAMS.car_radius)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(situation, st.sampled_from(shield.MODES))
+def test_numpy_filter_equals_jax(s, mode):
+    c = car(s["x"], s["y"], s["phi"], s["v"])
+    obstacles, np_obstacles = scene(s["obstacles"])
+    u = jnp.asarray(s["action"], jnp.float32)
+    accel, steer = shield.to_physical(u, PARAMS)
+    grid_a, grid_s = shield.to_physical(jnp.asarray(shield.GRID + shield.BACKUPS, jnp.float32), PARAMS)
+    margins = np.append(np.asarray(margin_jit(c, grid_a, grid_s, obstacles)),
+                        float(shield.margin(c, accel, steer, obstacles, PARAMS, H)))
+    backups = jnp.asarray(shield.BACKUPS, jnp.float32)
+    ba, bs = shield.to_physical(backups, PARAMS)
+    held = np.asarray(jax.vmap(shield.path_clearance, in_axes=(None, 0, 0, None, None, None))(
+        c, (ba, bs), (ba, bs), obstacles, PARAMS, H))
+    # float32 against float64: a case within rounding of a threshold or a tie may go either way
+    assume(np.all(np.abs(margins - float(PARAMS.shield_margin)) > 1e-3))
+    assume(np.min(np.abs(np.diff(np.sort(held)))) > 1e-3)
+    a, s_, intervened = jax.jit(lambda c, a, s, o: shield.filter_controls(c, a, s, o, PARAMS, H, mode))(
+        c, accel, steer, obstacles)
+    constants = {k: float(getattr(PARAMS, k)) for k in numpy_shield.CONSTANTS}
+    me = {"x": s["x"], "y": s["y"], "phi": s["phi"], "v": s["v"], "delta": 0.0}
+    np_action, np_intervened = numpy_shield.filter_action(np.asarray(u), me, np_obstacles, constants, H, mode)
+    assert bool(intervened) == np_intervened
+    np.testing.assert_allclose(np.asarray(shield.to_normalised(a, s_, PARAMS)), np_action, atol=1e-5)
+
+
+def drive(env, params, state, action, steps):
+    """Step the env with a constant action for A and B parked (action_b = brake); the info of each step."""
+    step = jax.jit(env.step_env)
+    infos = []
+    for _ in range(steps):
+        _, state, _, done, info = step(jax.random.key(0), state, action, params, jnp.array([-1.0, 0.0]))
+        infos.append(info)
+        if bool(done):
+            break
+    return infos
+
+
+def straight_at_box(env, params):
+    _, state = env.reset(jax.random.key(0), params)
+    obstacles, _ = scene([(20.0, 0.0, 3.0, 8.0, 0.0, 1)])
+    return state.replace(car_a=car(0.0, 0.0, 0.0, 8.0), car_b=car(-40.0, -40.0, 0.0, 0.0),
+                         obstacles=obstacles)
+
+
+def test_a_car_driven_into_a_box_is_stopped_by_the_filter():
+    crashed = drive(ENV, PARAMS, straight_at_box(ENV, PARAMS), jnp.array([1.0, 0.0]), 100)
+    assert bool(crashed[-1]["collision_A"]), "without the filter the scripted car hits the box"
+    on = PARAMS.replace(shield=jnp.float32(1.0), shield_penalty=jnp.float32(0.5))
+    infos = drive(ENV, on, straight_at_box(ENV, on), jnp.array([1.0, 0.0]), 100)
+    assert len(infos) == 100 and not any(bool(i["collision_A"]) for i in infos)
+    assert any(bool(i["shield_A"]) for i in infos)
+    assert min(float(i["clearance_A"]) for i in infos) > float(on.shield_margin)
+
+
+def test_a_car_turned_into_a_wall_is_kept_off_it():
+    _, state = ENV.reset(jax.random.key(0), PARAMS)
+    obstacles, _ = scene([])
+    state = state.replace(car_a=car(40.0, 0.0, 0.0, 9.0), car_b=car(-40.0, -40.0, 0.0, 0.0), obstacles=obstacles)
+    crashed = drive(ENV, PARAMS, state, jnp.array([1.0, 0.2]), 60)
+    assert bool(crashed[-1]["collision_A"])
+    on = PARAMS.replace(shield=jnp.float32(1.0))
+    infos = drive(ENV, on, state, jnp.array([1.0, 0.2]), 60)
+    assert not any(bool(i["collision_A"]) for i in infos)
+
+
+def test_filter_on_car_b_and_penalty_reach_the_reward():
+    state = straight_at_box(ENV, PARAMS)
+    state = state.replace(car_a=car(-40.0, -40.0, 0.0, 0.0), car_b=car(0.0, 0.0, 0.0, 8.0))
+    step = jax.jit(ENV.step_env)
+    on_b = PARAMS.replace(shield_b=jnp.float32(1.0))
+    collided, filtered = False, False
+    for _ in range(60):
+        _, state, _, done, info = step(jax.random.key(0), state, jnp.array([-1.0, 0.0]), on_b, jnp.array([1.0, 0.0]))
+        collided |= bool(info["collision_B"])
+        filtered |= bool(info["shield_B"])
+    assert filtered and not collided
+    a_state = straight_at_box(ENV, PARAMS)
+    off = PARAMS.replace(shield=jnp.float32(1.0))
+    pen = PARAMS.replace(shield=jnp.float32(1.0), shield_penalty=jnp.float32(2.0))
+    for _ in range(40):  # until the filter steps in
+        _, nxt, r_off, _, info = step(jax.random.key(0), a_state, jnp.array([1.0, 0.0]), off, jnp.array([-1.0, 0.0]))
+        _, _, r_pen, _, _ = step(jax.random.key(0), a_state, jnp.array([1.0, 0.0]), pen, jnp.array([-1.0, 0.0]))
+        if bool(info["shield_A"]):
+            assert float(r_off) - float(r_pen) == pytest.approx(2.0, abs=1e-5)
+            break
+        a_state = nxt
+    else:
+        raise AssertionError("the filter never stepped in")
+
+
+def test_switching_the_filter_on_by_value_adds_no_compilation():
+    keys = jax.random.split(jax.random.key(3), 8)
+    vreset = jax.vmap(ENV.reset, in_axes=(0, None))
+    vstep = jax.vmap(ENV.step_env, in_axes=(0, 0, 0, None))
+
+    def program(params, keys):
+        obs, state = vreset(keys, params)
+        return vstep(keys, state, jnp.ones((keys.shape[0], 2)), params)[2]
+
+    run = jax.jit(named(program, "shield_probe"))
+    with CompileCounter(("shield_probe",)) as counter:
+        run(PARAMS, keys)
+        run(PARAMS.replace(shield=jnp.float32(1.0), shield_b=jnp.float32(1.0)), keys)
+        run(PARAMS.replace(shield=jnp.float32(1.0), shield_penalty=jnp.float32(3.0)), keys)
+    assert counter.counts["shield_probe"] == 1
+
+
+@pytest.mark.parametrize("kwargs, key", [({"shield_horizon": 0}, "shield_horizon"),
+                                         ({"shield_horizon": 501}, "shield_horizon"),
+                                         ({"shield_mode": "project"}, "shield_mode")])
+def test_bad_static_options_are_refused_naming_the_key(kwargs, key):
+    with pytest.raises(ValueError, match=key):
+        PursuitEnv(**kwargs)
+
+
+@pytest.mark.parametrize("field, value", [("shield_penalty", -1.0), ("shield_margin", -0.1), ("shield", 0.5)])
+def test_bad_values_are_refused_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        PursuitEnv().make_params(**{field: value})
