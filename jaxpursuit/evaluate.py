@@ -8,6 +8,8 @@
     python -m jaxpursuit.evaluate run=runs/<name> league=true   # the final actor against every controller
     python -m jaxpursuit.evaluate run=runs/<name> split=validation   # to select on: validation episodes
     python -m jaxpursuit.evaluate run=runs/<name> exploit=true [exploit_steps=1000000]   # a best response
+    python -m jaxpursuit.evaluate run=runs/<name> shield=true   # raw and with the safety filter, side by side
+    python -m jaxpursuit.evaluate run=runs/<name> crashes=true   # a table and a picture of every crash
 
 The record goes to `out` when given, else to runs/<name>/evaluate/eval.json (the evaluation's own folder:
 training's files, its eval.json included, are never written over). `run=` also takes a policy directory,
@@ -24,6 +26,16 @@ and learning curve; `jaxpursuit.jobs.exploit`).
 Every evaluation plays the run's test episodes (`eval.seed`, `eval.episodes`: what is reported) unless
 `split=validation` asks for its validation episodes (`eval.validation_seed`, `eval.validation_episodes`:
 what a choice between runs, variants or checkpoints reads); `seed=` and `episodes=` set the split's own.
+`shield=true` plays the same episodes twice, the raw policy and the policy through the safety filter
+(`jaxpursuit.env.shield`: the nearest action whose predicted path keeps clear of every obstacle and wall),
+and reports both with the filter's intervention rate: for one evaluation A's filter (the record's
+"shielded"; written to evaluate/shield/eval.json unless `out`), with league=true the final actor's as A
+and as B (league/shield/), with matrix=true every player's (matrix/shield/). The filter's horizon and
+mode are the run's env.shield_horizon and env.shield_mode. `crashes=true` records every episode of the
+final actor (seed 0) and writes one row per crash of A or B (what they were doing, the speed, the
+obstacle, the lidar's nearest return a second before, whether a safe action existed then and at the last
+step: `jaxpursuit.report.crashes`) and a picture of each crash's last 3 s into
+runs/<name>/evaluate/crashes/ (with shield=true, through A's filter: crashes/shield/).
 """
 
 from __future__ import annotations
@@ -42,15 +54,16 @@ USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [c
          "[b_mix=[<straight>,<circle>,<random>,<policy>]] [scene=<stage>] [opponent_run=runs/<other> out=<file.json>] "
          "[plots=true [plot_episodes=3]] | matrix=true [run=...] [extra=<run>,...] [episodes=100] [out=<dir>] | "
          "league=true run=... [episodes=100] [out=<dir>] | exploit=true run=... [exploit_steps=1000000] [out=<dir>]; "
-         "any of them [split=test|validation]")
+         "crashes=true run=... [episodes=100] [b_mix=...] [scene=<stage>] [out=<dir>]; "
+         "any of them [split=test|validation], all but exploit [shield=true]")
 
 
 def parse(argv: Sequence[str] | None) -> dict[str, str]:
     out = arguments.parse(argv, ("run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out",
                                  "plots", "plot_episodes", "matrix", "extra", "league", "split", "exploit",
-                                 "exploit_steps"), USAGE,
+                                 "exploit_steps", "shield", "crashes"), USAGE,
                           ints=("episodes", "checkpoint", "seed", "exploit_steps"), doc=__doc__)
-    for flag in ("matrix", "league", "exploit"):
+    for flag in ("matrix", "league", "exploit", "shield", "crashes"):
         if out.get(flag, "false") not in ("true", "false"):
             raise SystemExit(f"{flag}: true or false, got {out[flag]!r}")
     if out.get("split", config.TEST) not in config.SPLITS:
@@ -69,17 +82,26 @@ def parse(argv: Sequence[str] | None) -> dict[str, str]:
         return out
     if "exploit_steps" in out:
         raise SystemExit("exploit_steps: only with exploit=true")
-    if out.get("league") == "true":
-        clash = sorted(set(out) - {"league", "run", "episodes", "seed", "out", "split"})
+    if out.get("crashes") == "true":
+        allowed = {"crashes", "run", "episodes", "seed", "b_mix", "scene", "out", "split", "shield"}
+        clash = sorted(set(out) - allowed)
         if clash:
-            raise SystemExit(f"{clash[0]}: not with league=true (it takes run, episodes, seed, out, split)")
+            raise SystemExit(f"{clash[0]}: not with crashes=true (it takes {', '.join(sorted(allowed - {'crashes'}))})")
+        if "run" not in out:
+            raise SystemExit("run: required with crashes=true (a run directory, a policy directory or shipped)")
+        return out
+    if out.get("league") == "true":
+        clash = sorted(set(out) - {"league", "run", "episodes", "seed", "out", "split", "shield"})
+        if clash:
+            raise SystemExit(f"{clash[0]}: not with league=true (it takes run, episodes, seed, out, split, shield)")
         if "run" not in out:
             raise SystemExit("run: required with league=true (a run directory, a policy directory or shipped)")
         return out
     if out.get("matrix") == "true":
-        clash = sorted(set(out) - {"matrix", "run", "extra", "episodes", "seed", "out", "split"})
+        clash = sorted(set(out) - {"matrix", "run", "extra", "episodes", "seed", "out", "split", "shield"})
         if clash:
-            raise SystemExit(f"{clash[0]}: not with matrix=true (it takes run, extra, episodes, seed, out, split)")
+            raise SystemExit(f"{clash[0]}: not with matrix=true (it takes run, extra, episodes, seed, out, split, "
+                             "shield)")
         return out
     if "extra" in out:
         raise SystemExit("extra: only with matrix=true")
@@ -110,6 +132,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
             b_mix = f"[{b_mix}]"
         overrides.append(f"eval.b_mix={b_mix}")
     out = Path(args["out"]) if "out" in args else None
+    shield = args.get("shield") == "true"
     try:
         if args.get("exploit") == "true":
             from jaxpursuit.jobs import exploit  # the training job's modules only here
@@ -118,15 +141,22 @@ def main(argv: Sequence[str] | None = None) -> dict:
                                                                                 exploit.EXPLOIT_STEPS)), split)
             print(tables.exploit_markdown(record))
             return record
+        if args.get("crashes") == "true":
+            from jaxpursuit.jobs import crash_report  # matplotlib only here
+
+            record = crash_report.crash_run(args["run"], overrides, out, split, shield)
+            print((Path(record["out"]) / "crashes.md").read_text())
+            print(f"written to {record['out']}/crashes.{{json,md}} and {len(record.get('pictures', []))} pictures")
+            return record
         if args.get("league") == "true":
-            record = crossplay.league_verdict(args["run"], overrides, out, split)
+            record = crossplay.league_verdict(args["run"], overrides, out, split, shield)
             print(tables.verdict_markdown(record))
             print(f"written to {record['out']}/league.{{json,md}} ({record['compilations']} compilation(s), "
                   "XLA's count)")
             return record
         if args.get("matrix") == "true":
             extra = [Path(p) for p in args["extra"].split(",") if p] if args.get("extra") else []
-            record = crossplay.run_matrix(args.get("run", "shipped"), extra, overrides, out, split)
+            record = crossplay.run_matrix(args.get("run", "shipped"), extra, overrides, out, split, shield)
             print(tables.matrix_markdown(record))
             print(f"cross-play: {len(record['players'])} players, {len(record['players']) ** 2} pairings, "
                   f"{record['compilations']} compilation(s) (XLA's count); written to "
@@ -135,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
         record = eval_record.evaluate_run(
             args["run"], overrides, int(args["checkpoint"]) if "checkpoint" in args else None,
             args.get("opponent_run"), out, int(args.get("plot_episodes", 3)) if args.get("plots") == "true" else 0,
-            split)
+            split, shield)
     except ConfigError as e:
         raise SystemExit(f"config error: {e}") from None
     except CheckpointError as e:

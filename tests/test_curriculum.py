@@ -2,6 +2,7 @@
 unchanged at each self-play stage, and reports one record per stage."""
 
 import json
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -285,3 +286,52 @@ def test_until_criteria_name_a_figure_of_the_evaluation_record():
     record = {"A": {"episode_ratio": 0.95, "collision_rate": 0.06}}
     assert [str(c) for c in spec.until] == ["A.episode_ratio >= 0.95", "A.collision_rate <= 0.05"]
     assert [c.met(record) for c in spec.until] == [True, False]
+
+
+def test_crashes_true_tabulates_every_crash_of_the_evaluation(all_run, tmp_path):
+    _, _, root = all_run
+    run = root / "all"
+    raw = evaluate.main([f"run={run}", "episodes=6", f"out={tmp_path / 'raw.json'}"])
+    rec = evaluate.main([f"run={run}", "crashes=true", "episodes=6", f"out={tmp_path / 'crashes'}"])
+    assert json.loads((tmp_path / "crashes" / "crashes.json").read_text()) == rec
+    for car in ("A", "B"):  # the same episodes as the evaluation: one row per crash it counted
+        assert rec["tally"][car]["crashes"] == round(raw[car]["collision_rate"] * 6)
+        assert sum(r["car"] == car for r in rec["rows"]) == rec["tally"][car]["crashes"]
+    assert len(rec["pictures"]) == len(rec["rows"]) and all(Path(p).is_file() for p in rec["pictures"])
+    assert (tmp_path / "crashes" / "crashes.md").read_text().startswith("# Crashes of all's final actor")
+    for args, message in ((["crashes=true", "league=true"], "league: not with crashes=true"),
+                          (["crashes=true"], "run: required with crashes=true"),
+                          (["crashes=yes"], "crashes: true or false")):
+        with pytest.raises(SystemExit, match=message):
+            evaluate.main([f"run={run}"] * ("run: required" not in message) + args)
+
+
+def test_shield_true_reports_the_raw_and_the_filtered_policy_in_one_program(all_run, tmp_path):
+    _, _, root = all_run
+    run = root / "all"
+    raw = evaluate.main([f"run={run}", "episodes=6", f"out={tmp_path / 'raw.json'}"])
+    rec = evaluate.main([f"run={run}", "episodes=6", "shield=true"])
+    assert json.loads((run / "evaluate" / "shield" / "eval.json").read_text()) == rec  # not over evaluate/eval.json
+    assert rec["compilations"] == raw["compilations"]  # the filter on is a value: no program more
+    assert {k: rec[k] for k in ("A", "B", "ties")} == {k: raw[k] for k in ("A", "B", "ties")}
+    f = rec["shielded"]
+    assert 0.0 <= f["A"]["intervention_rate"] <= 1.0 and f["B"]["intervention_rate"] == 0.0
+    assert raw["A"]["intervention_rate"] == 0.0 and f["A"]["clearance"]["p5"] <= f["A"]["clearance"]["median"]
+    lg = evaluate.main([f"run={run}", "league=true", "episodes=6", "shield=true"])
+    assert lg["compilations"] == 1 and lg["out"] == str(run / "league" / "shield")
+    assert set(lg["shielded"]["verdict"]) == set(lg["verdict"])
+    names = lg["players"]
+    sh = lg["shielded"]
+    assert sh["filtered"] == ["final actor"]
+    for i in range(len(names)):  # only the final actor's filter is on: as A in its row, as B in its column
+        for j in range(len(names)):
+            assert (sh["intervention_A"][i][j] > 0) <= (i == 0) and (sh["intervention_B"][i][j] > 0) <= (j == 0)
+            assert lg["intervention_A"][i][j] == lg["intervention_B"][i][j] == 0.0
+            if i and j:  # two controllers: the filter played no part
+                assert sh["P1_A"][i][j] == lg["P1_A"][i][j] and sh["collision_A"][i][j] == lg["collision_A"][i][j]
+    table = (run / "league" / "shield" / "league.md").read_text()
+    assert "collisions filtered" in table and "interventions" in table
+    with pytest.raises(SystemExit, match="shield: not with exploit=true"):
+        evaluate.main([f"run={run}", "exploit=true", "shield=true"])
+    with pytest.raises(SystemExit, match="shield: true or false"):
+        evaluate.main([f"run={run}", "shield=on"])

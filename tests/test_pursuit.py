@@ -16,7 +16,7 @@ from jaxpursuit.env.scene import Obstacles
 
 INFO_KEYS = {"I1_A", "I1_B", "I2_A", "lidar_A", "distance", "penalty", "collision_A", "collision_B", "in_sector_A",
              "in_sector_B", "capture_A", "capture_B", "speed_A", "speed_B", "clearance_A", "clearance_B",
-             "shield_A", "shield_B", "terminated", "truncated"}
+             "shield_A", "shield_B", "accel_A", "steer_A", "accel_B", "steer_B", "terminated", "truncated"}
 
 
 def test_api_shapes_and_info(env, params):

@@ -15,7 +15,7 @@ from jaxpursuit.experiment.compile_counter import CompileCounter, named
 
 ENV = PursuitEnv(max_obstacles=4, max_steps=200)
 PARAMS = ENV.make_params(n_obstacles_min=0, n_obstacles_max=4)
-H = 12
+H = 36  # covers braking from 10 m/s to a stop (34 steps)
 
 
 def car(x, y, phi, v):

@@ -17,6 +17,8 @@ import numpy as np
 
 MODES = ("nearest", "backup")
 BACKUPS = ((-1.0, -1.0), (-1.0, 0.0), (-1.0, 1.0))
+RING = 64
+UNCERTIFIED = 1.0e3
 GRID = tuple((a, s) for a in (-1.0, 0.0, 1.0) for s in (-1.0, -0.5, 0.0, 0.5, 1.0))
 # The constants the filter needs (EnvParams fields), stored in an export as shield/<name>.
 CONSTANTS = ("x_min", "x_max", "y_min", "y_max", "l_r", "l_f", "dt", "a_min", "a_max", "delta_min", "delta_max",
@@ -57,17 +59,43 @@ def physical(u: np.ndarray, c: Mapping) -> tuple[float, float]:
             c["delta_min"] + 0.5 * (u[1] + 1.0) * (c["delta_max"] - c["delta_min"]))
 
 
+def orbit_clearance(car: tuple, hold: tuple, obstacles: Mapping, c: Mapping) -> float | None:
+    """The clearance of the car's disc on the orbit it keeps from `car` on with `hold` held (a lower
+    bound, as `jaxpursuit.env.shield.orbit_clearance`); None where it keeps none (`shield.orbit`)."""
+    x, y, phi, v = car
+    accel, steer = hold
+    if abs(float(np.clip(v + c["dt"] * accel, c["v_min"], c["v_max"])) - v) > 1e-6:
+        return None
+    if abs(v) <= 1e-6:
+        return clearance(x, y, obstacles, c) - c["car_radius"]
+    beta = np.arctan(c["l_r"] / (c["l_r"] + c["l_f"]) * np.tan(steer))
+    chord = c["dt"] * v
+    turn = chord * np.sin(beta) / c["l_r"]
+    if abs(turn) <= 1e-6:
+        return None
+    psi, across = phi + beta, 0.5 * chord / np.tan(0.5 * turn)
+    cx = x + 0.5 * chord * np.cos(psi) - across * np.sin(psi)
+    cy = y + 0.5 * chord * np.sin(psi) + across * np.cos(psi)
+    radius = abs(0.5 * chord / np.sin(0.5 * turn))
+    theta = np.arange(RING) * (2.0 * np.pi / RING)
+    ring = min(clearance(cx + radius * np.cos(a), cy + radius * np.sin(a), obstacles, c) for a in theta)
+    return ring - radius * np.pi / RING - c["car_radius"]
+
+
 def path_clearance(car: tuple, first: tuple, hold: tuple, obstacles: Mapping, c: Mapping, horizon: int) -> float:
-    """The smallest clearance of the car's disc over `horizon` steps: `first`, then `hold` held."""
+    """The smallest clearance of the car's disc over `horizon` steps (`first`, then `hold` held) and the
+    orbit it then keeps; less UNCERTIFIED where it keeps none."""
     smallest = np.inf
     for t in range(horizon):
         car = step_car(car, *(first if t == 0 else hold), c)
         smallest = min(smallest, clearance(car[0], car[1], obstacles, c))
-    return smallest - c["car_radius"]
+    path = smallest - c["car_radius"]
+    ring = orbit_clearance(car, hold, obstacles, c)
+    return path - UNCERTIFIED if ring is None else min(path, ring)
 
 
 def margin(car: tuple, control: tuple, obstacles: Mapping, c: Mapping, horizon: int) -> float:
-    holds = [control] + [physical(b, c) for b in BACKUPS]
+    holds = [physical(b, c) for b in BACKUPS]
     return max(path_clearance(car, control, h, obstacles, c, horizon) for h in holds)
 
 

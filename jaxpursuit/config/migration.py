@@ -37,7 +37,7 @@ ADDED = {
     "env.capture_time": 2.0,
     "env.capture_reward": 0.0,
     # no safety filter before it existed
-    "env.shield_horizon": 20,
+    "env.shield_horizon": None,
     "env.shield_mode": "nearest",
     "env.shield": False,
     "env.shield_b": False,

@@ -26,7 +26,7 @@ AGENTS = ("sac", "crossq")  # agent=<name>: SAC (agents/sac.py) or CrossQ (agent
 # train.num_envs) and the env's values (shared by every seed's envs and evaluation) are not among them.
 SWEEPABLE = ("sac.lr", "sac.gamma", "sac.tau", "sac.target_entropy", "train.updates_per_iter")
 # The env's static options (PursuitEnv arguments: shapes and modes); every other env.* key is an EnvParams field.
-STATIC_TYPES = {"max_obstacles": int, "n_rays": int, "max_steps": int, "obs_mode": str, "shield_horizon": int,
+STATIC_TYPES = {"max_obstacles": int, "n_rays": int, "max_steps": int, "obs_mode": str, "shield_horizon": int | None,
                 "shield_mode": str}
 
 

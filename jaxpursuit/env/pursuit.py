@@ -55,7 +55,8 @@ class PursuitEnv:
         pool_size: members of a pool opponent (an opponent league): an episode whose B is the policy
             draws its member from ``EnvParams.b_pool`` at reset, and B plays
             ``apply(params, obs, member)``; 1 (default) is one policy, ``apply(params, obs)``.
-        shield_horizon: steps over which the safety filter (`jaxpursuit.env.shield`) predicts a path; the
+        shield_horizon: steps over which the safety filter (`jaxpursuit.env.shield`) predicts a path, at
+            most max_steps; None (default): `shield.DEFAULT_HORIZON` or max_steps, whichever is fewer. The
             filter itself is switched on by value (``EnvParams.shield``, ``shield_b``), never recompiling.
         shield_mode: what replaces an unsafe action, one of `shield.MODES`.
     """
@@ -71,9 +72,11 @@ class PursuitEnv:
         opponent_apply: OpponentApply | None = None,
         opponent_params: Any = None,
         pool_size: int = 1,
-        shield_horizon: int = 20,
+        shield_horizon: int | None = None,
         shield_mode: str = "nearest",
     ) -> None:
+        if shield_horizon is None and isinstance(max_steps, int):
+            shield_horizon = min(shield.DEFAULT_HORIZON, max_steps)
         for name, value, least in (("max_obstacles", max_obstacles, 0), ("n_rays", n_rays, 1),
                                    ("max_steps", max_steps, 1), ("pool_size", pool_size, 1),
                                    ("shield_horizon", shield_horizon, 1)):
@@ -229,6 +232,11 @@ class PursuitEnv:
             "clearance_B": clear_b,
             "shield_A": shield_a,
             "shield_B": shield_b,
+            # the controls as applied (after the filter), in physical units
+            "accel_A": accel_a,
+            "steer_A": steer_a,
+            "accel_B": accel_b,
+            "steer_B": steer_b,
             "terminated": terminated,
             "truncated": truncated,
         }

@@ -5,7 +5,7 @@ one player's results against the classical controllers."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import jax
@@ -29,7 +29,8 @@ FIELDS = {"P1_A": ("A", "episode_ratio"), "P1_B": ("B", "episode_ratio"), "p1_A"
           "collision_A": ("A", "collision_rate"), "collision_B": ("B", "collision_rate"),
           "return_A": ("A", "mean_return"), "win_A": ("A", "win_rate"), "win_B": ("B", "win_rate"),
           "draw": ("ties", "draw_rate"), "capture_A": ("A", "capture_rate"), "capture_B": ("B", "capture_rate"),
-          "standoff": (None, "standoff_rate")}
+          "standoff": (None, "standoff_rate"), "intervention_A": ("A", "intervention_rate"),
+          "intervention_B": ("B", "intervention_rate")}
 
 
 @struct.dataclass
@@ -62,24 +63,39 @@ def make_act(actor_apply: Callable[[Any, jax.Array], jax.Array]) -> Callable[[Pl
 
 
 def play_all(setup: Setup, env_params: Any, labels: list[str], roster: list[Player], episodes: int,
-             key: jax.Array) -> dict:
+             key: jax.Array, shielded: Sequence[int] = ()) -> dict:
     """Every pairing (row player as A, column player as B) over the same episodes, in one program;
-    "compilations" is XLA's count of its compilations (from its compile events)."""
+    "compilations" is XLA's count of its compilations (from its compile events). With `shielded` (indices
+    into the roster) every pairing is played again with those players' safety filter on (EnvParams.shield
+    where one plays A, shield_b where one plays B: values, so the same program), under "shielded"."""
     act = make_act(setup.agent.deterministic_action)
     env = setup.env.with_opponent(act, roster[0])
     params = env.validate(env_params.replace(opponent_params=roster[0]))
     params = params.replace(b_mix=jnp.zeros(4, jnp.float32).at[B_POLICY].set(1.0))
     evaluator = jax.jit(named(metrics.make_evaluator(env, act, episodes), PROGRAM))
     n = len(roster)
-    fields = {k: np.zeros((n, n)) for k in FIELDS}
-    with CompileCounter((PROGRAM,)) as compiled:
+
+    def play(on: Sequence[int]) -> dict:
+        fields = {k: np.zeros((n, n)) for k in FIELDS}
         for i, a in enumerate(roster):
             for j, b in enumerate(roster):
-                rec = metrics.summarise(evaluator(a, params.replace(opponent_params=b), key))
+                filters = {"shield": jnp.float32(i in on), "shield_b": jnp.float32(j in on)}
+                rec = metrics.summarise(evaluator(a, params.replace(opponent_params=b, **filters), key))
                 for name, (car, key_) in FIELDS.items():
                     fields[name][i, j] = rec[key_] if car is None else rec[car][key_]
-    return {"players": labels, "episodes": episodes, "rows": "A", "columns": "B",
-            **{k: v.tolist() for k, v in fields.items()}, "compilations": compiled.counts[PROGRAM]}
+        return {k: v.tolist() for k, v in fields.items()}
+
+    with CompileCounter((PROGRAM,)) as compiled:
+        record = {"players": labels, "episodes": episodes, "rows": "A", "columns": "B", **play(())}
+        if shielded:
+            record["shielded"] = {"filtered": [labels[i] for i in shielded], **play(tuple(shielded))}
+    return {**record, "compilations": compiled.counts[PROGRAM]}
+
+
+def filtered(record: dict) -> dict:
+    """`play_all`'s record as its "shielded" pass saw it (the filtered players' filter on), in the same
+    layout as the raw one (for `verdict` and the tables)."""
+    return {**record, **{k: v for k, v in record["shielded"].items() if k in FIELDS}}
 
 
 def verdict(record: dict, player: str) -> dict:
@@ -102,4 +118,7 @@ def verdict(record: dict, player: str) -> dict:
                 collision_as_A=at("collision_A", i, j), standoff_as_A=at("standoff", i, j),
                 win_as_B=at("win_B", j, i), draw_as_B=at("draw", j, i), loss_as_B=at("win_A", j, i),
                 collision_as_B=at("collision_B", j, i), standoff_as_B=at("standoff", j, i))
+        if "intervention_A" in record:
+            out[label].update(intervention_as_A=at("intervention_A", i, j),
+                              intervention_as_B=at("intervention_B", j, i))
     return out

@@ -100,9 +100,12 @@ def uniform(roster_: list[Player]) -> list[Player]:
     return [jax.tree.map(lambda x, t: jnp.asarray(np.asarray(x), t.dtype), p, roster_[0]) for p in roster_]
 
 
-def league_verdict(run: str, overrides: Sequence[str], out: Path | None, split: str = config.TEST) -> dict:
+def league_verdict(run: str, overrides: Sequence[str], out: Path | None, split: str = config.TEST,
+                   shield: bool = False) -> dict:
     """The run's final actor (seed 0) against each classical controller, as A and as B, over the same
-    fixed-seed episodes of `split` (one compiled program); writes league.json/md (default: results_dir/league/)."""
+    fixed-seed episodes of `split` (one compiled program); with `shield`, again with the final actor's
+    safety filter on (the controllers' off), under "shielded". Writes league.json/md (default:
+    results_dir/league/, with `shield` league/shield/)."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, overrides=overrides)
     setup = loaded.setup
@@ -113,11 +116,15 @@ def league_verdict(run: str, overrides: Sequence[str], out: Path | None, split: 
     labels = [final, *ctrl_labels]
     roster_ = uniform([Player(kind=jnp.int32(ACTOR), actor=jax.tree.map(lambda x: x[0], loaded.actor),
                               controller=controllers.make(setup.env, loaded.env_params)), *ctrl_players])
-    record = players.play_all(setup, loaded.env_params, labels, roster_, episodes, jax.random.key(seed))
+    record = players.play_all(setup, loaded.env_params, labels, roster_, episodes, jax.random.key(seed),
+                              shielded=(0,) if shield else ())
     record.update(run=str(run_dir), checkpoint=loaded.step, split=split, seed=seed, final=final,
                   verdict=players.verdict(record, final))
+    if shield:
+        record["shielded"]["verdict"] = players.verdict(players.filtered(record), final)
     home = eval_record.results_dir(run_dir) / eval_record.LEAGUE
     out = eval_record.split_dir(home, split) if out is None else Path(out)
+    out = out / eval_record.SHIELD if shield and out == eval_record.split_dir(home, split) else out
     record["out"] = str(out)
     write_json_atomic(out / "league.json", record)
     write_text_atomic(out / "league.md", tables.verdict_markdown(record))
@@ -125,18 +132,24 @@ def league_verdict(run: str, overrides: Sequence[str], out: Path | None, split: 
 
 
 def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: Path | None,
-               split: str = config.TEST) -> dict:
+               split: str = config.TEST, shield: bool = False) -> dict:
     """Build the set, play every pairing on the `split` episodes, write matrix.json/md/png (into `out`,
-    default the run's directory's matrix/, for a policy directory runs/<its name>/matrix/) and return the record."""
+    default the run's directory's matrix/, for a policy directory runs/<its name>/matrix/, with `shield`
+    matrix/shield/) and return the record. With `shield`, every pairing is played again with every
+    player's safety filter on, under "shielded"."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, overrides=overrides)
     seed, episodes = config.episode_set(loaded.config.eval, split)
     labels, players_, final = roster(run_dir, extra, loaded.setup, loaded.env_params, loaded.actor)
-    record = players.play_all(loaded.setup, loaded.env_params, labels, players_, episodes, jax.random.key(seed))
+    record = players.play_all(loaded.setup, loaded.env_params, labels, players_, episodes, jax.random.key(seed),
+                              shielded=tuple(range(len(labels))) if shield else ())
     record.update(run=str(run_dir), extra=[str(d) for d in extra], split=split, seed=seed, final=final)
     record["final_vs_classical"] = players.verdict(record, final)
+    if shield:
+        record["shielded"]["final_vs_classical"] = players.verdict(players.filtered(record), final)
     home = eval_record.results_dir(run_dir) / eval_record.MATRIX
     out = eval_record.split_dir(home, split) if out is None else Path(out)
+    out = out / eval_record.SHIELD if shield and out == eval_record.split_dir(home, split) else out
     record["out"] = str(out)
     write_json_atomic(out / "matrix.json", record)
     write_text_atomic(out / "matrix.md", tables.matrix_markdown(record))

@@ -25,6 +25,7 @@ POLICY_B = (0.0, 0.0, 0.0, 1.0)  # b_mix: B is always the opponent actor
 # record and its figures, the league verdict, the cross-play matrix, the best response (jobs.exploit).
 EVALUATION, LEAGUE, MATRIX, EXPLOIT = "evaluate", "league", "matrix", "exploit"
 OWN_FOLDERS = (EVALUATION, LEAGUE, MATRIX, EXPLOIT)
+SHIELD = "shield"  # inside an evaluation job's folder: the records made with the safety filter on
 
 
 def holds_a_training_run(directory: Path) -> bool:
@@ -82,13 +83,16 @@ def split_dir(folder: Path, split: str) -> Path:
 
 
 def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = None, opponent_run: str | None = None,
-                 out: Path | None = None, plot_episodes: int = 0, split: str = config.TEST) -> dict:
+                 out: Path | None = None, plot_episodes: int = 0, split: str = config.TEST,
+                 shield: bool = False) -> dict:
     """Evaluate `run`'s actor with eval.* `overrides` on the `split` episodes (test: what is reported;
     validation: what selects); with `opponent_run`, against that run's actor as B (head to head, seed i
-    against seed i, or one opponent for every seed, among the first run's last-stage obstacles). Writes the
-    record to `out` (default: results_dir/evaluate/eval.json, for validation evaluate/validation/eval.json)
-    and, with `plot_episodes` > 0, that many
-    episodes' figures beside it."""
+    against seed i, or one opponent for every seed, among the first run's last-stage obstacles). With
+    `shield`, the same episodes are played again with A's safety filter on (`jaxpursuit.env.shield`, by
+    value: the same compiled program) and the record holds both, the raw policy's figures at its top and
+    the filtered policy's under "shielded". Writes the record to `out` (default:
+    results_dir/evaluate/eval.json, with `shield` evaluate/shield/eval.json; for validation inside
+    evaluate/validation/) and, with `plot_episodes` > 0, that many episodes' figures beside it."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, step, overrides)
     seed, episodes = config.episode_set(loaded.config.eval, split)
@@ -110,9 +114,15 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
     evaluator = jax.jit(loaded.setup.evaluator(episodes))
     with CompileCounter() as compiled:
         per_episode = evaluator(actor, opponent, env_params, jax.random.key(seed))
+        if shield:
+            filtered = evaluator(actor, opponent, env_params.replace(shield=jnp.float32(1.0)), jax.random.key(seed))
     record.update(metrics.summarise_seeds(per_episode))
+    if shield:
+        record["shielded"] = metrics.summarise_seeds(filtered)
     record["compilations"] = dict(compiled.counts)
     home = split_dir(results_dir(run_dir) / EVALUATION, split) if out is None else None
+    if home is not None and shield:
+        home = home / SHIELD
     plot_dir = home / "plots" if home is not None else Path(out).with_name(f"{Path(out).stem}_plots")
     out = home / "eval.json" if home is not None else Path(out)
     write_json_atomic(out, record)

@@ -39,6 +39,7 @@ class Episode:
     obstacles: dict[str, np.ndarray]  # the slots in use: centers (K,2), sizes (K,2), angles (K,), kinds (K,)
     params: dict[str, float]  # the values the figures draw with (arena, attack sector, lidar, car size)
     captured: tuple[bool, bool] = (False, False)  # A, B had captured the other at the last step
+    control: np.ndarray | None = None  # (2, T, 2) each step's applied (acceleration, steering), physical
 
     @property
     def steps(self) -> int:
@@ -100,7 +101,9 @@ def make_recorder(env: PursuitEnv, act: Act) -> Callable[[Any, EnvParams, jax.Ar
     def keep(state, params, info, reward, alive):
         return {"state": vsnap(state, params), "i1": jnp.stack([info["I1_A"], info["I1_B"]], -1),
                 "reward": reward, "collided": jnp.stack([info["collision_A"], info["collision_B"]], -1),
-                "captured": jnp.stack([info["capture_A"], info["capture_B"]], -1), "alive": alive}
+                "captured": jnp.stack([info["capture_A"], info["capture_B"]], -1), "alive": alive,
+                "control": jnp.stack([jnp.stack([info["accel_A"], info["steer_A"]], -1),
+                                       jnp.stack([info["accel_B"], info["steer_B"]], -1)], -2)}
 
     rollout = metrics.make_rollout(env, act, keep)
 
@@ -138,6 +141,7 @@ def to_episodes(stacked: dict, env_params: EnvParams, n_rays: int) -> list[Episo
             obstacles=used_obstacles(jax.tree.map(lambda x, e=e: x[e], o)),
             params=values,
             captured=tuple(bool(c) for c in s["trace"]["captured"][steps - 1, e]) if steps else (False, False),
+            control=s["trace"]["control"][:steps, e].swapaxes(0, 1),
         ))
     return out
 

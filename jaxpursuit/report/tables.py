@@ -14,6 +14,14 @@ def format_record(record: dict) -> str:
     if "win_rate" in a:  # records made before the outcome measures have none
         text += (f"; win/draw/loss {a['win_rate']:.0%}/{t['draw_rate']:.0%}/{b['win_rate']:.0%}, captures A "
                  f"{a['capture_rate']:.0%} B {b['capture_rate']:.0%}, standoffs {record['standoff_rate']:.0%}")
+    if "clearance" in a:  # nor those made before the safety measures
+        text += f"; A's clearance median {a['clearance']['median']:.2f} m, p5 {a['clearance']['p5']:.2f} m"
+    if "shielded" in record:
+        f = record["shielded"]
+        text += (f"\nwith A's safety filter: P1 {f['A']['episode_ratio']:.1%}, collisions A "
+                 f"{f['A']['collision_rate']:.1%} B {f['B']['collision_rate']:.1%}, win rate {f['A']['win_rate']:.0%}, "
+                 f"intervention rate {f['A']['intervention_rate']:.2%} of A's steps, clearance p5 "
+                 f"{f['A']['clearance']['p5']:.2f} m")
     return text
 
 
@@ -63,33 +71,42 @@ def share(v: float | dict) -> str:
     return f"{v:.0%}"
 
 
-def verdict_rows(verdict: dict) -> list[str]:
+def verdict_rows(verdict: dict, filtered: dict | None = None) -> list[str]:
     """A player against each classical controller, as A and as B: P1 (P3), win / draw / loss, its
-    collisions and the standoffs (one run's, or several seeds' with their intervals)."""
-    rows = ["| controller | as | P1 (P3 as B) | win | draw | loss | own collisions | standoffs |",
-            "|---|---|---:|---:|---:|---:|---:|---:|"]
+    collisions and the standoffs (one run's, or several seeds' with their intervals); with `filtered`
+    (the same verdict with the player's safety filter on) also its P1 and collisions filtered and the
+    filter's intervention rate (the share of its steps whose action the filter replaced)."""
+    extra = " P1 filtered | collisions filtered | interventions |" if filtered else ""
+    rows = ["| controller | as | P1 (P3 as B) | win | draw | loss | own collisions | standoffs |" + extra,
+            "|---|---|---:|---:|---:|---:|---:|---:|" + "---:|" * (3 if filtered else 0)]
     for label, v in verdict.items():
         for side, p1 in (("A", v["P1_as_A"]), ("B", v["P1_as_B"])):
             if f"win_as_{side}" not in v:  # a matrix made before the outcome measures
                 rows.append(f"| {label} | {side} | {share(p1)} | – | – | – | – | – |")
                 continue
-            rows.append(f"| {label} | {side} | {share(p1)} | " + " | ".join(
-                share(v[f"{k}_as_{side}"]) for k in ("win", "draw", "loss", "collision", "standoff")) + " |")
+            row = f"| {label} | {side} | {share(p1)} | " + " | ".join(
+                share(v[f"{k}_as_{side}"]) for k in ("win", "draw", "loss", "collision", "standoff")) + " |"
+            if filtered:
+                f = filtered[label]
+                row += (f" {share(f[f'P1_as_{side}'])} | {share(f[f'collision_as_{side}'])} | "
+                        f"{f[f'intervention_as_{side}']:.2%} |")
+            rows.append(row)
     return rows
 
 
 def verdict_markdown(record: dict) -> str:
-    """`evaluate league=true`'s table."""
+    """`evaluate league=true`'s table (with `shield=true`, the filtered columns beside the raw ones)."""
+    filtered = record["shielded"]["verdict"] if "shielded" in record else None
     return "\n".join([f"# {record['final']} against the classical controllers, {record['episodes']} episodes each "
-                      "way\n", *verdict_rows(record["verdict"])]) + "\n"
+                      "way\n", *verdict_rows(record["verdict"], filtered)]) + "\n"
 
 
 def matrix_markdown(record: dict) -> str:
     names = record["players"]
     head = "| A \\ B | " + " | ".join(names) + " |\n|---|" + "---:|" * len(names) + "\n"
 
-    def table(key: str) -> str:
-        rows = [f"| {a} | " + " | ".join(f"{v:.0%}" for v in record[key][i]) + " |" for i, a in enumerate(names)]
+    def table(key: str, source: dict = record, fmt: str = ".0%") -> str:
+        rows = [f"| {a} | " + " | ".join(format(v, fmt) for v in source[key][i]) + " |" for i, a in enumerate(names)]
         return head + "\n".join(rows) + "\n"
 
     final = record["final"]
@@ -100,8 +117,15 @@ def matrix_markdown(record: dict) -> str:
                        ("capture_A", "A's capture rate"), ("standoff", "standoffs")):
         if key in record:
             lines += [f"## {title}\n", table(key)]
-    lines += ["## A's collision rate\n", table("collision_A"), "## B's collision rate\n", table("collision_B"),
-              f"## {final} against the classical controllers\n", *verdict_rows(record["final_vs_classical"])]
+    lines += ["## A's collision rate\n", table("collision_A"), "## B's collision rate\n", table("collision_B")]
+    if "shielded" in record:
+        f = record["shielded"]
+        lines += [f"## With the safety filter on for {', '.join(f['filtered'])}\n", "### A's collision rate\n",
+                  table("collision_A", f), "### B's collision rate\n", table("collision_B", f),
+                  "### A's intervention rate (share of A's steps filtered)\n", table("intervention_A", f, ".1%"),
+                  "### B's intervention rate\n", table("intervention_B", f, ".1%")]
+    lines += [f"## {final} against the classical controllers\n",
+              *verdict_rows(record["final_vs_classical"], record.get("shielded", {}).get("final_vs_classical"))]
     return "\n".join(lines) + "\n"
 
 
