@@ -118,3 +118,50 @@ def test_an_exported_policy_observes_and_acts_as_the_jax_actor_and_refuses_anoth
     np.savez(tmp_path / "v0.npz", **{**entries, "obs/spec": np.array("jaxpursuit-obs-v0")})
     with pytest.raises(ValueError, match="observation spec jaxpursuit-obs-v0 is not this version's"):
         numpy_actor.load(tmp_path / "v0.npz")
+
+
+def test_the_exported_safety_filter_is_the_envs(shipped, tmp_path):
+    from jaxpursuit.env import shield
+
+    path, setup, env_params, _ = shipped
+    policy = numpy_actor.load(path)
+    assert policy.shield_horizon == setup.env.shield_horizon and policy.shield_mode == setup.env.shield_mode
+    keys = jax.random.split(jax.random.key(7), 24)
+    _, states = jax.jit(jax.vmap(setup.env.reset, in_axes=(0, None)))(keys, env_params)
+    # A at full speed 1.5 to 5 m off its nearest obstacle, aimed at it, asks for full throttle: work for the filter
+    o = states.obstacles
+    pos = np.stack([np.asarray(states.car_a.x), np.asarray(states.car_a.y)], -1)
+    d = np.where(np.asarray(o.mask), np.linalg.norm(np.asarray(o.centers) - pos[:, None], axis=-1), np.inf)
+    k = np.argmin(d, axis=1)
+    centre, size = np.asarray(o.centers)[np.arange(24), k], np.asarray(o.sizes)[np.arange(24), k].max(-1)
+    away = (pos - centre) / np.linalg.norm(pos - centre, axis=-1, keepdims=True)
+    pos = centre + away * (size + float(env_params.car_radius) + 1.5 + 0.5 * (np.arange(24) % 8))[:, None]
+    cars = states.car_a.replace(x=pos[:, 0].astype(np.float32), y=pos[:, 1].astype(np.float32),
+                                phi=np.arctan2(-away[:, 1], -away[:, 0]).astype(np.float32),
+                                v=np.full(24, float(env_params.v_max), np.float32))
+    u = np.tile(np.array([1.0, 0.1], np.float32), (24, 1))  # a little left: no tie between the locks
+    accel, steer = shield.to_physical(u, env_params)
+    h, mode = setup.env.shield_horizon, setup.env.shield_mode
+    a, s, intervened = jax.jit(jax.vmap(lambda c, a, s, ob: shield.filter_controls(c, a, s, ob, env_params, h, mode)))(
+        cars, accel, steer, o)
+    grid_a, grid_s = shield.to_physical(np.asarray(shield.GRID, np.float32), env_params)
+    margins = np.asarray(jax.jit(jax.vmap(jax.vmap(lambda c, a, s, ob: shield.margin(c, a, s, ob, env_params, h),
+                                                   in_axes=(None, 0, 0, None)), in_axes=(0, None, None, 0)))(
+        cars, grid_a, grid_s, o))
+    compared = 0
+    for i in range(24):
+        safe = margins[i] > float(env_params.shield_margin)
+        best = (np.sort(np.sum((np.asarray(shield.GRID)[safe] - u[i]) ** 2, -1))[:2] if safe.any()
+                else np.sort(margins[i])[-2:])
+        if np.min(np.abs(margins[i] - float(env_params.shield_margin))) < 1e-3 or np.ptp(best) < 1e-4 < len(best) - 1:
+            continue  # float32 against float64 within rounding of the threshold or of a tie: either way is right
+        got, flag = policy.shield(u[i], car(cars, i), obstacles(o, i))
+        assert flag == bool(intervened[i])
+        np.testing.assert_allclose(got, np.asarray(shield.to_normalised(a[i], s[i], env_params)), atol=1e-5)
+        compared += 1
+    assert compared >= 16 and int(np.sum(np.asarray(intervened))) >= 4
+    with np.load(path) as z:
+        entries = {k: z[k] for k in z.files if not k.startswith("shield/")}
+    np.savez(tmp_path / "old.npz", **entries)
+    with pytest.raises(ValueError, match=r"holds no safety-filter constants \(shield/\*\); export it again"):
+        numpy_actor.load(tmp_path / "old.npz").shield(u[0], car(cars, 0), obstacles(o, 0))

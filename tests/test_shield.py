@@ -80,16 +80,24 @@ def test_numpy_filter_equals_jax(s, mode):
     obstacles, np_obstacles = scene(s["obstacles"])
     u = jnp.asarray(s["action"], jnp.float32)
     accel, steer = shield.to_physical(u, PARAMS)
-    grid_a, grid_s = shield.to_physical(jnp.asarray(shield.GRID + shield.BACKUPS, jnp.float32), PARAMS)
+    grid_a, grid_s = shield.to_physical(jnp.asarray(shield.GRID, jnp.float32), PARAMS)
     margins = np.append(np.asarray(margin_jit(c, grid_a, grid_s, obstacles)),
                         float(shield.margin(c, accel, steer, obstacles, PARAMS, H)))
-    backups = jnp.asarray(shield.BACKUPS, jnp.float32)
-    ba, bs = shield.to_physical(backups, PARAMS)
-    held = np.asarray(jax.vmap(shield.path_clearance, in_axes=(None, 0, 0, None, None, None))(
-        c, (ba, bs), (ba, bs), obstacles, PARAMS, H))
+    straight, turn = shield.backup_controls(PARAMS)
+    first = np.where(np.asarray(straight) > 0, 0.0, np.asarray(turn))  # backup mode's scores
+    held = np.asarray(jax.vmap(shield.path_clearance, in_axes=(None, (None, 0), 0, 0, None, None, None))(
+        c, (PARAMS.a_min, jnp.asarray(first, jnp.float32)), jnp.maximum(straight - 1, 0), turn, obstacles, PARAMS, H))
     # float32 against float64: a case within rounding of a threshold or a tie may go either way
     assume(np.all(np.abs(margins - float(PARAMS.shield_margin)) > 1e-3))
-    assume(np.min(np.abs(np.diff(np.sort(held)))) > 1e-3)
+    grid = np.asarray(shield.GRID)
+    safe = margins[:-1] > float(PARAMS.shield_margin)
+    if mode == "backup":  # the best backup, unambiguous
+        best = np.sort(held)[-2:]
+    elif safe.any():  # the nearest safe grid control, unambiguous
+        best = -np.sort(np.sum((grid[safe] - np.asarray(u)) ** 2, -1))[:2][::-1]
+    else:  # the grid control with the best backup
+        best = np.sort(margins[:-1])[-2:]
+    assume(len(best) < 2 or best[1] - best[0] > 1e-4)
     a, s_, intervened = jax.jit(lambda c, a, s, o: shield.filter_controls(c, a, s, o, PARAMS, H, mode))(
         c, accel, steer, obstacles)
     constants = {k: float(getattr(PARAMS, k)) for k in numpy_shield.CONSTANTS}
@@ -97,6 +105,22 @@ def test_numpy_filter_equals_jax(s, mode):
     np_action, np_intervened = numpy_shield.filter_action(np.asarray(u), me, np_obstacles, constants, H, mode)
     assert bool(intervened) == np_intervened
     np.testing.assert_allclose(np.asarray(shield.to_normalised(a, s_, PARAMS)), np_action, atol=1e-5)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-30, 30), st.floats(-30, 30), st.floats(0.0, 12.0), st.lists(obstacle, min_size=0, max_size=4))
+def test_the_orbit_clearance_in_closed_form_is_the_sampled_circles(cx, cy, radius, obs):
+    obstacles, _ = scene(obs)
+    theta = np.linspace(0.0, 2.0 * np.pi, 4096, endpoint=False)
+    sampled = np.min(np.asarray(jax.vmap(lambda x, y: shield.scene.clearance(x, y, obstacles, PARAMS))(
+        jnp.asarray(cx + radius * np.cos(theta), jnp.float32), jnp.asarray(cy + radius * np.sin(theta), jnp.float32))))
+    closed = float(shield.orbit_clearance(jnp.float32(cx), jnp.float32(cy), jnp.float32(radius), obstacles, PARAMS))
+    sampled -= float(PARAMS.car_radius)
+    # never above what the circle's points give (a sound bound), and equal where it touches nothing but
+    # circles and walls, or keeps clear of every box (up to the samples' spacing)
+    assert closed <= sampled + 1e-3
+    if sampled > 0.0 or all(kind == 0 for *_, kind in obs):
+        assert closed == pytest.approx(sampled, abs=2e-3 + radius * 2 * np.pi / 4096)
 
 
 def drive(env, params, state, action, steps):

@@ -4,14 +4,17 @@
     policy = numpy_actor.load("policy.npz")      # written by python -m jaxpursuit.export
     obs = policy.observe(me, other, obstacles)    # the env's observation from the raw world state
     action = policy.act(obs)                      # (..., obs_size) -> (..., 2) in [-1, 1]: tanh of the mean
+    action, intervened = policy.shield(action, me, obstacles)   # through the safety filter (optional)
     accel, steer = policy.physical(action)        # m/s^2 and rad, as the env maps them
 
 `act` is the deterministic policy the evaluation and self-play use: the actor MLP (ReLU hidden
 layers), its mean head, tanh; it matches the JAX actor to float32 rounding. `observe` builds the
 observation as the env does (`numpy_observation`, spec `jaxpursuit-obs-v1`) from the constants the
 file holds: the arena, v_max, the lidar's range and fan, attack_dist and the car's axle distances.
-A file of the first format (`jaxpursuit-actor-v1`, without those constants) loads and acts; asked to
-observe, it says to export again.
+`shield` is the env's safety filter (`numpy_shield`, equal to `jaxpursuit.env.shield`) with the
+constants, horizon and mode the file holds (shield/*). A file of the first format (`jaxpursuit-actor-v1`,
+without the observation's constants) or one exported before the filter loads and acts; asked to observe
+or to filter, it says to export again.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxpursuit.agents import numpy_observation
+from jaxpursuit.agents import numpy_observation, numpy_shield
 
 FORMAT = "jaxpursuit-actor-v2"  # v2 adds the observation's spec and constants (obs/*)
 FORMATS = ("jaxpursuit-actor-v1", FORMAT)  # what `load` reads
@@ -38,6 +41,9 @@ class NumpyPolicy:
     format: str = FORMAT
     obs_spec: str | None = None  # numpy_observation.SPEC of the constants below (None: a v1 file)
     constants: dict[str, float] = field(default_factory=dict)  # numpy_observation.CONSTANTS
+    shield_constants: dict[str, float] = field(default_factory=dict)  # numpy_shield.CONSTANTS (empty: none)
+    shield_horizon: int | None = None
+    shield_mode: str = "nearest"
 
     @property
     def obs_size(self) -> int:
@@ -63,6 +69,15 @@ class NumpyPolicy:
         return numpy_observation.observe(self.meta["obs_mode"], int(self.meta["n_rays"]), self.constants, me,
                                          other, obstacles)
 
+    def shield(self, action: np.ndarray, me: Mapping, obstacles: Mapping) -> tuple[np.ndarray, bool]:
+        """(action, intervened): the normalised `action` (2,) of car `me` where the safety filter finds it
+        safe among `obstacles`, else its replacement (`numpy_shield.filter_action`)."""
+        if not self.shield_constants or self.shield_horizon is None:
+            raise ValueError(f"this file ({self.format}) holds no safety-filter constants (shield/*); export it "
+                             "again with python -m jaxpursuit.export")
+        return numpy_shield.filter_action(action, me, obstacles, self.shield_constants, self.shield_horizon,
+                                          self.shield_mode)
+
     def physical(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Normalised actions -> (acceleration, steering) in physical units, clipped as the env does."""
         u = np.clip(np.asarray(action, np.float32), -1.0, 1.0)
@@ -86,6 +101,9 @@ def load(path: Path | str) -> NumpyPolicy:
                        for i in range(n))
         mean = (z["mean/kernel"].astype(np.float32), z["mean/bias"].astype(np.float32))
         meta = {k[5:]: str(z[k]) for k in z.files if k.startswith("meta/")}
+        shield = {k: float(z[f"shield/{k}"]) for k in numpy_shield.CONSTANTS if f"shield/{k}" in z.files}
+        horizon = int(z["shield/horizon"]) if "shield/horizon" in z.files else None
+        mode = str(z["shield/mode"]) if "shield/mode" in z.files else "nearest"
         return NumpyPolicy(hidden=hidden, mean=mean, action_low=z["action_low"].astype(np.float32),
                            action_high=z["action_high"].astype(np.float32), meta=meta, format=fmt, obs_spec=spec,
-                           constants=constants)
+                           constants=constants, shield_constants=shield, shield_horizon=horizon, shield_mode=mode)

@@ -16,8 +16,8 @@ from collections.abc import Mapping
 import numpy as np
 
 MODES = ("nearest", "backup")
-BACKUPS = ((-1.0, -1.0), (-1.0, 0.0), (-1.0, 1.0))
-RING = 64
+STRAIGHT_STEPS = 12
+BACKUPS = tuple((k, s) for k in range(STRAIGHT_STEPS + 1) for s in (-1.0, 1.0)) + ((0, 0.0),)  # (k, steering)
 UNCERTIFIED = 1.0e3
 GRID = tuple((a, s) for a in (-1.0, 0.0, 1.0) for s in (-1.0, -0.5, 0.0, 0.5, 1.0))
 # The constants the filter needs (EnvParams fields), stored in an export as shield/<name>.
@@ -60,8 +60,8 @@ def physical(u: np.ndarray, c: Mapping) -> tuple[float, float]:
 
 
 def orbit_clearance(car: tuple, hold: tuple, obstacles: Mapping, c: Mapping) -> float | None:
-    """The clearance of the car's disc on the orbit it keeps from `car` on with `hold` held (a lower
-    bound, as `jaxpursuit.env.shield.orbit_clearance`); None where it keeps none (`shield.orbit`)."""
+    """The clearance of the car's disc on the orbit it keeps from `car` on with `hold` held, in closed
+    form as `jaxpursuit.env.shield.orbit_clearance`; None where it keeps none (`shield.orbit`)."""
     x, y, phi, v = car
     accel, steer = hold
     if abs(float(np.clip(v + c["dt"] * accel, c["v_min"], c["v_max"])) - v) > 1e-6:
@@ -77,26 +77,40 @@ def orbit_clearance(car: tuple, hold: tuple, obstacles: Mapping, c: Mapping) -> 
     cx = x + 0.5 * chord * np.cos(psi) - across * np.sin(psi)
     cy = y + 0.5 * chord * np.sin(psi) + across * np.cos(psi)
     radius = abs(0.5 * chord / np.sin(0.5 * turn))
-    theta = np.arange(RING) * (2.0 * np.pi / RING)
-    ring = min(clearance(cx + radius * np.cos(a), cy + radius * np.sin(a), obstacles, c) for a in theta)
-    return ring - radius * np.pi / RING - c["car_radius"]
+    walls = min(cx - c["x_min"], c["x_max"] - cx, cy - c["y_min"], c["y_max"] - cy) - radius
+    centers = np.asarray(obstacles.get("centers", np.zeros((0, 2))), np.float64).reshape(-1, 2)
+    if not len(centers):
+        return float(walls - c["car_radius"])
+    sizes = np.asarray(obstacles["sizes"], np.float64).reshape(-1, 2)
+    angles = np.asarray(obstacles["angles"], np.float64).reshape(-1)
+    box = np.asarray(obstacles["kinds"]).reshape(-1) == 1
+    ex, ey = np.where(box, sizes[:, 0], 0.0), np.where(box, sizes[:, 1], 0.0)  # a circle: a point grown by r
+    er = np.where(box, 0.0, sizes[:, 0])
+    rx, ry = cx - centers[:, 0], cy - centers[:, 1]
+    lx, ly = np.cos(angles) * rx + np.sin(angles) * ry, -np.sin(angles) * rx + np.cos(angles) * ry
+    near = np.maximum(np.hypot(np.maximum(np.abs(lx) - ex, 0.0), np.maximum(np.abs(ly) - ey, 0.0)) - er, 0.0)
+    far = np.hypot(np.abs(lx) + ex, np.abs(ly) + ey) + er
+    return float(min(walls, np.min(np.maximum(near - radius, radius - far))) - c["car_radius"])
 
 
-def path_clearance(car: tuple, first: tuple, hold: tuple, obstacles: Mapping, c: Mapping, horizon: int) -> float:
-    """The smallest clearance of the car's disc over `horizon` steps (`first`, then `hold` held) and the
-    orbit it then keeps; less UNCERTIFIED where it keeps none."""
+def path_clearance(car: tuple, first: tuple, straight: int, steer: float, obstacles: Mapping, c: Mapping,
+                   horizon: int) -> float:
+    """The smallest clearance of the car's disc over `horizon` steps (`first`, then full braking: `straight`
+    steps straight, then at `steer`) and the orbit it then keeps; its path's less UNCERTIFIED where it
+    keeps none clear."""
+    ahead = physical((-1.0, 0.0), c)[1]
     smallest = np.inf
     for t in range(horizon):
-        car = step_car(car, *(first if t == 0 else hold), c)
+        control = first if t == 0 else (c["a_min"], ahead if t <= straight else steer)
+        car = step_car(car, *control, c)
         smallest = min(smallest, clearance(car[0], car[1], obstacles, c))
     path = smallest - c["car_radius"]
-    ring = orbit_clearance(car, hold, obstacles, c)
-    return path - UNCERTIFIED if ring is None else min(path, ring)
+    ring = orbit_clearance(car, (c["a_min"], steer), obstacles, c)
+    return path - UNCERTIFIED if ring is None or ring <= c["shield_margin"] else min(path, ring)
 
 
 def margin(car: tuple, control: tuple, obstacles: Mapping, c: Mapping, horizon: int) -> float:
-    holds = [physical(b, c) for b in BACKUPS]
-    return max(path_clearance(car, control, h, obstacles, c, horizon) for h in holds)
+    return max(path_clearance(car, control, k, physical((-1.0, s), c)[1], obstacles, c, horizon) for k, s in BACKUPS)
 
 
 def filter_action(action: np.ndarray, me: Mapping, obstacles: Mapping, constants: Mapping, horizon: int,
@@ -113,8 +127,10 @@ def filter_action(action: np.ndarray, me: Mapping, obstacles: Mapping, constants
     if margin(car, physical(u, c), obstacles, c, horizon) > c["shield_margin"]:
         return u.astype(np.float32), False
     if mode == "backup":
-        scores = [path_clearance(car, physical(b, c), physical(b, c), obstacles, c, horizon) for b in BACKUPS]
-        return np.asarray(BACKUPS[int(np.argmax(scores))], np.float32), True
+        firsts = [(-1.0, 0.0 if k > 0 else s) for k, s in BACKUPS]  # each backup's own first control
+        scores = [path_clearance(car, physical(f, c), max(k - 1, 0), physical((-1.0, s), c)[1], obstacles, c, horizon)
+                  for f, (k, s) in zip(firsts, BACKUPS, strict=True)]
+        return np.asarray(firsts[int(np.argmax(scores))], np.float32), True
     grid = np.asarray(GRID)
     m = np.array([margin(car, physical(g, c), obstacles, c, horizon) for g in grid])
     safe = m > c["shield_margin"]

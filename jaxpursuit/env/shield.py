@@ -1,24 +1,25 @@
 """A safety filter on the env's own geometry: action replacement with certified backup maneuvers.
 
 A proposed control (acceleration, steering) is *safe* when, after one step with it, at least one backup
-maneuver -- full braking at full left lock, straight, or at full right lock -- keeps the car's disc clear
-of every obstacle and wall by more than ``shield_margin`` at each of the ``horizon`` steps, *and* ends in a
-state that stays clear for ever:
+maneuver -- full braking, straight for k = 0 .. `STRAIGHT_STEPS` steps and then at full left or right
+lock, or straight on to a stop -- keeps the car's disc clear of every obstacle and wall by more than
+``shield_margin`` at each of the ``horizon`` steps, *and* ends in a state that stays clear for ever:
 
 - stopped (speed 0, where ``v_min <= 0``), or
 - at a constant speed (``v_min``, the speed floor) at full lock: the env's Euler steps (eqs (1)-(5)) then
   put the car on the vertices of a regular polygon, inscribed in a circle whose centre and radius follow
-  from the state in closed form (`orbit`); that circle is checked at `RING` points, less the most the
-  clearance can fall between two of them (it is 1-Lipschitz).
+  from the state in closed form (`orbit`); that circle's clearance is in closed form too
+  (`orbit_clearance`).
 
 The prediction runs the env's own kinematic bicycle (`dynamics.step_car`) and distances
 (`scene.clearance`), the very functions with which the env decides a collision. The certificate is
 recursive: the backup that certified the last step's control is, from the next state, one of the
-replacement grid's controls with the same path and the same end, so once a safe control exists one exists
-at every later step and the car never hits an obstacle or a wall (obstacles do not move; the other car is
-no obstacle). A backup that has not stopped or reached its constant-speed orbit within the horizon
-certifies nothing: the horizon must cover braking from v_max (34 steps at the defaults, 30 in stage VI),
-or the filter, still sound, brakes more than it needs to.
+replacement grid's controls (straight braking where k > 0, braking at that lock where k = 0) followed by
+the backup with k - 1 steps straight (or the same one): the same path and the same end, so once a safe
+control exists one exists at every later step and the car never hits an obstacle or a wall (obstacles do
+not move; the other car is no obstacle). A backup that has not stopped or reached its constant-speed
+orbit within the horizon certifies nothing: the horizon must cover braking from v_max (34 steps at the
+defaults, 30 in stage VI), or the filter, still sound, brakes more than it needs to.
 
 Where the proposed control is not safe the filter replaces it (action replacement, which beat
 projection and masking in a comparison of provably safe RL methods, arXiv 2205.06750):
@@ -39,7 +40,7 @@ from typing import TYPE_CHECKING
 import jax
 import jax.numpy as jnp
 
-from jaxpursuit.env import dynamics, scene, subbatch
+from jaxpursuit.env import dynamics, geometry, scene, subbatch
 from jaxpursuit.env.dynamics import CarState
 from jaxpursuit.env.scene import Obstacles
 
@@ -47,13 +48,15 @@ if TYPE_CHECKING:
     from jaxpursuit.env.params import EnvParams
 
 MODES = ("nearest", "backup")
-# Backup maneuvers after the first step, normalised (acceleration, steering): full braking at full left
-# lock, straight, full right lock.
-BACKUPS = ((-1.0, -1.0), (-1.0, 0.0), (-1.0, 1.0))
+# Backup maneuvers after the first step: full braking, straight for k steps, then at a lock (normalised
+# steering -1: full right, 0: straight on to a stop, 1: full left), as (k, steering). Every k from 0 up:
+# the backup that certified one step's control is, a step later, the grid's straight braking and k - 1.
+STRAIGHT_STEPS = 12
+BACKUPS = tuple((k, s) for k in range(STRAIGHT_STEPS + 1) for s in (-1.0, 1.0)) + ((0, 0.0),)
 DEFAULT_HORIZON = 40  # steps (4 s): covers braking from 10 m/s at 3 m/s^2 (the defaults' v_max, a_min)
-RING = 64  # points at which a backup's final orbit is checked
-# Subtracted from the clearance of a backup that ends neither stopped nor on its orbit: it certifies
-# nothing, yet the fallback (no safe control at all) still ranks such backups by their paths.
+# Subtracted from the clearance of a backup that does not end in a clear invariant state (stopped, or on
+# an orbit that keeps clear): it certifies nothing, yet the fallback (no safe control at all) still ranks
+# such backups by their paths, the longest way clear first.
 UNCERTIFIED = 1.0e3
 # The replacement grid of mode "nearest", normalised.
 GRID = tuple((a, s) for a in (-1.0, 0.0, 1.0) for s in (-1.0, -0.5, 0.0, 0.5, 1.0))
@@ -99,39 +102,59 @@ def orbit(car: CarState, accel: jax.Array, steer: jax.Array, params: EnvParams
 
 def orbit_clearance(cx: jax.Array, cy: jax.Array, radius: jax.Array, obstacles: Obstacles,
                     params: EnvParams) -> jax.Array:
-    """A lower bound of the clearance of the car's disc anywhere on the circle (cx, cy, radius)."""
-    theta = jnp.arange(RING, dtype=jnp.float32) * (2.0 * jnp.pi / RING)
-    clear = jax.vmap(lambda px, py: scene.clearance(px, py, obstacles, params))(
-        cx + radius * jnp.cos(theta), cy + radius * jnp.sin(theta))
-    return jnp.min(clear) - radius * (jnp.pi / RING) - params.car_radius
+    """The clearance of the car's disc anywhere on the circle (cx, cy, radius), in closed form: a convex
+    obstacle lies outside the circle's disc (clearance: its distance from the centre less the radius),
+    inside it (the radius less its farthest point's distance) or across the circle (negative), and the
+    circle must keep inside the walls. Exact for circles and walls, a lower bound for boxes."""
+    o = obstacles
+    walls = jnp.minimum(jnp.minimum(cx - params.x_min, params.x_max - cx),
+                        jnp.minimum(cy - params.y_min, params.y_max - cy)) - radius
+    if o.count == 0:
+        return walls - params.car_radius
+    lx, ly = geometry.to_local(cx - o.cx, cy - o.cy, o.cos, o.sin)
+    qx, qy = jnp.abs(lx) - o.ex, jnp.abs(ly) - o.ey
+    near = jnp.maximum(jnp.hypot(jnp.maximum(qx, 0.0), jnp.maximum(qy, 0.0)) - o.er, 0.0)
+    far = jnp.hypot(jnp.abs(lx) + o.ex, jnp.abs(ly) + o.ey) + o.er
+    clear = jnp.maximum(near - radius, radius - far)  # an unused slot (er = -1e30): about 1e30
+    return jnp.minimum(walls, jnp.min(clear)) - params.car_radius
 
 
-def path_clearance(car: CarState, first: tuple[jax.Array, jax.Array], hold: tuple[jax.Array, jax.Array],
+def backup_controls(params: EnvParams) -> tuple[jax.Array, jax.Array]:
+    """(straight steps k (int), final steering (physical)) of each of `BACKUPS`."""
+    return (jnp.asarray([k for k, _ in BACKUPS], jnp.int32),
+            to_physical(jnp.asarray([(-1.0, s) for _, s in BACKUPS], jnp.float32), params)[1])
+
+
+def path_clearance(car: CarState, first: tuple[jax.Array, jax.Array], straight: jax.Array, steer: jax.Array,
                    obstacles: Obstacles, params: EnvParams, horizon: int) -> jax.Array:
     """The smallest clearance of the car's disc (distance to the nearest obstacle or wall, less
-    car_radius) over `horizon` steps -- one step with the control `first`, then `hold` held -- and over
-    the orbit it then keeps (`orbit`); less `UNCERTIFIED` where it has reached none."""
+    car_radius) over `horizon` steps -- one step with the control `first`, then full braking, for
+    `straight` steps straight and then at the steering `steer` -- and over the orbit it then keeps
+    (`orbit`); where it reaches no orbit, or one that does not keep clear, its path's less `UNCERTIFIED`."""
+    hold = (params.a_min, steer)
+    ahead = dynamics.scale_action(jnp.float32(0.0), params.delta_min, params.delta_max)
 
     def step(c, t):
-        accel = jnp.where(t == 0, first[0], hold[0])
-        steer = jnp.where(t == 0, first[1], hold[1])
-        c, _, _ = dynamics.step_car(c, accel, steer, params.l_r, params.l_f, params.dt, params.v_min, params.v_max)
+        accel = jnp.where(t == 0, first[0], params.a_min)
+        delta = jnp.where(t == 0, first[1], jnp.where(t <= straight, ahead, hold[1]))
+        c, _, _ = dynamics.step_car(c, accel, delta, params.l_r, params.l_f, params.dt, params.v_min, params.v_max)
         return c, scene.clearance(c.x, c.y, obstacles, params)
 
     end, clear = jax.lax.scan(step, car, jnp.arange(horizon))
     path = jnp.min(clear) - params.car_radius
     cx, cy, radius, certified = orbit(end, hold[0], hold[1], params)
-    return jnp.where(certified, jnp.minimum(path, orbit_clearance(cx, cy, radius, obstacles, params)),
-                     path - UNCERTIFIED)
+    ring = orbit_clearance(cx, cy, radius, obstacles, params)
+    # an end that is not a clear invariant state certifies nothing: the fallback ranks it by its path alone
+    return jnp.where(certified & (ring > params.shield_margin), jnp.minimum(path, ring), path - UNCERTIFIED)
 
 
 def margin(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles, params: EnvParams,
            horizon: int) -> jax.Array:
     """The best clearance over the backups after one step with (accel, steer) (`path_clearance`): the
     control is safe where this exceeds params.shield_margin."""
-    ba, bs = to_physical(jnp.asarray(BACKUPS, jnp.float32), params)
-    clear = jax.vmap(path_clearance, in_axes=(None, None, 0, None, None, None))(
-        car, (accel, steer), (ba, bs), obstacles, params, horizon)
+    straight, turn = backup_controls(params)
+    clear = jax.vmap(path_clearance, in_axes=(None, None, 0, 0, None, None, None))(
+        car, (accel, steer), straight, turn, obstacles, params, horizon)
     return jnp.max(clear)
 
 
@@ -147,11 +170,13 @@ def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Ob
     if mode not in MODES:
         raise ValueError(f"env.shield_mode must be one of {MODES}, got {mode!r}")
     if mode == "backup":
-        ba, bs = to_physical(jnp.asarray(BACKUPS, jnp.float32), params)
-        clear = jax.vmap(path_clearance, in_axes=(None, 0, 0, None, None, None))(
-            car, (ba, bs), (ba, bs), obstacles, params, horizon)
+        straight, turn = backup_controls(params)
+        ahead = dynamics.scale_action(jnp.float32(0.0), params.delta_min, params.delta_max)
+        first_steer = jnp.where(straight > 0, ahead, turn)  # each backup's own first control
+        clear = jax.vmap(path_clearance, in_axes=(None, (None, 0), 0, 0, None, None, None))(
+            car, (params.a_min, first_steer), jnp.maximum(straight - 1, 0), turn, obstacles, params, horizon)
         best = jnp.argmax(clear)
-        return ba[best], bs[best]
+        return params.a_min, first_steer[best]
     grid = jnp.asarray(GRID, jnp.float32)
     ga, gs = to_physical(grid, params)
     m = jax.vmap(margin, in_axes=(None, 0, 0, None, None, None))(car, ga, gs, obstacles, params, horizon)

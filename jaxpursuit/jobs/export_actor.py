@@ -1,6 +1,7 @@
 """The export job: a run's actor (or a policy directory's) as an .npz that `jaxpursuit.agents.numpy_actor`
 runs without JAX: the hidden layers and mean head (float32), the physical action bounds, and how to build
-its observation (obs_mode, n_rays, the spec and constants of `agents.numpy_observation`); `seed` picks one
+its observation (obs_mode, n_rays, the spec and constants of `agents.numpy_observation`), the safety
+filter's constants, horizon and mode (`agents.numpy_shield`, shield/*); `seed` picks one
 of a `seeds=K` run's actors."""
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxpursuit.agents import networks, numpy_observation
+from jaxpursuit.agents import networks, numpy_observation, numpy_shield
 from jaxpursuit.agents.numpy_actor import FORMAT, NumpyPolicy
 from jaxpursuit.env import PursuitEnv
 from jaxpursuit.env.params import EnvParams
@@ -49,6 +50,8 @@ def export(run: Path | str, out: Path, step: int | None = None, seed: int = 0) -
                                                       "run": run, "checkpoint": step, "seed": cfg.seed + seed}.items()},
         **{"obs/spec": np.array(numpy_observation.SPEC)},
         **{f"obs/{k}": np.array(float(getattr(env_params, k)), np.float32) for k in numpy_observation.CONSTANTS},
+        **{f"shield/{k}": np.array(float(getattr(env_params, k)), np.float32) for k in numpy_shield.CONSTANTS},
+        **{"shield/horizon": np.array(loaded.setup.env.shield_horizon), "shield/mode": np.array(cfg.env.shield_mode)},
     )
     buf = io.BytesIO()
     np.savez(buf, **entries)
