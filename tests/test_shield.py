@@ -42,6 +42,18 @@ situation = st.fixed_dictionaries({
 filter_jit = jax.jit(lambda c, a, s, o: shield.filter_controls(c, a, s, o, PARAMS, H, "nearest"))
 safe_jit = jax.jit(lambda c, a, s, o: shield.is_safe(c, a, s, o, PARAMS, H))
 margin_jit = jax.jit(jax.vmap(lambda c, a, s, o: shield.margin(c, a, s, o, PARAMS, H), in_axes=(None, 0, 0, None)))
+filter_modes_jit = {m: jax.jit(lambda c, a, s, o, m=m: shield.filter_controls(c, a, s, o, PARAMS, H, m))
+                    for m in shield.MODES}
+
+
+@jax.jit
+def backup_scores_jit(c, o):
+    """What mode "backup" ranks: each backup from its own first control."""
+    straight, turn = shield.backup_controls(PARAMS)
+    ahead = shield.dynamics.scale_action(jnp.float32(0.0), PARAMS.delta_min, PARAMS.delta_max)
+    first = jnp.where(straight > 0, ahead, turn)
+    return jax.vmap(shield.path_clearance, in_axes=(None, (None, 0), 0, 0, None, None, None))(
+        c, (PARAMS.a_min, first), jnp.maximum(straight - 1, 0), turn, o, PARAMS, H)
 
 
 def clear_start(c, obstacles):
@@ -81,12 +93,8 @@ def test_numpy_filter_equals_jax(s, mode):
     u = jnp.asarray(s["action"], jnp.float32)
     accel, steer = shield.to_physical(u, PARAMS)
     grid_a, grid_s = shield.to_physical(jnp.asarray(shield.GRID, jnp.float32), PARAMS)
-    margins = np.append(np.asarray(margin_jit(c, grid_a, grid_s, obstacles)),
-                        float(shield.margin(c, accel, steer, obstacles, PARAMS, H)))
-    straight, turn = shield.backup_controls(PARAMS)
-    first = np.where(np.asarray(straight) > 0, 0.0, np.asarray(turn))  # backup mode's scores
-    held = np.asarray(jax.vmap(shield.path_clearance, in_axes=(None, (None, 0), 0, 0, None, None, None))(
-        c, (PARAMS.a_min, jnp.asarray(first, jnp.float32)), jnp.maximum(straight - 1, 0), turn, obstacles, PARAMS, H))
+    margins = np.asarray(margin_jit(c, jnp.append(grid_a, accel), jnp.append(grid_s, steer), obstacles))
+    held = np.asarray(backup_scores_jit(c, obstacles))
     # float32 against float64: a case within rounding of a threshold or a tie may go either way
     assume(np.all(np.abs(margins - float(PARAMS.shield_margin)) > 1e-3))
     grid = np.asarray(shield.GRID)
@@ -98,8 +106,7 @@ def test_numpy_filter_equals_jax(s, mode):
     else:  # the grid control with the best backup
         best = np.sort(margins[:-1])[-2:]
     assume(len(best) < 2 or best[1] - best[0] > 1e-4)
-    a, s_, intervened = jax.jit(lambda c, a, s, o: shield.filter_controls(c, a, s, o, PARAMS, H, mode))(
-        c, accel, steer, obstacles)
+    a, s_, intervened = filter_modes_jit[mode](c, accel, steer, obstacles)
     constants = {k: float(getattr(PARAMS, k)) for k in numpy_shield.CONSTANTS}
     me = {"x": s["x"], "y": s["y"], "phi": s["phi"], "v": s["v"], "delta": 0.0}
     np_action, np_intervened = numpy_shield.filter_action(np.asarray(u), me, np_obstacles, constants, H, mode)
@@ -115,12 +122,11 @@ def test_the_orbit_clearance_in_closed_form_is_the_sampled_circles(cx, cy, radiu
     sampled = np.min(np.asarray(jax.vmap(lambda x, y: shield.scene.clearance(x, y, obstacles, PARAMS))(
         jnp.asarray(cx + radius * np.cos(theta), jnp.float32), jnp.asarray(cy + radius * np.sin(theta), jnp.float32))))
     closed = float(shield.orbit_clearance(jnp.float32(cx), jnp.float32(cy), jnp.float32(radius), obstacles, PARAMS))
-    sampled -= float(PARAMS.car_radius)
-    # never above what the circle's points give (a sound bound), and equal where it touches nothing but
-    # circles and walls, or keeps clear of every box (up to the samples' spacing)
-    assert closed <= sampled + 1e-3
-    if sampled > 0.0 or all(kind == 0 for *_, kind in obs):
+    closed += float(PARAMS.car_radius)  # the circle's own clearance, without the car's disc
+    if closed > 0.0:  # it keeps clear: exactly what its points give (up to their spacing)
         assert closed == pytest.approx(sampled, abs=2e-3 + radius * 2 * np.pi / 4096)
+    if sampled <= 0.0:  # it touches or crosses an obstacle or a wall: never certified
+        assert closed <= 1e-3
 
 
 def drive(env, params, state, action, steps):

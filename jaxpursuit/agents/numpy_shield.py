@@ -25,92 +25,104 @@ CONSTANTS = ("x_min", "x_max", "y_min", "y_max", "l_r", "l_f", "dt", "a_min", "a
              "v_min", "v_max", "car_radius", "shield_margin")
 
 
-def clearance(x: float, y: float, obstacles: Mapping, c: Mapping) -> float:
-    """Distance from a point to the nearest obstacle surface or arena wall (negative inside)."""
-    d = min(x - c["x_min"], c["x_max"] - x, y - c["y_min"], c["y_max"] - y)
+def clearance(x: np.ndarray, y: np.ndarray, obstacles: Mapping, c: Mapping) -> np.ndarray:
+    """Distance from points (any shape) to the nearest obstacle surface or arena wall (negative inside)."""
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    d = np.minimum(np.minimum(x - c["x_min"], c["x_max"] - x), np.minimum(y - c["y_min"], c["y_max"] - y))
+    o = _shapes(obstacles)
+    if o is None:
+        return d
+    rx, ry = x[..., None] - o["cx"], y[..., None] - o["cy"]
+    lx, ly = o["cos"] * rx + o["sin"] * ry, -o["sin"] * rx + o["cos"] * ry
+    qx, qy = np.abs(lx) - o["ex"], np.abs(ly) - o["ey"]
+    sdf = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0) - o["er"]
+    return np.minimum(d, np.min(sdf, axis=-1))
+
+
+def _shapes(obstacles: Mapping) -> dict[str, np.ndarray] | None:
+    """The obstacles as rounded boxes (a box: half extents, grown by 0; a circle: a point grown by r)."""
     centers = np.asarray(obstacles.get("centers", np.zeros((0, 2))), np.float64).reshape(-1, 2)
     if not len(centers):
-        return float(d)
+        return None
     sizes = np.asarray(obstacles["sizes"], np.float64).reshape(-1, 2)
     angles = np.asarray(obstacles["angles"], np.float64).reshape(-1)
     box = np.asarray(obstacles["kinds"]).reshape(-1) == 1
-    cos, sin = np.cos(angles), np.sin(angles)
-    rx, ry = x - centers[:, 0], y - centers[:, 1]
-    lx, ly = cos * rx + sin * ry, -sin * rx + cos * ry
-    qx, qy = np.abs(lx) - sizes[:, 0], np.abs(ly) - sizes[:, 1]
-    box_d = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0)
-    circle_d = np.hypot(rx, ry) - sizes[:, 0]
-    return float(min(d, np.min(np.where(box, box_d, circle_d))))
+    return {"cx": centers[:, 0], "cy": centers[:, 1], "cos": np.cos(angles), "sin": np.sin(angles),
+            "ex": np.where(box, sizes[:, 0], 0.0), "ey": np.where(box, sizes[:, 1], 0.0),
+            "er": np.where(box, 0.0, sizes[:, 0])}
 
 
-def step_car(car: tuple, accel: float, steer: float, c: Mapping) -> tuple:
-    """One Euler step of eqs (1)-(5), as `jaxpursuit.env.dynamics.step_car`; car = (x, y, phi, v)."""
+def step_car(car: tuple, accel: np.ndarray, steer: np.ndarray, c: Mapping) -> tuple:
+    """One Euler step of eqs (1)-(5), as `jaxpursuit.env.dynamics.step_car`, elementwise over arrays;
+    car = (x, y, phi, v)."""
     x, y, phi, v = car
     beta = np.arctan(c["l_r"] / (c["l_r"] + c["l_f"]) * np.tan(steer))
     x, y = x + c["dt"] * v * np.cos(phi + beta), y + c["dt"] * v * np.sin(phi + beta)
     phi = phi + c["dt"] * v * np.sin(beta) / c["l_r"]
     phi = phi - 2.0 * np.pi * np.ceil((phi - np.pi) / (2.0 * np.pi))
-    return x, y, phi, float(np.clip(v + c["dt"] * accel, c["v_min"], c["v_max"]))
+    return x, y, phi, np.clip(v + c["dt"] * accel, c["v_min"], c["v_max"])
 
 
-def physical(u: np.ndarray, c: Mapping) -> tuple[float, float]:
+def physical(u: np.ndarray, c: Mapping) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised (..., 2) controls to (acceleration, steering) in physical units."""
     u = np.clip(np.asarray(u, np.float64), -1.0, 1.0)
-    return (c["a_min"] + 0.5 * (u[0] + 1.0) * (c["a_max"] - c["a_min"]),
-            c["delta_min"] + 0.5 * (u[1] + 1.0) * (c["delta_max"] - c["delta_min"]))
+    return (c["a_min"] + 0.5 * (u[..., 0] + 1.0) * (c["a_max"] - c["a_min"]),
+            c["delta_min"] + 0.5 * (u[..., 1] + 1.0) * (c["delta_max"] - c["delta_min"]))
 
 
-def orbit_clearance(car: tuple, hold: tuple, obstacles: Mapping, c: Mapping) -> float | None:
-    """The clearance of the car's disc on the orbit it keeps from `car` on with `hold` held, in closed
-    form as `jaxpursuit.env.shield.orbit_clearance`; None where it keeps none (`shield.orbit`)."""
+def orbit_clearance(car: tuple, accel: np.ndarray, steer: np.ndarray, obstacles: Mapping, c: Mapping) -> np.ndarray:
+    """The clearance of the car's disc on the orbit it keeps from `car` on with (accel, steer) held, in
+    closed form as `jaxpursuit.env.shield.orbit_clearance`; NaN where it keeps none (`shield.orbit`)."""
     x, y, phi, v = car
-    accel, steer = hold
-    if abs(float(np.clip(v + c["dt"] * accel, c["v_min"], c["v_max"])) - v) > 1e-6:
-        return None
-    if abs(v) <= 1e-6:
-        return clearance(x, y, obstacles, c) - c["car_radius"]
+    steady = np.abs(np.clip(v + c["dt"] * accel, c["v_min"], c["v_max"]) - v) <= 1e-6
+    stopped = np.abs(v) <= 1e-6
     beta = np.arctan(c["l_r"] / (c["l_r"] + c["l_f"]) * np.tan(steer))
     chord = c["dt"] * v
     turn = chord * np.sin(beta) / c["l_r"]
-    if abs(turn) <= 1e-6:
-        return None
-    psi, across = phi + beta, 0.5 * chord / np.tan(0.5 * turn)
-    cx = x + 0.5 * chord * np.cos(psi) - across * np.sin(psi)
-    cy = y + 0.5 * chord * np.sin(psi) + across * np.cos(psi)
-    radius = abs(0.5 * chord / np.sin(0.5 * turn))
-    walls = min(cx - c["x_min"], c["x_max"] - cx, cy - c["y_min"], c["y_max"] - cy) - radius
-    centers = np.asarray(obstacles.get("centers", np.zeros((0, 2))), np.float64).reshape(-1, 2)
-    if not len(centers):
-        return float(walls - c["car_radius"])
-    sizes = np.asarray(obstacles["sizes"], np.float64).reshape(-1, 2)
-    angles = np.asarray(obstacles["angles"], np.float64).reshape(-1)
-    box = np.asarray(obstacles["kinds"]).reshape(-1) == 1
-    ex, ey = np.where(box, sizes[:, 0], 0.0), np.where(box, sizes[:, 1], 0.0)  # a circle: a point grown by r
-    er = np.where(box, 0.0, sizes[:, 0])
-    rx, ry = cx - centers[:, 0], cy - centers[:, 1]
-    lx, ly = np.cos(angles) * rx + np.sin(angles) * ry, -np.sin(angles) * rx + np.cos(angles) * ry
-    near = np.maximum(np.hypot(np.maximum(np.abs(lx) - ex, 0.0), np.maximum(np.abs(ly) - ey, 0.0)) - er, 0.0)
-    far = np.hypot(np.abs(lx) + ex, np.abs(ly) + ey) + er
-    return float(min(walls, np.min(np.maximum(near - radius, radius - far))) - c["car_radius"])
+    turning = np.abs(turn) > 1e-6
+    half = np.where(turning, 0.5 * turn, 1.0)
+    psi, across = phi + beta, 0.5 * chord / np.tan(half)
+    cx = np.where(stopped, x, x + 0.5 * chord * np.cos(psi) - across * np.sin(psi))
+    cy = np.where(stopped, y, y + 0.5 * chord * np.sin(psi) + across * np.cos(psi))
+    radius = np.where(stopped, 0.0, np.abs(0.5 * chord / np.sin(half)))
+    walls = np.minimum(np.minimum(cx - c["x_min"], c["x_max"] - cx), np.minimum(cy - c["y_min"], c["y_max"] - cy))
+    clear = walls - radius
+    o = _shapes(obstacles)
+    if o is not None:
+        rx, ry = cx[..., None] - o["cx"], cy[..., None] - o["cy"]
+        lx, ly = np.abs(o["cos"] * rx + o["sin"] * ry), np.abs(-o["sin"] * rx + o["cos"] * ry)
+        near = np.maximum(np.hypot(np.maximum(lx - o["ex"], 0.0), np.maximum(ly - o["ey"], 0.0)) - o["er"], 0.0)
+        far = np.hypot(lx + o["ex"], ly + o["ey"]) + o["er"]
+        clear = np.minimum(clear, np.min(np.maximum(near - radius[..., None], radius[..., None] - far), axis=-1))
+    return np.where(steady & (stopped | turning), clear - c["car_radius"], np.nan)
 
 
-def path_clearance(car: tuple, first: tuple, straight: int, steer: float, obstacles: Mapping, c: Mapping,
-                   horizon: int) -> float:
+def path_clearance(car: tuple, first: tuple, straight: np.ndarray, steer: np.ndarray, obstacles: Mapping,
+                   c: Mapping, horizon: int) -> np.ndarray:
     """The smallest clearance of the car's disc over `horizon` steps (`first`, then full braking: `straight`
-    steps straight, then at `steer`) and the orbit it then keeps; its path's less UNCERTIFIED where it
-    keeps none clear."""
-    ahead = physical((-1.0, 0.0), c)[1]
-    smallest = np.inf
+    steps straight, then at `steer`) and the orbit it then keeps, elementwise over the broadcast
+    arguments; its path's less UNCERTIFIED where it keeps no orbit clear."""
+    ahead = physical(np.array([-1.0, 0.0]), c)[1]
+    shape = np.broadcast_shapes(np.shape(first[0]), np.shape(first[1]), np.shape(straight), np.shape(steer))
+    car = tuple(np.broadcast_to(np.asarray(v, np.float64), shape) for v in car)
+    smallest = np.full(shape, np.inf)
     for t in range(horizon):
-        control = first if t == 0 else (c["a_min"], ahead if t <= straight else steer)
+        control = first if t == 0 else (c["a_min"], np.where(t <= straight, ahead, steer))
         car = step_car(car, *control, c)
-        smallest = min(smallest, clearance(car[0], car[1], obstacles, c))
+        smallest = np.minimum(smallest, clearance(car[0], car[1], obstacles, c))
     path = smallest - c["car_radius"]
-    ring = orbit_clearance(car, (c["a_min"], steer), obstacles, c)
-    return path - UNCERTIFIED if ring is None or ring <= c["shield_margin"] else min(path, ring)
+    ring = orbit_clearance(car, c["a_min"], steer, obstacles, c)
+    ok = ~np.isnan(ring) & (np.nan_to_num(ring, nan=-np.inf) > c["shield_margin"])
+    return np.where(ok, np.minimum(path, np.nan_to_num(ring)), path - UNCERTIFIED)
 
 
-def margin(car: tuple, control: tuple, obstacles: Mapping, c: Mapping, horizon: int) -> float:
-    return max(path_clearance(car, control, k, physical((-1.0, s), c)[1], obstacles, c, horizon) for k, s in BACKUPS)
+def margins(car: tuple, accel: np.ndarray, steer: np.ndarray, obstacles: Mapping, c: Mapping,
+            horizon: int) -> np.ndarray:
+    """(N,) the best clearance over the backups after one step with each of N controls (physical)."""
+    straight = np.array([k for k, _ in BACKUPS])
+    turn = physical(np.array([(-1.0, s) for _, s in BACKUPS]), c)[1]
+    first = (np.asarray(accel, np.float64)[:, None], np.asarray(steer, np.float64)[:, None])
+    return np.max(path_clearance(car, first, straight[None], turn[None], obstacles, c, horizon), axis=1)
 
 
 def filter_action(action: np.ndarray, me: Mapping, obstacles: Mapping, constants: Mapping, horizon: int,
@@ -124,15 +136,18 @@ def filter_action(action: np.ndarray, me: Mapping, obstacles: Mapping, constants
     c = {k: float(constants[k]) for k in CONSTANTS}
     car = (float(me["x"]), float(me["y"]), float(me["phi"]), float(me["v"]))
     u = np.clip(np.asarray(action, np.float64).reshape(2), -1.0, 1.0)
-    if margin(car, physical(u, c), obstacles, c, horizon) > c["shield_margin"]:
+    if margins(car, *physical(u[None], c), obstacles, c, horizon)[0] > c["shield_margin"]:
         return u.astype(np.float32), False
     if mode == "backup":
-        firsts = [(-1.0, 0.0 if k > 0 else s) for k, s in BACKUPS]  # each backup's own first control
-        scores = [path_clearance(car, physical(f, c), max(k - 1, 0), physical((-1.0, s), c)[1], obstacles, c, horizon)
-                  for f, (k, s) in zip(firsts, BACKUPS, strict=True)]
-        return np.asarray(firsts[int(np.argmax(scores))], np.float32), True
+        straight = np.array([k for k, _ in BACKUPS])
+        locks = np.array([s for _, s in BACKUPS])
+        firsts = np.stack([np.full(len(BACKUPS), -1.0), np.where(straight > 0, 0.0, locks)], -1)  # their own
+        scores = path_clearance(car, physical(firsts, c), np.maximum(straight - 1, 0),
+                                physical(np.stack([np.full(len(BACKUPS), -1.0), locks], -1), c)[1], obstacles, c,
+                                horizon)
+        return firsts[int(np.argmax(scores))].astype(np.float32), True
     grid = np.asarray(GRID)
-    m = np.array([margin(car, physical(g, c), obstacles, c, horizon) for g in grid])
+    m = margins(car, *physical(grid, c), obstacles, c, horizon)
     safe = m > c["shield_margin"]
     distance = np.sum((grid - u) ** 2, axis=-1)
     best = int(np.argmin(np.where(safe, distance, np.inf))) if safe.any() else int(np.argmax(m))
