@@ -11,15 +11,17 @@ import sys
 from pathlib import Path
 from typing import Any
 
-# The suite's programs are compiled with LLVM's optimisations off (XLA's backend level 0), and run their
+# The suite's programs are compiled with few of LLVM's optimisations (XLA's backend level 1), and run their
 # matmuls on one thread (Eigen's), set before jax makes its CPU client, so that the xdist workers,
 # subprocesses and notebook kernels inherit them. XLA compiling small programs over and over is most of
-# the suite's CPU time, and level 0 compiles them in about two thirds of the time; the workers already
+# the suite's CPU time, and a low level compiles them faster; the workers already
 # keep every core busy, so a process's own threads only wait on each other. What a program computes does
 # not change, only its float rounding, as on another CPU (no FMA contraction, other vector widths, other
 # blocking): the suite holds either way. The tests that compare with a record made with the defaults run
 # with them (`production_environ`); JAXPURSUIT_SUITE_XLA=default runs the whole suite with them.
-SUITE_XLA_FLAGS = ("--xla_backend_optimization_level=0", "--xla_cpu_multi_thread_eigen=false")
+# Level 1, not 0: at level 0 a run of two seeds side by side in one program (SAC vmapped over a seed axis)
+# went non-finite on a 2-core AMD EPYC, where level 1 and the defaults keep it finite.
+SUITE_XLA_FLAGS = ("--xla_backend_optimization_level=1", "--xla_cpu_multi_thread_eigen=false")
 if os.environ.get("JAXPURSUIT_SUITE_XLA") != "default":
     _flags = os.environ.get("XLA_FLAGS", "")
     os.environ["XLA_FLAGS"] = " ".join([_flags, *(f for f in SUITE_XLA_FLAGS if f.split("=")[0] not in _flags)]).strip()

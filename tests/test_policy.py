@@ -73,5 +73,7 @@ def test_the_shipped_policy_still_plays_its_recorded_evaluation():
 
     figures = {f"{side}.{k}": v for side, row in recorded.items() if isinstance(row, dict) for k, v in row.items()}
     figures.update({k: v for k, v in recorded.items() if not isinstance(v, dict) and k != "episodes"})
-    assert got["episodes"] == n and set(figures) == set(metrics.RECORD_FIGURES)
+    # the record predates the clearance and the safety filter's intervention rate
+    newer = {f"{car}.{k}" for car in "AB" for k in ("clearance.median", "clearance.p5", "intervention_rate")}
+    assert got["episodes"] == n and set(figures) == set(metrics.RECORD_FIGURES) - newer
     assert [p for p, want in figures.items() if not same(p, want)] == []

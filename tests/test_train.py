@@ -81,8 +81,10 @@ def test_run_writes_its_directory_and_compiles_once(full_run):
     assert stage["name"] == "I" and stage["env_steps"] == 128
     ev = stage["eval"]
     assert ev["episodes"] == 4 and set(ev) >= {"A", "B", "ties"}
-    assert set(ev["A"]) == {"time_ratio", "episode_ratio", "collision_rate", "mean_return", "win_rate", "capture_rate"}
-    assert set(ev["B"]) == {"time_ratio", "episode_ratio", "collision_rate", "win_rate", "capture_rate"}
+    assert set(ev["A"]) == {"time_ratio", "episode_ratio", "collision_rate", "mean_return", "win_rate", "capture_rate",
+                            "clearance", "intervention_rate"}
+    assert set(ev["B"]) == {"time_ratio", "episode_ratio", "collision_rate", "win_rate", "capture_rate", "clearance",
+                            "intervention_rate"}
     assert ev["A"]["time_ratio"] + ev["B"]["time_ratio"] + ev["ties"]["time_ratio"] == pytest.approx(1.0)
     assert json.loads((run_dir / "eval.json").read_text()) == ev
     assert json.loads((run_dir / "results.json").read_text()) == summary["stages"]
