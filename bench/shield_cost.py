@@ -6,8 +6,10 @@ One compiled program (the default config's chunk: env steps, replay and SAC upda
 B the self-play policy), three values of `EnvParams.shield` / `shield_b` (`jaxpursuit.env.shield`), timed
 side by side in alternating runs so that a load on a shared machine falls on all alike. Each figure is the
 median over `--repeats` timed chunks; `ratio` is each setting's env steps/s over the filter off's (the
-target: at least 1/1.1, at most 10% slower); `compilations` is XLA's count of the chunk's compilations
-over all three (one).
+target: at least 1/1.1, at most 10% slower); `intervention_rate` the share of A's and of B's steps whose
+control the filter replaced; `compilations` is XLA's count of the chunk's compilations over all three
+(one). The timed chunks start from fresh networks and a buffer that one chunk filled: a barely trained
+policy's actions, which the filter replaces more often than a trained policy's.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ def measure(repeats: int) -> dict:
     stage = setup.stages[-1]
     hyper, upi = stage.hyper, jnp.int32(t.updates_per_iter)
     times = {s: [] for s in SETTINGS}
+    replaced = {s: [] for s in SETTINGS}
     with CompileCounter(("shield_cost_chunk",)) as counter:
         runner = jax.jit(programs.init)(setup.keys(), stage.env_params)
         runner, _ = chunk(runner, stage.env_params, stage.league, hyper, upi)  # compile; fill the buffer
@@ -52,6 +55,7 @@ def measure(repeats: int) -> dict:
                 _, m = chunk(runner, params[setting], stage.league, hyper, upi)
                 jax.block_until_ready(m)
                 times[setting].append(time.perf_counter() - t0)
+                replaced[setting].append([float(jnp.sum(m["interventions_A"])), float(jnp.sum(m["interventions_B"]))])
     steps = t.num_envs * t.iters_per_chunk
     rate = {s: steps / statistics.median(v) for s, v in times.items()}
     ratio = {s: rate[s] / rate["off"] for s in rate}
@@ -59,6 +63,9 @@ def measure(repeats: int) -> dict:
            "num_envs": t.num_envs, "steps_per_chunk": steps,
            "updates_per_chunk": t.iters_per_chunk * t.updates_per_iter,
            "shield_horizon": setup.train_env.shield_horizon, "env_steps_per_s": rate, "ratio": ratio,
+           # the share of A's and of B's env steps whose control the filter replaced, over the timed chunks
+           "intervention_rate": {s: [sum(r[i] for r in v) / (steps * len(v)) for i in (0, 1)]
+                                 for s, v in replaced.items()},
            "target": TARGET, "target_met": ratio["A"] >= TARGET, "compilations": counter.counts["shield_cost_chunk"],
            "seconds": times}
     return out

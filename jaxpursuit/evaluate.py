@@ -27,7 +27,8 @@ Every evaluation plays the run's test episodes (`eval.seed`, `eval.episodes`: wh
 `split=validation` asks for its validation episodes (`eval.validation_seed`, `eval.validation_episodes`:
 what a choice between runs, variants or checkpoints reads); `seed=` and `episodes=` set the split's own.
 `shield=true` plays the same episodes twice, the raw policy and the policy through the safety filter
-(`jaxpursuit.env.shield`: the nearest action whose predicted path keeps clear of every obstacle and wall),
+(`jaxpursuit.env.shield`: an action with no certified way out, a backup maneuver that keeps clear of every
+obstacle and wall for good, is replaced by the nearest of a grid's actions that has one),
 and reports both with the filter's intervention rate: for one evaluation A's filter (the record's
 "shielded"; written to evaluate/shield/eval.json unless `out`), with league=true the final actor's as A
 and as B (league/shield/), with matrix=true every player's (matrix/shield/). The filter's horizon and

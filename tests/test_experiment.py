@@ -149,3 +149,12 @@ def test_a_sweep_gives_each_seed_its_own_value_bit_for_bit(fresh_programs, tmp_p
 def test_a_bad_sweep_is_refused_naming_the_key(override, match):
     with pytest.raises(config.ConfigError, match=match):
         config.load(["seeds=2", override])
+
+
+def test_a_run_trained_through_the_filter_is_evaluated_raw():
+    """env.shield filters A in training; the stages' evaluations play A's raw policy (evaluate shield=true
+    adds the filtered one beside it), and B's filter stays as configured."""
+    setup = Setup.create(config.load([*TINY_TWO, "env.shield=true", "env.shield_b=true", "env.shield_penalty=1.0"]))
+    for stage in setup.stages:
+        assert float(stage.env_params.shield) == 1.0 and float(stage.env_params.shield_penalty) == 1.0
+        assert float(stage.eval_params.shield) == 0.0 and float(stage.eval_params.shield_b) == 1.0

@@ -144,10 +144,7 @@ def test_the_exported_safety_filter_is_the_envs(shipped, tmp_path):
     h, mode = setup.env.shield_horizon, setup.env.shield_mode
     a, s, intervened = jax.jit(jax.vmap(lambda c, a, s, ob: shield.filter_controls(c, a, s, ob, env_params, h, mode)))(
         cars, accel, steer, o)
-    grid_a, grid_s = shield.to_physical(np.asarray(shield.GRID, np.float32), env_params)
-    margins = np.asarray(jax.jit(jax.vmap(jax.vmap(lambda c, a, s, ob: shield.margin(c, a, s, ob, env_params, h),
-                                                   in_axes=(None, 0, 0, None)), in_axes=(0, None, None, 0)))(
-        cars, grid_a, grid_s, o))
+    margins = np.asarray(jax.jit(jax.vmap(lambda c, ob: shield.grid_margins(c, ob, env_params, h)))(cars, o))
     compared = 0
     for i in range(24):
         safe = margins[i] > float(env_params.shield_margin)

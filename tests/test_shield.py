@@ -41,7 +41,8 @@ situation = st.fixed_dictionaries({
 
 filter_jit = jax.jit(lambda c, a, s, o: shield.filter_controls(c, a, s, o, PARAMS, H, "nearest"))
 safe_jit = jax.jit(lambda c, a, s, o: shield.is_safe(c, a, s, o, PARAMS, H))
-margin_jit = jax.jit(jax.vmap(lambda c, a, s, o: shield.margin(c, a, s, o, PARAMS, H), in_axes=(None, 0, 0, None)))
+grid_margins_jit = jax.jit(lambda c, o: shield.grid_margins(c, o, PARAMS, H))
+proposal_margin_jit = jax.jit(lambda c, a, s, o: shield.margin(c, a, s, o, PARAMS, H, shield.PROPOSAL))
 filter_modes_jit = {m: jax.jit(lambda c, a, s, o, m=m: shield.filter_controls(c, a, s, o, PARAMS, H, m))
                     for m in shield.MODES}
 
@@ -68,21 +69,46 @@ def test_filter_returns_a_safe_action_where_one_exists(s):
     assume(clear_start(c, obstacles))
     u = jnp.asarray(s["action"], jnp.float32)
     accel, steer = shield.to_physical(u, PARAMS)
-    grid_a, grid_s = shield.to_physical(jnp.asarray(shield.GRID, jnp.float32), PARAMS)
-    some_safe = bool(safe_jit(c, accel, steer, obstacles)) or bool(
-        jnp.any(margin_jit(c, grid_a, grid_s, obstacles) > PARAMS.shield_margin))
+    grid = np.asarray(grid_margins_jit(c, obstacles)) > float(PARAMS.shield_margin)
+    proposed_safe = bool(safe_jit(c, accel, steer, obstacles))
     new_a, new_s, intervened = filter_jit(c, accel, steer, obstacles)
-    if bool(safe_jit(c, accel, steer, obstacles)):  # a safe proposal comes back unchanged
+    if proposed_safe:  # a safe proposal comes back unchanged
         assert not bool(intervened)
         assert float(new_a) == float(accel) and float(new_s) == float(steer)
-    else:
-        assert bool(intervened)
-    if some_safe:
-        assert bool(safe_jit(c, new_a, new_s, obstacles))
+        return
+    assert bool(intervened)
+    if grid.any():  # the replacement is a grid control that its backups certify
+        ga, gs = shield.to_physical(jnp.asarray(shield.GRID, jnp.float32), PARAMS)
+        index = int(np.argmin(np.abs(np.asarray(ga) - float(new_a)) + np.abs(np.asarray(gs) - float(new_s))))
+        assert grid[index]
         # and its first step is clear: exactly the env's own collision check
         moved, _, _ = shield.dynamics.step_car(c, new_a, new_s, PARAMS.l_r, PARAMS.l_f, PARAMS.dt, PARAMS.v_min,
                                                PARAMS.v_max)
         assert float(shield.scene.clearance(moved.x, moved.y, obstacles, PARAMS)) > float(PARAMS.car_radius)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(situation)
+def test_a_certified_control_leaves_a_certified_grid_control_at_the_next_step(s):
+    """The certificate is recursive: whatever certified this step's control, proposed or replaced, the
+    grid has a safe control from the state it leads to (so the filter never runs out of safe controls)."""
+    c = car(s["x"], s["y"], s["phi"], s["v"])
+    obstacles, _ = scene(s["obstacles"])
+    u = jnp.asarray(s["action"], jnp.float32)
+    accel, steer = shield.to_physical(u, PARAMS)
+    certified = bool(safe_jit(c, accel, steer, obstacles)) or bool(
+        np.any(np.asarray(grid_margins_jit(c, obstacles)) > float(PARAMS.shield_margin)))
+    assume(certified)
+    # margins within float rounding of the threshold may go either way one step on
+    assume(abs(float(proposal_margin_jit(c, accel, steer, obstacles)) - float(PARAMS.shield_margin)) > 1e-3)
+    new_a, new_s, _ = filter_jit(c, accel, steer, obstacles)
+    for _ in range(3):
+        c, _, _ = shield.dynamics.step_car(c, new_a, new_s, PARAMS.l_r, PARAMS.l_f, PARAMS.dt, PARAMS.v_min,
+                                           PARAMS.v_max)
+        m = np.asarray(grid_margins_jit(c, obstacles))
+        assume(np.all(np.abs(m - float(PARAMS.shield_margin)) > 1e-3))
+        assert np.any(m > float(PARAMS.shield_margin))
+        new_a, new_s, _ = filter_jit(c, new_a, new_s, obstacles)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -92,8 +118,8 @@ def test_numpy_filter_equals_jax(s, mode):
     obstacles, np_obstacles = scene(s["obstacles"])
     u = jnp.asarray(s["action"], jnp.float32)
     accel, steer = shield.to_physical(u, PARAMS)
-    grid_a, grid_s = shield.to_physical(jnp.asarray(shield.GRID, jnp.float32), PARAMS)
-    margins = np.asarray(margin_jit(c, jnp.append(grid_a, accel), jnp.append(grid_s, steer), obstacles))
+    margins = np.append(np.asarray(grid_margins_jit(c, obstacles)), float(proposal_margin_jit(c, accel, steer,
+                                                                                               obstacles)))
     held = np.asarray(backup_scores_jit(c, obstacles))
     # float32 against float64: a case within rounding of a threshold or a tie may go either way
     assume(np.all(np.abs(margins - float(PARAMS.shield_margin)) > 1e-3))
@@ -223,3 +249,76 @@ def test_bad_static_options_are_refused_naming_the_key(kwargs, key):
 def test_bad_values_are_refused_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         PursuitEnv().make_params(**{field: value})
+
+
+DENSE = PursuitEnv()  # 20 obstacle slots: the broad phase applies
+
+
+def dense_cases(v_min: float, n: int = 192):
+    """n cars in stage-VI-sized scenes (12-15 obstacles of 6-20 m), 0.5 to 8 m off their nearest obstacle
+    at random headings and speeds, with random proposals."""
+    params = DENSE.make_params(n_obstacles_min=12, n_obstacles_max=15, obstacle_size_min=6.0, obstacle_size_max=20.0,
+                               v_min=v_min, v_init_min=v_min)
+    k_reset, k_pos, k_u = jax.random.split(jax.random.key(11), 3)
+    _, states = jax.vmap(DENSE.reset, in_axes=(0, None))(jax.random.split(k_reset, n), params)
+    o = states.obstacles
+    r = jax.random.uniform(k_pos, (n, 4))
+    pick = jnp.argmax(o.mask, axis=1)  # each scene's first obstacle
+    cx, cy = o.cx[jnp.arange(n), pick], o.cy[jnp.arange(n), pick]
+    bound = jnp.hypot(o.ex, o.ey)[jnp.arange(n), pick] + jnp.maximum(o.er[jnp.arange(n), pick], 0.0)
+    angle = 2.0 * jnp.pi * r[:, 0]
+    dist = bound + params.car_radius + 0.5 + 7.5 * r[:, 1]
+    cars = states.car_a.replace(x=jnp.clip(cx + dist * jnp.cos(angle), -48.0, 48.0),
+                                y=jnp.clip(cy + dist * jnp.sin(angle), -48.0, 48.0),
+                                phi=jnp.pi * (2.0 * r[:, 2] - 1.0), v=jnp.maximum(v_min, 10.0 * r[:, 3]))
+    u = jax.random.uniform(k_u, (n, 2), minval=-1.0, maxval=1.0)
+    return params, cars, o, u
+
+
+@pytest.mark.parametrize("v_min", [0.0, 1.0])
+def test_the_broad_phase_gives_the_answer_of_every_obstacle(v_min):
+    params, cars, o, u = dense_cases(v_min)
+    accel, steer = shield.to_physical(u, params)
+    h = DENSE.shield_horizon
+
+    def run(slots):
+        return jax.jit(jax.vmap(lambda c, a, s, ob: shield.filter_controls(c, a, s, ob, params, h, "nearest", slots)))(
+            cars, accel, steer, o)
+
+    every = [np.asarray(x) for x in run(None)]
+    assert 0.05 < every[2].mean() < 0.95  # both safe and replaced proposals are compared
+    for slots in (shield.NEAR_SLOTS, 2):
+        exact = np.asarray(jax.vmap(lambda c, ob, n=slots: shield.nearby(c, ob, params, h, n)[1])(cars, o))
+        if slots == 2:  # the fall-back to every obstacle is exercised too
+            assert 0.05 < exact.mean() < 0.95
+        for got, want in zip(run(slots), every, strict=True):
+            np.testing.assert_array_equal(np.asarray(got), want)
+
+
+@pytest.mark.parametrize("v_min", [0.0, 1.0])
+def test_no_backup_path_or_orbit_leaves_the_reach(v_min):
+    """`reach` bounds how far from the car every grid control, then every backup, and its orbit can go."""
+    params, cars, o, _ = dense_cases(v_min, n=64)
+    h = DENSE.shield_horizon
+    ga, gs = shield.to_physical(jnp.asarray(shield.GRID, jnp.float32), params)
+    straight, turn = shield.backup_controls(params)
+    ahead = shield.dynamics.scale_action(jnp.float32(0.0), params.delta_min, params.delta_max)
+
+    def farthest(c, a0, s0, k, lock):
+        def step(x, t):
+            a = jnp.where(t == 0, a0, params.a_min)
+            d = jnp.where(t == 0, s0, jnp.where(t <= k, ahead, lock))
+            x, _, _ = shield.dynamics.step_car(x, a, d, params.l_r, params.l_f, params.dt, params.v_min, params.v_max)
+            return x, jnp.hypot(x.x - c.x, x.y - c.y)
+
+        end, dist = jax.lax.scan(step, c, jnp.arange(h))
+        cx, cy, radius, certified = shield.orbit(end, params.a_min, lock, params)
+        ring = jnp.where(certified, jnp.hypot(cx - c.x, cy - c.y) + radius, 0.0)
+        return jnp.maximum(jnp.max(dist), ring)
+
+    per_backup = jax.vmap(farthest, in_axes=(None, None, None, 0, 0))
+    per_control = jax.vmap(per_backup, in_axes=(None, 0, 0, None, None))
+    far = jax.jit(jax.vmap(lambda c: jnp.max(per_control(c, ga, gs, straight, turn))))(cars)
+    bound = jax.vmap(lambda c: shield.reach(c, params, h))(cars)
+    assert np.all(np.asarray(far) <= np.asarray(bound) + 1e-4)
+    assert np.all(np.isfinite(np.asarray(bound)))

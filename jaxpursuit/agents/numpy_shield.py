@@ -20,23 +20,34 @@ STRAIGHT_STEPS = 12
 BACKUPS = tuple((k, s) for k in range(STRAIGHT_STEPS + 1) for s in (-1.0, 1.0)) + ((0, 0.0),)  # (k, steering)
 UNCERTIFIED = 1.0e3
 GRID = tuple((a, s) for a in (-1.0, 0.0, 1.0) for s in (-1.0, -0.5, 0.0, 0.5, 1.0))
+QUICK = tuple(i for i, (k, _) in enumerate(BACKUPS) if k == 0)  # the grid's other controls' backups
+PROPOSAL = tuple(i for i, (k, _) in enumerate(BACKUPS) if k in (0, 4, 8, 12))  # a proposed control's
+BRAKING = tuple(i for i, (a, s) in enumerate(GRID) if a == -1.0 and s == 0.0)  # checked with every backup
+CLEAR_CAP = 2.0  # m above shield_margin beyond which clearances count alike
 # The constants the filter needs (EnvParams fields), stored in an export as shield/<name>.
 CONSTANTS = ("x_min", "x_max", "y_min", "y_max", "l_r", "l_f", "dt", "a_min", "a_max", "delta_min", "delta_max",
              "v_min", "v_max", "car_radius", "shield_margin")
+
+
+def obstacle_distances(x: np.ndarray, y: np.ndarray, obstacles: Mapping) -> np.ndarray:
+    """(..., K) signed distance from points (any shape) to each of the K obstacles' surfaces (negative
+    inside); K = 0 where there are none."""
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    o = _shapes(obstacles)
+    if o is None:
+        return np.zeros(x.shape + (0,))
+    rx, ry = x[..., None] - o["cx"], y[..., None] - o["cy"]
+    lx, ly = o["cos"] * rx + o["sin"] * ry, -o["sin"] * rx + o["cos"] * ry
+    qx, qy = np.abs(lx) - o["ex"], np.abs(ly) - o["ey"]
+    return np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0) - o["er"]
 
 
 def clearance(x: np.ndarray, y: np.ndarray, obstacles: Mapping, c: Mapping) -> np.ndarray:
     """Distance from points (any shape) to the nearest obstacle surface or arena wall (negative inside)."""
     x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
     d = np.minimum(np.minimum(x - c["x_min"], c["x_max"] - x), np.minimum(y - c["y_min"], c["y_max"] - y))
-    o = _shapes(obstacles)
-    if o is None:
-        return d
-    rx, ry = x[..., None] - o["cx"], y[..., None] - o["cy"]
-    lx, ly = o["cos"] * rx + o["sin"] * ry, -o["sin"] * rx + o["cos"] * ry
-    qx, qy = np.abs(lx) - o["ex"], np.abs(ly) - o["ey"]
-    sdf = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0) - o["er"]
-    return np.minimum(d, np.min(sdf, axis=-1))
+    sdf = obstacle_distances(x, y, obstacles)
+    return np.minimum(d, np.min(sdf, axis=-1)) if sdf.shape[-1] else d
 
 
 def _shapes(obstacles: Mapping) -> dict[str, np.ndarray] | None:
@@ -100,8 +111,8 @@ def orbit_clearance(car: tuple, accel: np.ndarray, steer: np.ndarray, obstacles:
 def path_clearance(car: tuple, first: tuple, straight: np.ndarray, steer: np.ndarray, obstacles: Mapping,
                    c: Mapping, horizon: int) -> np.ndarray:
     """The smallest clearance of the car's disc over `horizon` steps (`first`, then full braking: `straight`
-    steps straight, then at `steer`) and the orbit it then keeps, elementwise over the broadcast
-    arguments; its path's less UNCERTIFIED where it keeps no orbit clear."""
+    steps straight, then at `steer`) and the orbit it then keeps, at most shield_margin + CLEAR_CAP,
+    elementwise over the broadcast arguments; its path's less UNCERTIFIED where it keeps no orbit clear."""
     ahead = physical(np.array([-1.0, 0.0]), c)[1]
     shape = np.broadcast_shapes(np.shape(first[0]), np.shape(first[1]), np.shape(straight), np.shape(steer))
     car = tuple(np.broadcast_to(np.asarray(v, np.float64), shape) for v in car)
@@ -110,19 +121,32 @@ def path_clearance(car: tuple, first: tuple, straight: np.ndarray, steer: np.nda
         control = first if t == 0 else (c["a_min"], np.where(t <= straight, ahead, steer))
         car = step_car(car, *control, c)
         smallest = np.minimum(smallest, clearance(car[0], car[1], obstacles, c))
-    path = smallest - c["car_radius"]
+    path = np.minimum(smallest - c["car_radius"], c["shield_margin"] + CLEAR_CAP)
     ring = orbit_clearance(car, c["a_min"], steer, obstacles, c)
     ok = ~np.isnan(ring) & (np.nan_to_num(ring, nan=-np.inf) > c["shield_margin"])
     return np.where(ok, np.minimum(path, np.nan_to_num(ring)), path - UNCERTIFIED)
 
 
 def margins(car: tuple, accel: np.ndarray, steer: np.ndarray, obstacles: Mapping, c: Mapping,
-            horizon: int) -> np.ndarray:
-    """(N,) the best clearance over the backups after one step with each of N controls (physical)."""
-    straight = np.array([k for k, _ in BACKUPS])
-    turn = physical(np.array([(-1.0, s) for _, s in BACKUPS]), c)[1]
+            horizon: int, backups: tuple[int, ...] | None = None) -> np.ndarray:
+    """(N,) the best clearance over the backups (all, or those indexed by `backups`) after one step with
+    each of N controls (physical)."""
+    chosen = list(range(len(BACKUPS))) if backups is None else list(backups)
+    straight = np.array([BACKUPS[i][0] for i in chosen])
+    turn = physical(np.array([(-1.0, BACKUPS[i][1]) for i in chosen]), c)[1]
     first = (np.asarray(accel, np.float64)[:, None], np.asarray(steer, np.float64)[:, None])
     return np.max(path_clearance(car, first, straight[None], turn[None], obstacles, c, horizon), axis=1)
+
+
+def grid_margins(car: tuple, obstacles: Mapping, c: Mapping, horizon: int) -> np.ndarray:
+    """(len(GRID),) each grid control's margin: straight braking's over every backup, the others' over
+    QUICK's, as `jaxpursuit.env.shield.grid_margins`."""
+    ga, gs = physical(np.asarray(GRID), c)
+    rest = [i for i in range(len(GRID)) if i not in BRAKING]
+    m = np.empty(len(GRID))
+    m[list(BRAKING)] = margins(car, ga[list(BRAKING)], gs[list(BRAKING)], obstacles, c, horizon)
+    m[rest] = margins(car, ga[rest], gs[rest], obstacles, c, horizon, QUICK)
+    return m
 
 
 def filter_action(action: np.ndarray, me: Mapping, obstacles: Mapping, constants: Mapping, horizon: int,
@@ -136,7 +160,7 @@ def filter_action(action: np.ndarray, me: Mapping, obstacles: Mapping, constants
     c = {k: float(constants[k]) for k in CONSTANTS}
     car = (float(me["x"]), float(me["y"]), float(me["phi"]), float(me["v"]))
     u = np.clip(np.asarray(action, np.float64).reshape(2), -1.0, 1.0)
-    if margins(car, *physical(u[None], c), obstacles, c, horizon)[0] > c["shield_margin"]:
+    if margins(car, *physical(u[None], c), obstacles, c, horizon, PROPOSAL)[0] > c["shield_margin"]:
         return u.astype(np.float32), False
     if mode == "backup":
         straight = np.array([k for k, _ in BACKUPS])
@@ -147,7 +171,9 @@ def filter_action(action: np.ndarray, me: Mapping, obstacles: Mapping, constants
                                 horizon)
         return firsts[int(np.argmax(scores))].astype(np.float32), True
     grid = np.asarray(GRID)
-    m = margins(car, *physical(grid, c), obstacles, c, horizon)
+    m = grid_margins(car, obstacles, c, horizon)
+    if not np.any(m > c["shield_margin"]):  # none safe by its own backups: every control gets every backup
+        m = margins(car, *physical(grid, c), obstacles, c, horizon)
     safe = m > c["shield_margin"]
     distance = np.sum((grid - u) ** 2, axis=-1)
     best = int(np.argmin(np.where(safe, distance, np.inf))) if safe.any() else int(np.argmax(m))

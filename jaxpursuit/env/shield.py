@@ -1,7 +1,7 @@
 """A safety filter on the env's own geometry: action replacement with certified backup maneuvers.
 
 A proposed control (acceleration, steering) is *safe* when, after one step with it, at least one backup
-maneuver -- full braking, straight for k = 0 .. `STRAIGHT_STEPS` steps and then at full left or right
+maneuver -- full braking, straight for k steps (k in `PROPOSAL_STEPS`) and then at full left or right
 lock, or straight on to a stop -- keeps the car's disc clear of every obstacle and wall by more than
 ``shield_margin`` at each of the ``horizon`` steps, *and* ends in a state that stays clear for ever:
 
@@ -12,25 +12,39 @@ lock, or straight on to a stop -- keeps the car's disc clear of every obstacle a
   (`orbit_clearance`).
 
 The prediction runs the env's own kinematic bicycle (`dynamics.step_car`) and distances
-(`scene.clearance`), the very functions with which the env decides a collision. The certificate is
-recursive: the backup that certified the last step's control is, from the next state, one of the
-replacement grid's controls (straight braking where k > 0, braking at that lock where k = 0) followed by
-the backup with k - 1 steps straight (or the same one): the same path and the same end, so once a safe
-control exists one exists at every later step and the car never hits an obstacle or a wall (obstacles do
-not move; the other car is no obstacle). A backup that has not stopped or reached its constant-speed
-orbit within the horizon certifies nothing: the horizon must cover braking from v_max (34 steps at the
-defaults, 30 in stage VI), or the filter, still sound, brakes more than it needs to.
+(`scene.clearance`), the very functions with which the env decides a collision. A backup that has not
+stopped or reached its constant-speed orbit within the horizon certifies nothing: the horizon must cover
+braking from v_max (34 steps at the defaults, 30 in stage VI), or the filter, still sound, brakes more
+than it needs to.
 
 Where the proposed control is not safe the filter replaces it (action replacement, which beat
 projection and masking in a comparison of provably safe RL methods, arXiv 2205.06750):
 
-- ``nearest``: the safe control of a fixed grid (3 accelerations x 5 steering angles, the backups' first
-  controls among them) nearest to the proposed one in the normalised action space; where none is safe, the
-  grid's control whose best backup keeps the largest clearance;
+- ``nearest``: the safe control of a fixed grid (3 accelerations x 5 steering angles) nearest to the
+  proposed one in the normalised action space; where none is safe, the grid's control whose best backup
+  keeps the largest clearance. The grid's straight braking is checked with every k from 0 to
+  `STRAIGHT_STEPS`, its other fourteen controls with the three backups that lock or stop at once
+  (`QUICK`), and where that leaves none safe (a start with no way out, say) every control with every
+  backup;
 - ``backup``: the first control of the backup maneuver that keeps the largest clearance.
 
+The certificate is recursive: the backup that certified the last step's control goes on, from the next
+state, as one of the grid's controls and a backup that the grid checks it with -- straight braking and
+the backup with k - 1 (where k > 0; the stop: straight braking and the stop), or braking at its lock and
+the same k = 0 backup -- the same path and the same end. So once a safe control exists one exists at
+every later step, and the car never hits an obstacle or a wall (obstacles do not move; the other car is
+no obstacle). That is why the proposal can be checked with a sparse set of k and the grid's other
+controls with `QUICK` alone, at a fraction of the work of every backup for every control.
+
+Clearances count alike above ``shield_margin + CLEAR_CAP``: no choice turns on how far clear a path is
+beyond that. What that buys is an exact broad phase: an obstacle farther from the car than any path can
+reach (`reach`: braking from the fastest first step, over the horizon, plus the orbit's diameter) by more
+than that cap changes no clearance, so the filter checks the car's `NEAR_SLOTS` nearest obstacles alone
+(`nearby`), and all of them for the rare car with more than that many within reach.
+
 Everything is a pure function of one car (vmap it over envs); under a vmap the grid search runs only
-for the envs whose proposed control is unsafe (`subbatch.where_some`).
+for the envs whose proposed control is unsafe, and the check against every obstacle only for the envs
+that need it (`subbatch.where_some`).
 """
 
 from __future__ import annotations
@@ -49,8 +63,9 @@ if TYPE_CHECKING:
 
 MODES = ("nearest", "backup")
 # Backup maneuvers after the first step: full braking, straight for k steps, then at a lock (normalised
-# steering -1: full right, 0: straight on to a stop, 1: full left), as (k, steering). Every k from 0 up:
-# the backup that certified one step's control is, a step later, the grid's straight braking and k - 1.
+# steering -1: full right, 0: straight on to a stop, 1: full left), as (k, steering). Every k from 0 up,
+# with which the grid's straight braking is checked: the backup that certified one step's control is, a
+# step later, the grid's straight braking and k - 1.
 STRAIGHT_STEPS = 12
 BACKUPS = tuple((k, s) for k in range(STRAIGHT_STEPS + 1) for s in (-1.0, 1.0)) + ((0, 0.0),)
 DEFAULT_HORIZON = 40  # steps (4 s): covers braking from 10 m/s at 3 m/s^2 (the defaults' v_max, a_min)
@@ -60,6 +75,18 @@ DEFAULT_HORIZON = 40  # steps (4 s): covers braking from 10 m/s at 3 m/s^2 (the 
 UNCERTIFIED = 1.0e3
 # The replacement grid of mode "nearest", normalised.
 GRID = tuple((a, s) for a in (-1.0, 0.0, 1.0) for s in (-1.0, -0.5, 0.0, 0.5, 1.0))
+# The backups that lock or straighten at once (k = 0): a family closed under dropping a step of its own,
+# with which the grid's non-braking controls are checked.
+QUICK = tuple(i for i, (k, _) in enumerate(BACKUPS) if k == 0)
+# The backups with which a proposed control is checked: a sparse set of k (the grid's straight braking,
+# checked with every k, carries any of them on).
+PROPOSAL_STEPS = (0, 4, 8, 12)
+PROPOSAL = tuple(i for i, (k, _) in enumerate(BACKUPS) if k in PROPOSAL_STEPS)
+# The grid's straight braking control: checked with every backup.
+BRAKING = tuple(i for i, (a, s) in enumerate(GRID) if a == -1.0 and s == 0.0)
+CLEAR_CAP = 2.0  # m above shield_margin beyond which clearances count alike
+NEAR_SLOTS = 6  # obstacle slots the filter checks per car (the nearest), where no more are within reach
+REACH_SLACK = 0.01  # m added to the reach: float rounding of the distances
 
 
 def to_physical(u: jax.Array, params: EnvParams) -> tuple[jax.Array, jax.Array]:
@@ -130,7 +157,8 @@ def path_clearance(car: CarState, first: tuple[jax.Array, jax.Array], straight: 
     """The smallest clearance of the car's disc (distance to the nearest obstacle or wall, less
     car_radius) over `horizon` steps -- one step with the control `first`, then full braking, for
     `straight` steps straight and then at the steering `steer` -- and over the orbit it then keeps
-    (`orbit`); where it reaches no orbit, or one that does not keep clear, its path's less `UNCERTIFIED`."""
+    (`orbit`), at most shield_margin + `CLEAR_CAP`; where it reaches no orbit, or one that does not keep
+    clear, its path's less `UNCERTIFIED`."""
     hold = (params.a_min, steer)
     ahead = dynamics.scale_action(jnp.float32(0.0), params.delta_min, params.delta_max)
 
@@ -141,7 +169,8 @@ def path_clearance(car: CarState, first: tuple[jax.Array, jax.Array], straight: 
         return c, scene.clearance(c.x, c.y, obstacles, params)
 
     end, clear = jax.lax.scan(step, car, jnp.arange(horizon))
-    path = jnp.min(clear) - params.car_radius
+    cap = params.shield_margin + CLEAR_CAP
+    path = jnp.minimum(jnp.min(clear) - params.car_radius, cap)
     cx, cy, radius, certified = orbit(end, hold[0], hold[1], params)
     ring = orbit_clearance(cx, cy, radius, obstacles, params)
     # an end that is not a clear invariant state certifies nothing: the fallback ranks it by its path alone
@@ -149,19 +178,69 @@ def path_clearance(car: CarState, first: tuple[jax.Array, jax.Array], straight: 
 
 
 def margin(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles, params: EnvParams,
-           horizon: int) -> jax.Array:
-    """The best clearance over the backups after one step with (accel, steer) (`path_clearance`): the
-    control is safe where this exceeds params.shield_margin."""
+           horizon: int, backups: tuple[int, ...] | None = None) -> jax.Array:
+    """The best clearance over the backups (all, or those of `BACKUPS` indexed by `backups`) after one step
+    with (accel, steer) (`path_clearance`): the control is safe where this exceeds params.shield_margin."""
     straight, turn = backup_controls(params)
+    if backups is not None:
+        straight, turn = straight[jnp.asarray(backups)], turn[jnp.asarray(backups)]
     clear = jax.vmap(path_clearance, in_axes=(None, None, 0, 0, None, None, None))(
         car, (accel, steer), straight, turn, obstacles, params, horizon)
     return jnp.max(clear)
 
 
+def grid_margins(car: CarState, obstacles: Obstacles, params: EnvParams, horizon: int) -> jax.Array:
+    """(len(GRID),) each grid control's `margin`: straight braking's over every backup, the others' over
+    `QUICK`'s (see the module's docstring)."""
+    grid = jnp.asarray(GRID, jnp.float32)
+    ga, gs = to_physical(grid, params)
+    braking = jnp.asarray(BRAKING)
+    rest = jnp.asarray([i for i in range(len(GRID)) if i not in BRAKING])
+    every = jax.vmap(margin, in_axes=(None, 0, 0, None, None, None))(car, ga[braking], gs[braking], obstacles,
+                                                                     params, horizon)
+    quick = jax.vmap(margin, in_axes=(None, 0, 0, None, None, None, None))(car, ga[rest], gs[rest], obstacles,
+                                                                           params, horizon, QUICK)
+    return jnp.zeros(len(GRID), jnp.float32).at[braking].set(every).at[rest].set(quick)
+
+
+def reach(car: CarState, params: EnvParams, horizon: int) -> jax.Array:
+    """How far from the car any point of a backup's path or orbit can lie, whatever the first control:
+    the distance the horizon's steps cover (the first at the car's speed, then full braking from the
+    fastest or slowest speed a first step leaves) plus the diameter of the orbit at the end's speed;
+    inf where the orbit's turn per step reaches a half turn (no bound)."""
+    def speed(v1, t):
+        return jnp.abs(jnp.clip(v1 + params.a_min * params.dt * t, params.v_min, params.v_max))
+
+    t = jnp.arange(horizon - 1, dtype=jnp.float32)
+    v_hi = jnp.clip(car.v + params.dt * params.a_max, params.v_min, params.v_max)
+    v_lo = jnp.clip(car.v + params.dt * params.a_min, params.v_min, params.v_max)
+    travel = params.dt * (jnp.abs(car.v) + jnp.sum(jnp.maximum(speed(v_hi, t), speed(v_lo, t))))
+    end = jnp.maximum(speed(v_hi, horizon - 1.0), speed(v_lo, horizon - 1.0))
+    # the orbit's radius dt v / (2 sin(dt v sin(beta) / (2 l_r))) grows with v and shrinks with |beta|
+    sin_beta = jnp.minimum(jnp.abs(jnp.sin(dynamics.slip_angle(params.delta_min, params.l_r, params.l_f))),
+                           jnp.abs(jnp.sin(dynamics.slip_angle(params.delta_max, params.l_r, params.l_f))))
+    half = 0.5 * params.dt * end * sin_beta / params.l_r
+    bounded = (half < 0.5 * jnp.pi) & ((half > 1e-6) | (end <= 1e-6))
+    radius = jnp.where(end <= 1e-6, 0.0, 0.5 * params.dt * end / jnp.sin(jnp.maximum(half, 1e-6)))
+    return jnp.where(bounded, travel + 2.0 * radius, jnp.inf)
+
+
+def nearby(car: CarState, obstacles: Obstacles, params: EnvParams, horizon: int,
+           slots: int = NEAR_SLOTS) -> tuple[Obstacles, jax.Array]:
+    """(the car's `slots` nearest obstacles, exact): exact where every other obstacle lies farther from
+    the car than `reach` by more than shield_margin + `CLEAR_CAP`, so that it changes no clearance the
+    filter computes (a distance changes by at most the distance moved)."""
+    sdf = scene.obstacle_sdf(car.x, car.y, obstacles)
+    far, idx = jax.lax.top_k(-sdf, slots + 1)
+    bound = reach(car, params, horizon) + params.car_radius + params.shield_margin + CLEAR_CAP + REACH_SLACK
+    kept = jax.tree.map(lambda x: x[idx[:slots]], obstacles)
+    return kept, -far[slots] > bound
+
+
 def is_safe(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles, params: EnvParams,
             horizon: int) -> jax.Array:
     """Whether (accel, steer) is safe by the filter's rule (see the module's docstring)."""
-    return margin(car, accel, steer, obstacles, params, horizon) > params.shield_margin
+    return margin(car, accel, steer, obstacles, params, horizon, PROPOSAL) > params.shield_margin
 
 
 def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles, params: EnvParams,
@@ -179,7 +258,14 @@ def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Ob
         return params.a_min, first_steer[best]
     grid = jnp.asarray(GRID, jnp.float32)
     ga, gs = to_physical(grid, params)
-    m = jax.vmap(margin, in_axes=(None, 0, 0, None, None, None))(car, ga, gs, obstacles, params, horizon)
+    m = grid_margins(car, obstacles, params, horizon)
+
+    def every_backup(op):
+        car, obstacles, params = op
+        return jax.vmap(margin, in_axes=(None, 0, 0, None, None, None))(car, ga, gs, obstacles, params, horizon)
+
+    # where no grid control is safe by its own backups, every control gets every backup before the fallback
+    m = subbatch.where_some(~jnp.any(m > params.shield_margin), every_backup, m, (car, obstacles, params), divisor=4)
     distance = jnp.sum((grid - to_normalised(accel, steer, params)) ** 2, axis=-1)
     safe = m > params.shield_margin
     best = jnp.where(jnp.any(safe), jnp.argmin(jnp.where(safe, distance, jnp.inf)), jnp.argmax(m))
@@ -187,16 +273,27 @@ def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Ob
 
 
 def filter_controls(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles, params: EnvParams,
-                    horizon: int, mode: str) -> tuple[jax.Array, jax.Array, jax.Array]:
+                    horizon: int, mode: str, slots: int | None = NEAR_SLOTS) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(accel, steer, intervened): the proposed physical control where it is safe, else its `replacement`.
-    `accel` and `steer` are taken as they will be applied (clipped to the limits)."""
+    `accel` and `steer` are taken as they will be applied (clipped to the limits). The same answer as on
+    every obstacle: on the `slots` `nearby` ones where that is exact, on all of them for the envs where
+    not (and everywhere with `slots` None)."""
     accel = jnp.clip(accel, params.a_min, params.a_max)
     steer = jnp.clip(steer, params.delta_min, params.delta_max)
-    unsafe = ~is_safe(car, accel, steer, obstacles, params, horizon)
 
-    def replace(op):
-        return replacement(*op, horizon, mode)
+    def on(op):
+        car, accel, steer, obstacles, params = op
+        unsafe = ~is_safe(car, accel, steer, obstacles, params, horizon)
 
-    new_a, new_s = subbatch.where_some(unsafe, replace, (accel, steer), (car, accel, steer, obstacles, params),
-                                       divisor=8)
-    return jnp.where(unsafe, new_a, accel), jnp.where(unsafe, new_s, steer), unsafe
+        def replace(op):
+            return replacement(*op, horizon, mode)
+
+        new_a, new_s = subbatch.where_some(unsafe, replace, (accel, steer), (car, accel, steer, obstacles, params),
+                                           divisor=4)
+        return jnp.where(unsafe, new_a, accel), jnp.where(unsafe, new_s, steer), unsafe
+
+    if slots is None or obstacles.count <= slots:
+        return on((car, accel, steer, obstacles, params))
+    kept, exact = nearby(car, obstacles, params, horizon, slots)
+    return subbatch.where_some(~exact, on, on((car, accel, steer, kept, params)),
+                               (car, accel, steer, obstacles, params))

@@ -44,7 +44,7 @@ class Stage:
 
     spec: curriculum.StageSpec
     env_params: EnvParams  # of the training env (its pool opponent a template: the chunk fills it in)
-    eval_params: EnvParams  # of the end-of-stage evaluation (the stage's own unless eval.b_mix / eval.scene)
+    eval_params: EnvParams  # of the end-of-stage evaluation (the stage's own unless eval.b_mix or eval.scene; A raw)
     hyper: SACHyper
     league: LeagueParams  # how B is drawn: the stage's b_mix and its frozen copy of A, or the league
 
@@ -106,7 +106,10 @@ class Setup:
                                         cfg.sac, cfg.crossq, cfg.league.max_snapshots)
         sweep = config.sweep_values(cfg.sweep)
         stages = [Stage(spec=s, env_params=factories.make_env_params(cfg.env, train_env, **s.env_overrides),
-                        eval_params=factories.make_env_params(cfg.env, env, **s.eval_overrides),
+                        # A's raw policy, whatever env.shield trains with: the filtered one is
+                        # `evaluate shield=true`'s, reported beside it
+                        eval_params=factories.make_env_params(cfg.env, env, **s.eval_overrides).replace(
+                            shield=jnp.float32(0.0)),
                         hyper=swept_hyper(sweep, cfg.seeds, factories.make_hyper(cfg.sac, env, s.target_entropy)),
                         league=league_params(cfg.league, cfg.env.obs_mode, s))
                   for s in cfg.stages]

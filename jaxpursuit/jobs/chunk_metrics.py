@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 TIMING_KEYS = ("time_s", "env_steps_per_s", "updates_per_s")  # the parts of a metrics line that vary run to run
-COUNT_KEYS = ("env_steps", "updates", "episodes", "collisions_A", "collisions_B", "nonfinite_params", "nonfinite_obs")
+COUNT_KEYS = ("env_steps", "updates", "episodes", "collisions_A", "collisions_B", "interventions_A",
+              "interventions_B", "nonfinite_params", "nonfinite_obs")
 
 
 class Diverged(RuntimeError):

@@ -37,8 +37,8 @@ def crash_run(run: str, overrides: Sequence[str] = (), out: Path | None = None, 
     played = record.record(setup.env, setup.agent.deterministic_action, actor, params,
                            metrics.episode_keys(jax.random.key(seed), episodes))
     rows = crashes.crash_rows(played, params, setup.env.shield_horizon)
-    home = eval_record.split_dir(eval_record.results_dir(run_dir) / eval_record.EVALUATION / CRASHES, split)
-    out = (home / eval_record.SHIELD if shield else home) if out is None else Path(out)
+    out = eval_record.job_dir(eval_record.results_dir(run_dir) / eval_record.EVALUATION / CRASHES, split, out,
+                              shield)
     title = (f"Crashes of {run_dir.name}'s final actor over {episodes} {split} episodes"
              f"{' with its safety filter on' if shield else ''}")
     result = {"run": str(run_dir), "checkpoint": loaded.step, "split": split, "seed": seed, "episodes": episodes,

@@ -122,9 +122,7 @@ def league_verdict(run: str, overrides: Sequence[str], out: Path | None, split: 
                   verdict=players.verdict(record, final))
     if shield:
         record["shielded"]["verdict"] = players.verdict(players.filtered(record), final)
-    home = eval_record.results_dir(run_dir) / eval_record.LEAGUE
-    out = eval_record.split_dir(home, split) if out is None else Path(out)
-    out = out / eval_record.SHIELD if shield and out == eval_record.split_dir(home, split) else out
+    out = eval_record.job_dir(eval_record.results_dir(run_dir) / eval_record.LEAGUE, split, out, shield)
     record["out"] = str(out)
     write_json_atomic(out / "league.json", record)
     write_text_atomic(out / "league.md", tables.verdict_markdown(record))
@@ -147,9 +145,7 @@ def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: P
     record["final_vs_classical"] = players.verdict(record, final)
     if shield:
         record["shielded"]["final_vs_classical"] = players.verdict(players.filtered(record), final)
-    home = eval_record.results_dir(run_dir) / eval_record.MATRIX
-    out = eval_record.split_dir(home, split) if out is None else Path(out)
-    out = out / eval_record.SHIELD if shield and out == eval_record.split_dir(home, split) else out
+    out = eval_record.job_dir(eval_record.results_dir(run_dir) / eval_record.MATRIX, split, out, shield)
     record["out"] = str(out)
     write_json_atomic(out / "matrix.json", record)
     write_text_atomic(out / "matrix.md", tables.matrix_markdown(record))

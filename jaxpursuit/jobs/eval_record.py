@@ -82,6 +82,15 @@ def split_dir(folder: Path, split: str) -> Path:
     return folder if split == config.TEST else folder / split
 
 
+def job_dir(folder: Path, split: str, out: Path | None, shield: bool) -> Path:
+    """Where an evaluation job writes: `out` where given; else its `folder`'s `split_dir`, and the records
+    made with the safety filter on in SHIELD inside that (so that neither replaces the other)."""
+    if out is not None:
+        return Path(out)
+    home = split_dir(folder, split)
+    return home / SHIELD if shield else home
+
+
 def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = None, opponent_run: str | None = None,
                  out: Path | None = None, plot_episodes: int = 0, split: str = config.TEST,
                  shield: bool = False) -> dict:
@@ -120,9 +129,7 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
     if shield:
         record["shielded"] = metrics.summarise_seeds(filtered)
     record["compilations"] = dict(compiled.counts)
-    home = split_dir(results_dir(run_dir) / EVALUATION, split) if out is None else None
-    if home is not None and shield:
-        home = home / SHIELD
+    home = job_dir(results_dir(run_dir) / EVALUATION, split, None, shield) if out is None else None
     plot_dir = home / "plots" if home is not None else Path(out).with_name(f"{Path(out).stem}_plots")
     out = home / "eval.json" if home is not None else Path(out)
     write_json_atomic(out, record)

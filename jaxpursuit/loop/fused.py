@@ -138,6 +138,7 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
             "finished_p1": finished(ep_adv_steps / ep_length), "finished_P1": finished(ep_adv > 0),
             "finished_win": finished(won),
             "collisions_A": jnp.sum(info["collision_A"]), "collisions_B": jnp.sum(info["collision_B"]),
+            "interventions_A": jnp.sum(info["shield_A"]), "interventions_B": jnp.sum(info["shield_B"]),
             "updates": n_updates, **sums,
             # every transition is checked as it enters the buffer: a NaN that a reset wipes from the
             # envs before the chunk ends would still be in the buffer, sampled by every later update
@@ -184,6 +185,8 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
             "mean_return": total["finished_return"] / finished,
             "mean_length": total["finished_length"] / finished,
             "collisions_A": total["collisions_A"], "collisions_B": total["collisions_B"],
+            # the safety filter's replaced controls (env.shield, env.shield_b), over the chunk's env steps
+            "interventions_A": total["interventions_A"], "interventions_B": total["interventions_B"],
             "time_ratio_A": total["finished_p1"] / finished,  # p1 (31) of the episodes finished in the chunk
             "episode_ratio_A": total["finished_P1"] / finished,  # P1 (33)
             "win_rate_A": total["finished_win"] / finished,  # P1's rule, and A did not crash

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxpursuit.agents import numpy_shield
 from jaxpursuit.env import CarState, EnvParams, Obstacles, shield
 from jaxpursuit.report.record import Episode
 
@@ -60,27 +61,19 @@ def struck(ep: Episode, car: int, params: EnvParams) -> dict:
     best = min(walls, key=walls.get)
     out, nearest = {"kind": "wall", "which": best[5:], "size": None}, walls[best]
     o = ep.obstacles
-    for k in range(len(o["kinds"])):
-        c, a = np.cos(o["angles"][k]), np.sin(o["angles"][k])
-        rx, ry = x - o["centers"][k, 0], y - o["centers"][k, 1]
-        if o["kinds"][k] == 1:
-            q = np.abs([c * rx + a * ry, -a * rx + c * ry]) - o["sizes"][k]
-            d = np.hypot(*np.maximum(q, 0.0)) + min(max(q), 0.0)
-            kind, size = "box", [float(v) for v in o["sizes"][k]]
-        else:
-            d, kind, size = np.hypot(rx, ry) - o["sizes"][k, 0], "circle", float(o["sizes"][k, 0])
-        if d < nearest:
-            nearest, out = d, {"kind": kind, "which": int(k), "size": size}
+    d = numpy_shield.obstacle_distances(x, y, o)
+    if d.shape[-1] and d.min() < nearest:
+        k = int(np.argmin(d))
+        box = o["kinds"][k] == 1
+        out = {"kind": "box" if box else "circle", "which": k,
+               "size": [float(v) for v in o["sizes"][k]] if box else float(o["sizes"][k, 0])}
     return out
 
 
 def make_safe_anywhere(params: EnvParams, horizon: int):
     """A jitted `safe_anywhere(car, obstacles) -> bool`: whether any control of the filter's grid is safe."""
-    grid_a, grid_s = shield.to_physical(jnp.asarray(shield.GRID, jnp.float32), params)
-
     def safe_anywhere(car: CarState, obstacles: Obstacles) -> jax.Array:
-        return jnp.any(jax.vmap(shield.is_safe, in_axes=(None, 0, 0, None, None, None))(
-            car, grid_a, grid_s, obstacles, params, horizon))
+        return jnp.any(shield.grid_margins(car, obstacles, params, horizon) > params.shield_margin)
 
     return jax.jit(safe_anywhere)
 
