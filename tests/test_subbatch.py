@@ -58,3 +58,23 @@ def test_nested_vmap_over_seeds_and_envs():
         y, n = expected(np.asarray(pred[s]), x[s], 3.0, {"y": 0.0, "n": 0})
         np.testing.assert_allclose(np.asarray(out["y"][s]), y, rtol=1e-6)
         np.testing.assert_array_equal(np.asarray(out["n"][s]), n)
+
+
+@pytest.mark.parametrize("n_true", [0, 1, 4, 5, 13, 32])
+def test_in_rounds_equals_a_select(n_true):
+    # 32 envs, divisor 4: rounds of 8, so 13 takes two and 32 four
+    from jaxpursuit.env.subbatch import in_rounds
+
+    rng = np.random.default_rng(n_true)
+    x = jnp.asarray(rng.normal(size=(32, 3)), jnp.float32)
+    pred = np.zeros(32, bool)
+    pred[rng.choice(32, n_true, replace=False)] = True
+    default = {"y": jnp.full((32, 3), -7.0), "n": jnp.full((32,), -1, jnp.int32)}
+    out = jax.jit(jax.vmap(lambda p, x, d: in_rounds(p, fn, d, (x, jnp.float32(2.0)), divisor=4)))(
+        jnp.asarray(pred), x, default)
+    y, n = expected(pred, x, 2.0, {"y": -7.0, "n": -1})
+    np.testing.assert_array_equal(np.asarray(out["y"]), y)
+    np.testing.assert_array_equal(np.asarray(out["n"]), n)
+    one = {"y": jnp.zeros(3), "n": jnp.int32(0)}  # unbatched: a conditional
+    got = float(jax.jit(lambda p: in_rounds(p, fn, one, (x[0], 1.0))["y"][0])(True))
+    assert got == pytest.approx(float(x[0, 0]) + 1.0)

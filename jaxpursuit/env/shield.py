@@ -39,12 +39,14 @@ controls with `QUICK` alone, at a fraction of the work of every backup for every
 Clearances count alike above ``shield_margin + CLEAR_CAP``: no choice turns on how far clear a path is
 beyond that. What that buys is an exact broad phase: an obstacle farther from the car than any path can
 reach (`reach`: braking from the fastest first step, over the horizon, plus the orbit's diameter) by more
-than that cap changes no clearance, so the filter checks the car's `NEAR_SLOTS` nearest obstacles alone
-(`nearby`), and all of them for the rare car with more than that many within reach.
+than that cap changes no clearance, so `filter_controls(..., slots=NEAR_SLOTS)` checks the car's nearest
+obstacles alone (`nearby`), and all of them for the rare car with more than that many within reach. The
+env does not use it: the fall-back compiles the whole filter a second time, and an env step's compile
+took 50 s with it against 15 s without.
 
 Everything is a pure function of one car (vmap it over envs); under a vmap the grid search runs only
-for the envs whose proposed control is unsafe, and the check against every obstacle only for the envs
-that need it (`subbatch.where_some`).
+for the envs whose proposed control is unsafe, a quarter of the batch at a time (`subbatch.in_rounds`,
+which compiles its function once).
 """
 
 from __future__ import annotations
@@ -265,7 +267,7 @@ def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Ob
         return jax.vmap(margin, in_axes=(None, 0, 0, None, None, None))(car, ga, gs, obstacles, params, horizon)
 
     # where no grid control is safe by its own backups, every control gets every backup before the fallback
-    m = subbatch.where_some(~jnp.any(m > params.shield_margin), every_backup, m, (car, obstacles, params), divisor=4)
+    m = subbatch.in_rounds(~jnp.any(m > params.shield_margin), every_backup, m, (car, obstacles, params))
     distance = jnp.sum((grid - to_normalised(accel, steer, params)) ** 2, axis=-1)
     safe = m > params.shield_margin
     best = jnp.where(jnp.any(safe), jnp.argmin(jnp.where(safe, distance, jnp.inf)), jnp.argmax(m))
@@ -273,11 +275,11 @@ def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Ob
 
 
 def filter_controls(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles, params: EnvParams,
-                    horizon: int, mode: str, slots: int | None = NEAR_SLOTS) -> tuple[jax.Array, jax.Array, jax.Array]:
+                    horizon: int, mode: str, slots: int | None = None) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(accel, steer, intervened): the proposed physical control where it is safe, else its `replacement`.
     `accel` and `steer` are taken as they will be applied (clipped to the limits). The same answer as on
-    every obstacle: on the `slots` `nearby` ones where that is exact, on all of them for the envs where
-    not (and everywhere with `slots` None)."""
+    every obstacle: with `slots`, on the `slots` `nearby` ones where that is exact and on all of them for
+    the envs where not (faster to run, but it compiles the filter twice: the env passes None)."""
     accel = jnp.clip(accel, params.a_min, params.a_max)
     steer = jnp.clip(steer, params.delta_min, params.delta_max)
 
@@ -288,12 +290,10 @@ def filter_controls(car: CarState, accel: jax.Array, steer: jax.Array, obstacles
         def replace(op):
             return replacement(*op, horizon, mode)
 
-        new_a, new_s = subbatch.where_some(unsafe, replace, (accel, steer), (car, accel, steer, obstacles, params),
-                                           divisor=4)
+        new_a, new_s = subbatch.in_rounds(unsafe, replace, (accel, steer), (car, accel, steer, obstacles, params))
         return jnp.where(unsafe, new_a, accel), jnp.where(unsafe, new_s, steer), unsafe
 
     if slots is None or obstacles.count <= slots:
         return on((car, accel, steer, obstacles, params))
     kept, exact = nearby(car, obstacles, params, horizon, slots)
-    return subbatch.where_some(~exact, on, on((car, accel, steer, kept, params)),
-                               (car, accel, steer, obstacles, params))
+    return subbatch.in_rounds(~exact, on, on((car, accel, steer, kept, params)), (car, accel, steer, obstacles, params))

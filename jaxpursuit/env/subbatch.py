@@ -78,3 +78,42 @@ def where_some(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand:
         return out, jax.tree.map(lambda _: True, out)
 
     return run(pred, operand, default)
+
+
+def in_rounds(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand: Any, divisor: int = 4) -> Any:
+    """`where_some` with `fn` traced once: under vmap `fn` runs on gathered batches of ceil(envs /
+    divisor) envs, as many rounds as the envs that need it take (none where none does), never on the
+    whole batch. For a large `fn` nested in another: each nesting level compiles one copy, not two."""
+
+    @jax.custom_batching.custom_vmap
+    def run(pred, operand, default):
+        return jax.lax.cond(pred, fn, lambda _: default, operand)
+
+    @run.def_vmap
+    def run_batched(axis_size, in_batched, pred, operand, default):
+        p_b, o_b, d_b = in_batched
+        if not p_b:
+            pred = jnp.broadcast_to(pred, (axis_size,))
+        default = jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size, *x.shape)), default, d_b)
+        axes = jax.tree.map(lambda b: 0 if b else None, o_b)
+        cap = -(-axis_size // divisor)
+        rounds_max = -(-axis_size // cap)
+        idx, rank = compact(pred, rounds_max * cap)
+        count = rank[-1] + 1
+        src = jnp.minimum(idx, axis_size - 1)
+        shapes = jax.eval_shape(lambda op: jax.vmap(fn, in_axes=(axes,), axis_size=cap)(op),
+                                jax.tree.map(lambda x, b: x[:cap] if b else x, operand, o_b))
+        buf = jax.tree.map(lambda s: jnp.zeros((rounds_max * cap, *s.shape[1:]), s.dtype), shapes)
+
+        def one_round(r, buf):
+            rows = jax.lax.dynamic_slice_in_dim(src, r * cap, cap)
+            sub = jax.tree.map(lambda x, b: x[rows] if b else x, operand, o_b)
+            done = jax.vmap(fn, in_axes=(axes,), axis_size=cap)(sub)
+            return jax.tree.map(lambda b, d: jax.lax.dynamic_update_slice_in_dim(b, d, r * cap, 0), buf, done)
+
+        buf = jax.lax.fori_loop(0, -(-count // cap), one_round, buf)
+        # gather-and-select, as `where_some`: each env that needs it reads its row of the rounds' results
+        out = _pick(pred, jax.tree.map(lambda b: b[jnp.clip(rank, 0, rounds_max * cap - 1)], buf), default)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return run(pred, operand, default)
