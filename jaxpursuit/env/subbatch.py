@@ -30,10 +30,10 @@ def compact(pred: jax.Array, cap: int) -> tuple[jax.Array, jax.Array]:
     return idx, count - 1
 
 
-def where_some(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand: Any, divisor: int = 8) -> Any:
-    """`fn(operand)` if `pred` else `default` (a pytree of `fn`'s output structure). Under vmap `fn`
-    runs on a gathered batch of ceil(envs / divisor) envs, skipped when no env needs it, and on all
-    envs in a step where more than that many do."""
+def _conditional(fn: Callable[[Any], Any], rule: Callable[..., Any]) -> Callable[..., Any]:
+    """`run(pred, operand, default)`: a `lax.cond` unbatched; under vmap `rule(axis_size, pred, operand,
+    o_b, axes, default)` with the predicate and default broadcast to the batch (o_b: which operand
+    leaves are batched; axes: their vmap in_axes)."""
 
     @jax.custom_batching.custom_vmap
     def run(pred, operand, default):
@@ -46,6 +46,18 @@ def where_some(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand:
             pred = jnp.broadcast_to(pred, (axis_size,))
         default = jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size, *x.shape)), default, d_b)
         axes = jax.tree.map(lambda b: 0 if b else None, o_b)
+        out = rule(axis_size, pred, operand, o_b, axes, default)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return run
+
+
+def where_some(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand: Any, divisor: int = 8) -> Any:
+    """`fn(operand)` if `pred` else `default` (a pytree of `fn`'s output structure). Under vmap `fn`
+    runs on a gathered batch of ceil(envs / divisor) envs, skipped when no env needs it, and on all
+    envs in a step where more than that many do."""
+
+    def rule(axis_size, pred, operand, o_b, axes, default):
         def batched_fn(op, size):
             return jax.vmap(fn, in_axes=(axes,), axis_size=size)(op)
 
@@ -74,10 +86,9 @@ def where_some(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand:
         def overflow(out):
             return _pick(pred & (rank >= cap), batched_fn(operand, axis_size), out)
 
-        out = jax.lax.cond(count > cap, overflow, lambda o: o, out)
-        return out, jax.tree.map(lambda _: True, out)
+        return jax.lax.cond(count > cap, overflow, lambda o: o, out)
 
-    return run(pred, operand, default)
+    return _conditional(fn, rule)(pred, operand, default)
 
 
 def in_rounds(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand: Any, divisor: int = 4) -> Any:
@@ -85,17 +96,7 @@ def in_rounds(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand: 
     divisor) envs, as many rounds as the envs that need it take (none where none does), never on the
     whole batch. For a large `fn` nested in another: each nesting level compiles one copy, not two."""
 
-    @jax.custom_batching.custom_vmap
-    def run(pred, operand, default):
-        return jax.lax.cond(pred, fn, lambda _: default, operand)
-
-    @run.def_vmap
-    def run_batched(axis_size, in_batched, pred, operand, default):
-        p_b, o_b, d_b = in_batched
-        if not p_b:
-            pred = jnp.broadcast_to(pred, (axis_size,))
-        default = jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size, *x.shape)), default, d_b)
-        axes = jax.tree.map(lambda b: 0 if b else None, o_b)
+    def rule(axis_size, pred, operand, o_b, axes, default):
         cap = -(-axis_size // divisor)
         rounds_max = -(-axis_size // cap)
         idx, rank = compact(pred, rounds_max * cap)
@@ -113,7 +114,6 @@ def in_rounds(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand: 
 
         buf = jax.lax.fori_loop(0, -(-count // cap), one_round, buf)
         # gather-and-select, as `where_some`: each env that needs it reads its row of the rounds' results
-        out = _pick(pred, jax.tree.map(lambda b: b[jnp.clip(rank, 0, rounds_max * cap - 1)], buf), default)
-        return out, jax.tree.map(lambda _: True, out)
+        return _pick(pred, jax.tree.map(lambda b: b[jnp.clip(rank, 0, rounds_max * cap - 1)], buf), default)
 
-    return run(pred, operand, default)
+    return _conditional(fn, rule)(pred, operand, default)
