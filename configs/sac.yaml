@@ -9,3 +9,8 @@ target_entropy: null   # H-bar of eq (21); null = -|A| = -2 (a stage may set its
 init_alpha: 1.0        # initial temperature
 grad_clip: null        # global-norm gradient clipping; null = off
 target_policy: false   # Algorithm 1 line 20: a Polyak-averaged target actor draws a' for the critic target
+# Constrained SAC (jaxpursuit/agents/constrained_sac.py): A's collisions per episode held to a budget by a
+# learned Lagrange multiplier and a cost critic. null = plain SAC.
+cost_budget: null      # the share of episodes A may end in a collision (e.g. 0.01)
+lagrange_lr: 1.0       # the multiplier's step per crash beyond the budget (reward units per crash)
+init_lagrange: 0.0     # its starting value

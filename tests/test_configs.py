@@ -72,6 +72,7 @@ def test_the_yaml_is_the_one_source_of_the_run_config_defaults():
 
     from omegaconf import MISSING
 
+    from jaxpursuit.agents.constrained_sac import ConstrainedSAC
     from jaxpursuit.agents.crossq import CrossQ
     from jaxpursuit.agents.sac import SAC
     from jaxpursuit.config import schema
@@ -85,7 +86,8 @@ def test_the_yaml_is_the_one_source_of_the_run_config_defaults():
                 continue
             assert f.default is MISSING or f.default_factory is not dataclasses.MISSING, (cls.__name__, f.name)
     root = CONFIG.parent
-    for cls, yaml_file in ((SAC, "sac.yaml"), (CrossQ, "crossq.yaml"), (CrossQ, "sac.yaml")):
+    for cls, yaml_file in ((SAC, "sac.yaml"), (CrossQ, "crossq.yaml"), (CrossQ, "sac.yaml"),
+                             (ConstrainedSAC, "sac.yaml")):
         with open(root / yaml_file) as f:
             values = yaml.safe_load(f)
         ctor = {n: p.default for n, p in inspect.signature(cls.__init__).parameters.items()

@@ -41,6 +41,10 @@ HYPER_BOUNDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "grad_clip": (lambda v: v is None or v > 0, "must be > 0 or null"),
     "batch_size": (_is_count, "must be >= 1"),
     "hidden": (lambda v: len(v) >= 1 and all(_is_count(h) for h in v), "must be a non-empty list of positive widths"),
+    # constrained SAC (agents/constrained_sac.py): a share of episodes, and steps of its multiplier
+    "cost_budget": (lambda v: v is None or 0 <= v <= 1, "must lie in [0, 1] (a share of episodes) or be null"),
+    "lagrange_lr": (lambda v: v >= 0, "must be >= 0"),
+    "init_lagrange": (lambda v: v >= 0, "must be >= 0"),
 }
 
 
@@ -67,11 +71,15 @@ class SACHyper:
     gamma: jax.Array
     tau: jax.Array
     target_entropy: jax.Array
+    cost_budget: jax.Array  # constrained SAC's collision budget per episode (agents/constrained_sac.py); unused by SAC
+    lagrange_lr: jax.Array  # its multiplier's step per crash beyond the budget; unused by SAC
 
     @classmethod
-    def create(cls, gamma: float = 0.99, tau: float = 0.005, target_entropy: float = -2.0) -> SACHyper:
-        check_hyper(gamma=gamma, tau=tau)
-        return cls(gamma=jnp.float32(gamma), tau=jnp.float32(tau), target_entropy=jnp.float32(target_entropy))
+    def create(cls, gamma: float = 0.99, tau: float = 0.005, target_entropy: float = -2.0, cost_budget: float = 0.0,
+               lagrange_lr: float = 0.0) -> SACHyper:
+        check_hyper(gamma=gamma, tau=tau, cost_budget=cost_budget, lagrange_lr=lagrange_lr)
+        return cls(gamma=jnp.float32(gamma), tau=jnp.float32(tau), target_entropy=jnp.float32(target_entropy),
+                   cost_budget=jnp.float32(cost_budget), lagrange_lr=jnp.float32(lagrange_lr))
 
 
 @struct.dataclass
@@ -85,10 +93,20 @@ class SACState:
     critic_opt: Any
     alpha_opt: Any
     updates: jax.Array  # int32 gradient steps taken
+    # constrained SAC's (agents/constrained_sac.py); None for SAC, so its checkpoints hold no such entries
+    cost_critic_params: Any = None
+    target_cost_critic_params: Any = None
+    cost_critic_opt: Any = None
+    lagrange: Any = None  # float32 multiplier lambda >= 0 of the collision budget
 
 
 class SAC:
     """Static parts of the agent (network shapes, optimisers); the numbers live in `SACState`/`SACHyper`."""
+
+    # What `update` reports (the fused loop averages each over a chunk's updates), and whether the replay
+    # transitions carry a "cost" (A's collision flag) for a cost critic: both are constrained SAC's to extend.
+    update_metrics: tuple[str, ...] = ("critic_loss", "q_mean", "actor_loss", "entropy", "alpha_loss", "alpha")
+    uses_cost: bool = False
 
     def __init__(self, obs_size: int, action_dim: int, hidden: Sequence[int] = (256, 256), lr: float = 1e-3,
                  grad_clip: float | None = None, init_alpha: float = 1.0, target_policy: bool = False) -> None:
@@ -121,8 +139,8 @@ class SAC:
 
     @staticmethod
     def with_lr(state: SACState, lr: jax.Array) -> SACState:
-        """`state` with Adam step size `lr` in all three optimisers: a scalar, or one value per entry
-        of a leading (seed) axis of a stacked state."""
+        """`state` with Adam step size `lr` in all its optimisers (a cost critic's too): a scalar, or one
+        value per entry of a leading (seed) axis of a stacked state."""
         def set_lr(s):
             if not _injected(s):
                 return s
@@ -134,7 +152,7 @@ class SAC:
             return jax.tree.map(set_lr, o, is_leaf=_injected)
 
         return state.replace(actor_opt=opt(state.actor_opt), critic_opt=opt(state.critic_opt),
-                             alpha_opt=opt(state.alpha_opt))
+                             alpha_opt=opt(state.alpha_opt), cost_critic_opt=opt(state.cost_critic_opt))
 
     @staticmethod
     def lr(state: SACState) -> jax.Array:
@@ -171,6 +189,12 @@ class SAC:
     def alpha_loss(log_alpha: jax.Array, logp: jax.Array, target_entropy: jax.Array) -> jax.Array:
         """-log(alpha) mean(log pi + target entropy), eqs (20)-(21)."""
         return -log_alpha * jnp.mean(jax.lax.stop_gradient(logp) + target_entropy)
+
+    def record_episodes(self, state: SACState, finished: jax.Array, crashes: jax.Array, hyper: SACHyper,
+                        learning: jax.Array) -> SACState:
+        """What the episodes that ended in one env step tell the agent: nothing, for SAC (constrained
+        SAC's multiplier reads their crashes)."""
+        return state
 
     # ------------------------------------------------------------------ update
     def update(self, state: SACState, batch: dict, key: jax.Array, hyper: SACHyper) -> tuple[SACState, dict]:

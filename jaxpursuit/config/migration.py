@@ -43,6 +43,10 @@ ADDED = {
     "env.shield_b": False,
     "env.shield_penalty": 0.0,
     "env.shield_margin": 0.1,
+    # plain SAC before the constrained one
+    "sac.cost_budget": None,
+    "sac.lagrange_lr": 1.0,
+    "sac.init_lagrange": 0.0,
 }
 # Sections added later that no older run used (it trained SAC, without a league): the current defaults'.
 ADDED_SECTIONS = ("crossq", "league")

@@ -72,6 +72,9 @@ class SACConfig:
     init_alpha: float = MISSING
     grad_clip: float | None = MISSING
     target_policy: bool = MISSING
+    cost_budget: float | None = MISSING
+    lagrange_lr: float = MISSING
+    init_lagrange: float = MISSING
 
 
 @dataclass(frozen=True)

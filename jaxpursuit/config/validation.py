@@ -125,9 +125,12 @@ def validate_agent(cfg: Config, stages: list[curriculum.StageSpec]) -> None:
     s = cfg.sac
     try:  # SAC's own bounds, one definition (agents.sac.HYPER_BOUNDS)
         check_hyper(batch_size=s.batch_size, hidden=list(s.hidden), lr=s.lr, gamma=s.gamma, tau=s.tau,
-                    init_alpha=s.init_alpha, grad_clip=s.grad_clip)
+                    init_alpha=s.init_alpha, grad_clip=s.grad_clip, cost_budget=s.cost_budget,
+                    lagrange_lr=s.lagrange_lr, init_lagrange=s.init_lagrange)
     except ValueError as e:
         raise ConfigError(str(e)) from None
+    need(s.cost_budget is None or cfg.agent == "sac", "sac.cost_budget",
+         f"is constrained SAC's: it needs agent=sac, not agent={cfg.agent}", s.cost_budget)
     need(s.batch_size <= cfg.train.buffer_size, "sac.batch_size",
          f"must not exceed train.buffer_size={cfg.train.buffer_size}", s.batch_size)
     validate_sweep(cfg, stages)

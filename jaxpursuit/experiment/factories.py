@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from jaxpursuit.agents.constrained_sac import ConstrainedSAC
 from jaxpursuit.agents.crossq import CrossQ
 from jaxpursuit.agents.sac import SAC, SACHyper
 from jaxpursuit.config import env_param_values, static_env_options
@@ -40,13 +41,17 @@ def make_env_params(env_cfg: EnvConfig, env: PursuitEnv, **overrides: Any) -> En
 
 
 def make_agent(agent: str, s: SACConfig, q: CrossQConfig, env: PursuitEnv) -> SAC:
-    """The learner `agent` names (a CrossQ is a SAC: the same actor, interface and state)."""
+    """The learner `agent` names (a CrossQ is a SAC: the same actor, interface and state); SAC with a
+    sac.cost_budget is constrained SAC."""
     if agent == "crossq":
         return CrossQ(env.obs_size, env.action_size, hidden=tuple(s.hidden), lr=s.lr, grad_clip=s.grad_clip,
                       init_alpha=s.init_alpha,
                       critic_hidden=None if q.critic_hidden is None else tuple(q.critic_hidden),
                       policy_delay=q.policy_delay, adam_b1=q.adam_b1,
                       renorm={"momentum": q.momentum, "r_max": q.r_max, "d_max": q.d_max, "warmup": q.warmup})
+    if s.cost_budget is not None:
+        return ConstrainedSAC(env.obs_size, env.action_size, hidden=tuple(s.hidden), lr=s.lr, grad_clip=s.grad_clip,
+                              init_alpha=s.init_alpha, target_policy=s.target_policy, init_lagrange=s.init_lagrange)
     return SAC(env.obs_size, env.action_size, hidden=tuple(s.hidden), lr=s.lr, grad_clip=s.grad_clip,
                init_alpha=s.init_alpha, target_policy=s.target_policy)
 
@@ -56,4 +61,5 @@ def make_hyper(s: SACConfig, env: PursuitEnv, stage_target_entropy: float | None
     target_entropy = stage_target_entropy if stage_target_entropy is not None else s.target_entropy
     if target_entropy is None:
         target_entropy = -float(env.action_size)
-    return SACHyper.create(gamma=s.gamma, tau=s.tau, target_entropy=target_entropy)
+    return SACHyper.create(gamma=s.gamma, tau=s.tau, target_entropy=target_entropy,
+                           cost_budget=0.0 if s.cost_budget is None else s.cost_budget, lagrange_lr=s.lagrange_lr)

@@ -13,6 +13,7 @@ only other calls that ask.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
@@ -248,8 +249,9 @@ def swept_hyper(sweep: dict[str, list], seeds: int, hyper: SACHyper) -> SACHyper
     own swept value, the others repeated); as it is otherwise."""
     if not hyper_swept(sweep):
         return hyper
-    return hyper.replace(**{k: jnp.asarray(sweep[f"sac.{k}"], jnp.float32) if f"sac.{k}" in sweep
-                            else jnp.full((seeds,), getattr(hyper, k), jnp.float32) for k in HYPER_FIELDS})
+    return hyper.replace(**{f.name: jnp.asarray(sweep[f"sac.{f.name}"], jnp.float32) if f"sac.{f.name}" in sweep
+                            else jnp.full((seeds,), getattr(hyper, f.name), jnp.float32)
+                            for f in dataclasses.fields(hyper)})
 
 
 def league_params(lg: LeagueConfig, obs_mode: str, spec: curriculum.StageSpec) -> LeagueParams:

@@ -28,9 +28,6 @@ from jaxpursuit.env.params import B_POLICY, EnvParams
 from jaxpursuit.loop import league
 from jaxpursuit.loop.league import LeagueParams, LeagueState
 
-# What `SAC.update` reports; train_chunk averages each over the chunk's updates.
-UPDATE_METRICS = ("critic_loss", "q_mean", "actor_loss", "entropy", "alpha_loss", "alpha")
-
 
 def nonfinite(tree: object) -> jax.Array:
     """int32 count of the NaN and inf entries of `tree`'s floating-point leaves (integer and bool leaves,
@@ -84,6 +81,8 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
         obs, env_state = vreset(jax.random.split(k_env, num_envs), env_params)
         example = {"obs": obs[0], "action": jnp.zeros(env.action_size), "reward": jnp.zeros(()),
                    "next_obs": obs[0], "terminated": jnp.zeros(())}
+        if agent.uses_cost:
+            example["cost"] = jnp.zeros(())
         agent_state = agent.init(k_agent)
         return RunnerState(agent=agent_state, buffer=replay.init(example, buffer_size), env_state=env_state,
                            obs=obs, key=key, env_steps=jnp.zeros((), jnp.int32),
@@ -105,6 +104,8 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
         chex.assert_shape([reward, done, info["terminated"]], (num_envs,))
         transition = {"obs": runner.obs, "action": action, "reward": reward, "next_obs": final_obs,
                       "terminated": info["terminated"]}
+        if agent.uses_cost:  # constrained SAC's cost: A's collision, which ends the episode
+            transition["cost"] = info["collision_A"].astype(jnp.float32)
         buffer = replay.add(runner.buffer, transition)
         env_steps = runner.env_steps + num_envs
         ready = (env_steps >= learning_starts) & (buffer.size >= batch_size)
@@ -117,8 +118,9 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
             state, m = agent.update(state, batch if shard_batch is None else shard_batch(batch), k_u, hyper)
             return state, jax.tree.map(jnp.add, totals, m)
 
-        zeros = {k: jnp.zeros(()) for k in UPDATE_METRICS}
+        zeros = {k: jnp.zeros(()) for k in agent.update_metrics}
         agent_state, sums = jax.lax.fori_loop(0, n_updates, update, (runner.agent, zeros))
+        agent_state = agent.record_episodes(agent_state, jnp.sum(done), jnp.sum(info["collision_A"]), hyper, ready)
         delta = info["I1_A"] - info["I1_B"]  # eq (30)
         ep_return = runner.ep_return + reward
         ep_length = runner.ep_length + 1
@@ -191,7 +193,8 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
             "episode_ratio_A": total["finished_P1"] / finished,  # P1 (33)
             "win_rate_A": total["finished_win"] / finished,  # P1's rule, and A did not crash
             **league.metrics(runner.league),
-            **{k: total[k] / n_up for k in UPDATE_METRICS},
+            **{k: total[k] / n_up for k in agent.update_metrics},
+            **({} if runner.agent.lagrange is None else {"lagrange": runner.agent.lagrange}),
             # For the host's watchdog, which stops before a checkpoint keeps a NaN: a loss's mean turns NaN
             # by itself, a value that no loss has read yet may not. `nonfinite_params` covers the whole
             # agent state a checkpoint saves (target critics and actor, Adam's moments, log alpha);
