@@ -123,7 +123,7 @@ FILE_SECONDS = {"test_train.py": 265, "test_curriculum.py": 205, "test_pursuit.p
                 "test_networks.py": 50, "test_observation.py": 50, "test_report_figures.py": 45,
                 "test_export.py": 45, "test_fused.py": 45, "test_metrics.py": 40, "test_opponents.py": 40,
                 "test_bench.py": 40, "test_exploit.py": 40, "test_policy.py": 30, "test_packaging.py": 30,
-                "test_checkpoint.py": 30,
+                "test_checkpoint.py": 30, "test_shield.py": 150,
                 "test_migration.py": 25}
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -275,6 +277,12 @@ def dense_cases(v_min: float, n: int = 192):
     return params, cars, o, u
 
 
+@functools.partial(jax.jit, static_argnums=5)  # params traced: both v_min cases share each slots' program
+def filtered_by_slots(cars, accel, steer, o, params, slots):
+    return jax.vmap(lambda c, a, s, ob: shield.filter_controls(c, a, s, ob, params, DENSE.shield_horizon, "nearest",
+                                                               slots))(cars, accel, steer, o)
+
+
 @pytest.mark.parametrize("v_min", [0.0, 1.0])
 def test_the_broad_phase_gives_the_answer_of_every_obstacle(v_min):
     params, cars, o, u = dense_cases(v_min)
@@ -282,8 +290,7 @@ def test_the_broad_phase_gives_the_answer_of_every_obstacle(v_min):
     h = DENSE.shield_horizon
 
     def run(slots):
-        return jax.jit(jax.vmap(lambda c, a, s, ob: shield.filter_controls(c, a, s, ob, params, h, "nearest", slots)))(
-            cars, accel, steer, o)
+        return filtered_by_slots(cars, accel, steer, o, params, slots)
 
     every = [np.asarray(x) for x in run(None)]
     assert 0.05 < every[2].mean() < 0.95  # both safe and replaced proposals are compared

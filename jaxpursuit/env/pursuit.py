@@ -178,8 +178,8 @@ class PursuitEnv:
         accel_a, steer_a = self._physical(action, params)
         accel_b = jnp.clip(accel_b, params.a_min, params.a_max)
         steer_b = jnp.clip(steer_b, params.delta_min, params.delta_max)
-        accel_a, steer_a, shield_a = self._shielded(params.shield, state.car_a, accel_a, steer_a, state, params)
-        accel_b, steer_b, shield_b = self._shielded(params.shield_b, state.car_b, accel_b, steer_b, state, params)
+        (accel_a, accel_b), (steer_a, steer_b), (shield_a, shield_b) = self._shielded_pair(
+            (state.car_a, state.car_b), (accel_a, accel_b), (steer_a, steer_b), state, params)
 
         def move(car, accel, steer):
             return dynamics.step_car(car, accel, steer, params.l_r, params.l_f, params.dt, params.v_min, params.v_max)
@@ -305,6 +305,21 @@ class PursuitEnv:
         clear_a = scene.clearance(car_a.x, car_a.y, obstacles, params) - params.car_radius
         clear_b, b_push = opponents.body_sense(car_b.x, car_b.y, obstacles, params)
         return clear_a, clear_b - params.car_radius, b_push
+
+    def _shielded_pair(self, cars: tuple[CarState, CarState], accel: tuple[jax.Array, jax.Array],
+                       steer: tuple[jax.Array, jax.Array], state: EnvState, params: EnvParams) -> tuple[tuple, ...]:
+        """((accel_a, accel_b), (steer_a, steer_b), (intervened_a, intervened_b)): `_shielded` for A (on
+        where params.shield) and for B (params.shield_b), in a loop of two steps over the cars, so that
+        the filter, most of an env step's program, is traced and compiled once rather than once per car."""
+        car = jax.tree.map(lambda a, b: jnp.stack([a, b]), *cars)
+        on = jnp.stack([params.shield, params.shield_b])
+
+        def one(i, out):
+            a, s, hit = self._shielded(on[i], jax.tree.map(lambda x: x[i], car), out[0][i], out[1][i], state, params)
+            return out[0].at[i].set(a), out[1].at[i].set(s), out[2].at[i].set(hit)
+
+        a, s, hit = jax.lax.fori_loop(0, 2, one, (jnp.stack(accel), jnp.stack(steer), jnp.zeros(2, bool)))
+        return (a[0], a[1]), (s[0], s[1]), (hit[0], hit[1])
 
     def _shielded(self, on: jax.Array, car: CarState, accel: jax.Array, steer: jax.Array, state: EnvState,
                   params: EnvParams) -> tuple[jax.Array, jax.Array, jax.Array]:
