@@ -88,7 +88,7 @@ def test_help_lists_every_command(capsys):
         report_cli.main(["--help"])
     assert done.value.code == 0
     out = capsys.readouterr().out
-    assert all(f"jaxpursuit.report {c} " in out for c in ("table", "seeds", "standoff", "variants"))
+    assert all(f"jaxpursuit.report {c} " in out for c in ("table", "seeds", "standoff", "variants", "levers"))
 
 
 def test_protocols_sets_the_paper_beside_two_seed_summaries_with_intervals_and_verdicts(monkeypatch, capsys):
@@ -225,3 +225,33 @@ def test_the_committed_default_seeds_play_the_default_config():
         assert {k: v for k, v in stages.items() if k != "VI"} == {k: v for k, v in default.items() if k != "VI"}, base
         assert vi(yaml.safe_load((ROOT / cont / "config.yaml").read_text())["curriculum"]["stages"]["VI"]) == \
             vi(default["VI"]), cont
+
+
+def test_levers_choose_the_fewest_validation_crashes_that_keep_p1_and_report_test(tmp_path):
+    """Three levers of two seeds each, made from one committed run's summary: 'safe' crashes least on
+    validation but loses 5 points of P1 there, so 'mild' is chosen; the test figures are each seed's own."""
+    source = json.loads((ROOT / "docs" / "results" / "stageall-seed0-rerun" / "summary.json").read_text())
+    base = next(s for s in source["stages"] if s["name"] == "IV")
+    settings = {"baseline": (0.06, 0.99), "mild": (0.03, 0.98), "safe": (0.0, 0.94)}
+    runs: dict[str, list[Path]] = {}
+    for name, (crash, p1) in settings.items():
+        for seed in range(2):
+            run = tmp_path / f"{name}-{seed}"
+            run.mkdir()
+            val = {**base["validation"], "A": {**base["validation"]["A"], "collision_rate": crash + 0.01 * seed,
+                                               "episode_ratio": p1}}
+            test = {**base["eval"], "A": {**base["eval"]["A"], "collision_rate": 0.1 * seed}}
+            summary = {**source, "stages": [{**base, "validation": val, "eval": test}]}
+            (run / "summary.json").write_text(json.dumps(summary))
+            runs.setdefault(name, []).append(run)
+    out = tmp_path / "levers.json"
+    result = report_cli.main(["levers", str(out), "IV", *(f"{k}={','.join(map(str, v))}" for k, v in runs.items())])
+    assert result["selected"] == "mild" and result["baseline"] == "baseline"
+    assert json.loads(out.read_text())["selected"] == "mild"
+    mild = result["levers"]["mild"]
+    assert mild["seeds"] == 2 and mild["validation"]["A.collision_rate"]["per_seed"] == pytest.approx([0.03, 0.04])
+    assert mild["eval"]["A.collision_rate"]["per_seed"] == pytest.approx([0.0, 0.1])
+    rows = paper_table_rows(report_cli.levers.markdown(result))
+    assert [r[0] for r in rows] == ["baseline", "**mild**", "safe"] and rows[1][2].endswith("(4%)")
+    with pytest.raises(SystemExit, match="levers: .*no stage V with a validation record"):
+        report_cli.main(["levers", str(out), "V", f"x={runs['mild'][0]},{runs['mild'][1]}"])

@@ -8,6 +8,7 @@
     python -m jaxpursuit.report variants OUT.json NAME=RUN_DIR[,...] ...   # stage VI trained several ways
     python -m jaxpursuit.report headtohead OUT.json NAME=FILE,... OTHER=FILE,...  # two runs' head to head
     python -m jaxpursuit.report exploit OUT.json FILE...     # final actors against best responses, over seeds
+    python -m jaxpursuit.report levers OUT.json STAGE NAME=RUN_DIR[,...] ...  # levers against crashes, over seeds
 
 Run from the repository's root: the tables' result lines name files from there.
 """
@@ -19,7 +20,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from jaxpursuit.report import matchups, paper_table, seed_summary, variants
+from jaxpursuit.report import levers, matchups, paper_table, seed_summary, variants
 
 USAGE = __doc__.split("\n\n")[1].strip("\n")
 
@@ -57,6 +58,15 @@ def main(argv: Sequence[str] | None = None) -> object:
         except ValueError as e:  # runs that differ in VI's settings, or a run without its verdict
             raise SystemExit(f"error: {e}") from None
         print(variants.markdown(result))
+        return result
+    elif command == "levers" and len(rest) >= 3 and all("=" in a for a in rest[2:]):
+        runs = dict(a.split("=", 1) for a in rest[2:])
+        try:
+            result = levers.collect(Path(rest[0]), rest[1], {k: [Path(p) for p in v.split(",") if p]
+                                                           for k, v in runs.items()})
+        except ValueError as e:  # fewer than 2 seeds, or a run without the stage's validation record
+            raise SystemExit(f"error: {e}") from None
+        print(levers.markdown(result))
         return result
     elif (command == "headtohead" and len(rest) >= 2 and all("=" in a for a in rest[1:])) or (
             command == "exploit" and len(rest) >= 2):
