@@ -36,21 +36,30 @@ def test_the_cost_critic_regresses_on_the_discounted_cost(agent):
         batch = make_batch(jax.random.key(1), terminated)
         loss, _ = agent.cost_critic_loss(state.cost_critic_params, state, batch, key, hyper)
         next_a, _ = agent.sample_action(state.actor_params, batch["next_obs"], key)
-        q_next = np.asarray(agent.cost_critic.apply(state.target_cost_critic_params, batch["next_obs"], next_a)[0])
+        q_next = np.maximum(np.asarray(agent.cost_q(state.target_cost_critic_params, batch["next_obs"], next_a)), 0)
         target = np.asarray(batch["cost"]) + 0.9 * (1 - terminated) * q_next
         q = np.asarray(agent.cost_critic.apply(state.cost_critic_params, batch["obs"], batch["action"])[0])
         assert float(loss) == pytest.approx(0.5 * np.mean((q - target) ** 2), rel=1e-5)
 
 
-def test_the_actor_pays_lambda_times_the_cost_critic(agent):
+def test_the_actor_pays_lambda_times_the_cost_critic_clipped_at_zero(agent):
     state = agent.init(jax.random.key(0))
     batch, key = make_batch(jax.random.key(1), 0.0), jax.random.key(3)
     zero, _ = agent.actor_loss(state.actor_params, state.replace(lagrange=jnp.float32(0.0)), batch, key)
     three, _ = agent.actor_loss(state.actor_params, state.replace(lagrange=jnp.float32(3.0)), batch, key)
     a, _ = agent.sample_action(state.actor_params, batch["obs"], key)
     q_cost = np.asarray(agent.cost_q(state.cost_critic_params, batch["obs"], a))
-    assert float(three - zero) == pytest.approx(3.0 * q_cost.mean(), rel=1e-4, abs=1e-6)
-    assert abs(q_cost.mean()) > 1e-4  # the term is not zero by accident
+    assert np.any(q_cost < 0) and np.any(q_cost > 0)  # a fresh critic errs both ways: the clip is exercised
+    assert float(three - zero) == pytest.approx(3.0 * np.maximum(q_cost, 0).mean(), rel=1e-4, abs=1e-6)
+    # where the critic is below zero everywhere, the multiplier's term gives the actor nothing to chase
+    head = state.cost_critic_params["params"]["VmapDense_0"]["bias"]
+    low = jax.tree.map(lambda x: x, state.cost_critic_params)
+    low["params"]["VmapDense_0"]["bias"] = head - 100.0
+    grads = [jax.grad(lambda p, lam=lam: agent.actor_loss(p, state.replace(lagrange=jnp.float32(lam),
+                                                                           cost_critic_params=low), batch, key)[0])(
+        state.actor_params) for lam in (0.0, 3.0)]
+    for g0, g3 in zip(jax.tree.leaves(grads[0]), jax.tree.leaves(grads[1]), strict=True):
+        np.testing.assert_array_equal(np.asarray(g0), np.asarray(g3))
 
 
 def test_at_lambda_zero_the_reward_side_is_sacs_bit_for_bit(agent):

@@ -4,10 +4,12 @@ critic beside the reward's (SAC-Lagrangian, as in Safety Gym's baselines and Ha 
 The problem is max E[soft return (13)] subject to E[collisions per episode] <= d (`SACHyper.cost_budget`),
 solved by its Lagrangian:
 * the cost c is 1 on the step A collides (which ends the episode), else 0; a cost critic learns its
-  discounted sum, y_c = c + gamma (1 - terminated) Q_c'(s', a'), a' ~ pi(.|s'), with a Polyak target as
-  the reward critics' (eqs (13)-(15) without the entropy term);
-* the actor minimises mean(alpha log pi(a|s) - min_i Q_i(s, a) + lambda Q_c(s, a)), eqs (16)-(19) plus
-  the multiplier's term;
+  discounted sum, y_c = c + gamma (1 - terminated) [Q_c'(s', a')]+, a' ~ pi(.|s'), with a Polyak target
+  as the reward critics' (eqs (13)-(15) without the entropy term);
+* the actor minimises mean(alpha log pi(a|s) - min_i Q_i(s, a) + lambda [Q_c(s, a)]+), eqs (16)-(19) plus
+  the multiplier's term. [x]+ = max(x, 0): a discounted sum of costs >= 0 is never negative, and without
+  the clip the actor, paid lambda per unit of Q_c, steers to where the critic errs below zero (in a first
+  run the mean Q_c fell to -0.33 within stage I while A kept crashing in a fifth of its episodes);
 * lambda >= 0 is the dual variable: after every env step it moves by `lagrange_lr` per crash beyond the
   budget among the episodes that step ended, lambda <- max(0, lambda + lr (crashes - d episodes)), so it
   grows while more than a share d of the episodes end in a crash and falls back once fewer do. The
@@ -52,23 +54,24 @@ class ConstrainedSAC(SAC):
                              cost_critic_opt=self.opt.init(cost_params), lagrange=jnp.float32(self.init_lagrange))
 
     def cost_q(self, params, obs: jax.Array, action: jax.Array) -> jax.Array:
-        """Q_c(s, a): the discounted expected collisions from (s, a) on."""
+        """Q_c(s, a): the discounted expected collisions from (s, a) on, as the critic regresses it (it
+        may err below zero; its readers clip it)."""
         return self.cost_critic.apply(params, obs, action)[0]
 
     def cost_critic_loss(self, params, state: SACState, batch: dict, key: jax.Array, hyper: SACHyper):
-        """0.5 mean (Q_c(s, a) - y_c)^2, with y_c = c + gamma (1 - terminated) Q_c'(s', a'), a' ~ pi."""
+        """0.5 mean (Q_c(s, a) - y_c)^2, with y_c = c + gamma (1 - terminated) [Q_c'(s', a')]+, a' ~ pi."""
         next_a, _ = self.sample_action(state.actor_params, batch["next_obs"], key)
-        q_next = self.cost_q(state.target_cost_critic_params, batch["next_obs"], next_a)
+        q_next = jnp.maximum(self.cost_q(state.target_cost_critic_params, batch["next_obs"], next_a), 0.0)
         target = batch["cost"] + hyper.gamma * (1.0 - batch["terminated"]) * q_next
         q = self.cost_q(params, batch["obs"], batch["action"])
         loss = 0.5 * jnp.mean((q - jax.lax.stop_gradient(target)) ** 2)
         return loss, {"cost_critic_loss": loss, "cost_q_mean": jnp.mean(q)}
 
     def actor_loss(self, actor_params, state: SACState, batch: dict, key: jax.Array):
-        """mean(alpha log pi(a|s) - min_i Q_i(s, a) + lambda Q_c(s, a)), a ~ pi reparameterised."""
+        """mean(alpha log pi(a|s) - min_i Q_i(s, a) + lambda [Q_c(s, a)]+), a ~ pi reparameterised."""
         a, logp = self.sample_action(actor_params, batch["obs"], key)
         q = jnp.min(self.critic.apply(state.critic_params, batch["obs"], a), axis=0)
-        q_cost = self.cost_q(state.cost_critic_params, batch["obs"], a)
+        q_cost = jnp.maximum(self.cost_q(state.cost_critic_params, batch["obs"], a), 0.0)
         loss = jnp.mean(jnp.exp(state.log_alpha) * logp - q + state.lagrange * q_cost)
         return loss, {"actor_loss": loss, "entropy": -jnp.mean(logp), "logp": logp}
 
