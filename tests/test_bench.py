@@ -14,8 +14,8 @@ import pytest
 from bench import scaling, suite_cost
 
 WITH_ARGS = ("bench.__main__", "bench.determinism", "bench.env_throughput", "bench.league_cost", "bench.memory",
-             "bench.peers", "bench.sac_throughput", "bench.scaling", "bench.seeds", "bench.shield_cost",
-             "bench.suite_cost", "bench.time_to_target", "bench.versus_commit")
+             "bench.peers", "bench.sac_throughput", "bench.scaling", "bench.seeds", "bench.shield_breakdown",
+             "bench.shield_cost", "bench.suite_cost", "bench.time_to_target", "bench.versus_commit")
 
 
 @pytest.mark.parametrize("name", WITH_ARGS)
