@@ -8,8 +8,9 @@ solved by its Lagrangian:
   as the reward critics' (eqs (13)-(15) without the entropy term);
 * the actor minimises mean(alpha log pi(a|s) - min_i Q_i(s, a) + lambda [Q_c(s, a)]+), eqs (16)-(19) plus
   the multiplier's term. [x]+ = max(x, 0): a discounted sum of costs >= 0 is never negative, and without
-  the clip the actor, paid lambda per unit of Q_c, steers to where the critic errs below zero (in a first
-  run the mean Q_c fell to -0.33 within stage I while A kept crashing in a fifth of its episodes);
+  the clip the actor, paid lambda per unit of Q_c, steers to where the critic errs below zero (unclipped,
+  the mean Q_c fell to -0.34 within stage I while A crashed in 21% of its training episodes there:
+  docs/results/levers-iv/constrained-unclipped/metrics.jsonl);
 * lambda >= 0 is the dual variable: after every env step it moves by `lagrange_lr` per crash beyond the
   budget among the episodes that step ended, lambda <- max(0, lambda + lr (crashes - d episodes)), so it
   grows while more than a share d of the episodes end in a crash and falls back once fewer do. The
