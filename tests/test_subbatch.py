@@ -20,20 +20,25 @@ def expected(pred, x, scale, default):
     return y, n
 
 
-@pytest.mark.parametrize("n_true", [0, 1, 3, 4, 5, 32])
-def test_batched_equals_a_select(n_true):
-    # 32 envs, divisor 8: a sub-batch of 4, so 5 and 32 take the overflow pass
+def batched_against_a_select(run, n_true):
+    """32 envs, `n_true` of them needing fn: `run(pred, fn, default, operand)` under jit(vmap) gives
+    exactly the select of fn and the default; the scale is an unbatched operand leaf."""
     rng = np.random.default_rng(n_true)
     x = jnp.asarray(rng.normal(size=(32, 3)), jnp.float32)
     pred = np.zeros(32, bool)
     pred[rng.choice(32, n_true, replace=False)] = True
     default = {"y": jnp.full((32, 3), -7.0), "n": jnp.full((32,), -1, jnp.int32)}
-    scale = jnp.float32(2.0)  # unbatched operand leaf
-    out = jax.jit(jax.vmap(lambda p, x, d: where_some(p, fn, d, (x, scale)), in_axes=(0, 0, 0)))(
-        jnp.asarray(pred), x, default)
+    out = jax.jit(jax.vmap(lambda p, x, d: run(p, fn, d, (x, jnp.float32(2.0)))))(jnp.asarray(pred), x, default)
     y, n = expected(pred, x, 2.0, {"y": -7.0, "n": -1})
     np.testing.assert_array_equal(np.asarray(out["y"]), y)
     np.testing.assert_array_equal(np.asarray(out["n"]), n)
+    return x
+
+
+@pytest.mark.parametrize("n_true", [0, 1, 3, 4, 5, 32])
+def test_batched_equals_a_select(n_true):
+    # divisor 8: a sub-batch of 4, so 5 and 32 take the overflow pass
+    batched_against_a_select(where_some, n_true)
 
 
 def test_unbatched_is_a_conditional_and_unbatched_default_broadcasts():
@@ -62,19 +67,10 @@ def test_nested_vmap_over_seeds_and_envs():
 
 @pytest.mark.parametrize("n_true", [0, 1, 4, 5, 13, 32])
 def test_in_rounds_equals_a_select(n_true):
-    # 32 envs, divisor 4: rounds of 8, so 13 takes two and 32 four
+    # divisor 4: rounds of 8, so 13 takes two and 32 four
     from jaxpursuit.env.subbatch import in_rounds
 
-    rng = np.random.default_rng(n_true)
-    x = jnp.asarray(rng.normal(size=(32, 3)), jnp.float32)
-    pred = np.zeros(32, bool)
-    pred[rng.choice(32, n_true, replace=False)] = True
-    default = {"y": jnp.full((32, 3), -7.0), "n": jnp.full((32,), -1, jnp.int32)}
-    out = jax.jit(jax.vmap(lambda p, x, d: in_rounds(p, fn, d, (x, jnp.float32(2.0)), divisor=4)))(
-        jnp.asarray(pred), x, default)
-    y, n = expected(pred, x, 2.0, {"y": -7.0, "n": -1})
-    np.testing.assert_array_equal(np.asarray(out["y"]), y)
-    np.testing.assert_array_equal(np.asarray(out["n"]), n)
+    x = batched_against_a_select(lambda p, f, d, op: in_rounds(p, f, d, op, divisor=4), n_true)
     one = {"y": jnp.zeros(3), "n": jnp.int32(0)}  # unbatched: a conditional
     got = float(jax.jit(lambda p: in_rounds(p, fn, one, (x[0], 1.0))["y"][0])(True))
     assert got == pytest.approx(float(x[0, 0]) + 1.0)
