@@ -1,4 +1,4 @@
-"""Where the safety filter's time goes, and what its exact broad phase would buy.
+"""Where the safety filter's time goes, and what its exact broad phase buys.
 
     python -m bench.shield_breakdown [--envs 16] [--repeats 20] [--out FILE]
 
@@ -6,9 +6,11 @@ In stage VI's scenes (the default config's VI values), from the states of a roll
 - `env_step_ms`: a 200-step scan of the batched env step with the filter off and on for A (one program,
   the filter switched by value), per env step;
 - `filter_ms`: `shield.filter_controls` alone on A's cars of the batch with random proposals, on every
-  obstacle (`slots=None`, what the env runs) and on the nearest `shield.NEAR_SLOTS` (the exact broad phase,
-  whose fall-back to every obstacle is a second copy of the filter in the program), and `is_safe` alone
-  (the proposal's check, which runs for every car at every step);
+  obstacle at once (`slots=None`) and in groups of `shield.NEAR_SLOTS` nearest first (the exact broad
+  phase, what the env runs), and `is_safe` alone in groups (the proposal's check, which runs for every
+  car at every step);
+- `groups_needed`: the mean number of groups a car's paths are checked on, and the share of cars that
+  need more than the first;
 - `compile_s`: each of those programs' XLA compile time.
 Each time is the median of `--repeats` runs, the variants timed in alternation so that a load on a shared
 machine falls on all alike; `replaced` is the share of proposals the filter replaced.
@@ -73,13 +75,16 @@ def measure(num_envs: int, repeats: int) -> dict:
         return fn
 
     def proposal(c, a, s, o, p):
-        return jax.vmap(lambda c, a, s, o: shield.is_safe(c, a, s, o, p, h))(c, a, s, o)
+        return jax.vmap(lambda c, a, s, o: shield.is_safe(c, a, s, shield.grouped(c, o, p, h, shield.NEAR_SLOTS), p,
+                                                          h))(c, a, s, o)
 
     args = (cars, accel, steer, obstacles, params)
-    programs = {"every obstacle": compiled(filtered(None), *args), f"nearest {shield.NEAR_SLOTS}":
+    grouped = f"in groups of {shield.NEAR_SLOTS}"
+    programs = {"every obstacle at once": compiled(filtered(None), *args), grouped:
                 compiled(filtered(shield.NEAR_SLOTS), *args), "is_safe alone": compiled(proposal, *args)}
-    same = [jnp.array_equal(x, y) for x, y in zip(programs["every obstacle"][0](*args),
-                                                   programs[f"nearest {shield.NEAR_SLOTS}"][0](*args), strict=True)]
+    same = [jnp.array_equal(x, y) for x, y in zip(programs["every obstacle at once"][0](*args),
+                                                   programs[grouped][0](*args), strict=True)]
+    needed = jax.jit(jax.vmap(lambda c, o: shield.grouped(c, o, params, h, shield.NEAR_SLOTS).needed))(cars, obstacles)
     times = {k: [] for k in (*programs, "step off", "step on")}
     replaced = None
     for _ in range(repeats):
@@ -101,6 +106,8 @@ def measure(num_envs: int, repeats: int) -> dict:
         "filter_ms": {k: ms[k] for k in programs},
         "compile_s": {"env step (rollout)": compile_step, **{k: c for k, (_, c) in programs.items()}},
         "broad_phase_same_answer": bool(all(same)),
+        "groups_needed": {"mean": float(jnp.mean(jnp.sum(needed, axis=1))),
+                          "share_more_than_one": float(jnp.mean(jnp.any(needed[:, 1:], axis=1)))},
     }
 
 

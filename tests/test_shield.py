@@ -295,9 +295,9 @@ def test_the_broad_phase_gives_the_answer_of_every_obstacle(v_min):
     every = [np.asarray(x) for x in run(None)]
     assert 0.05 < every[2].mean() < 0.95  # both safe and replaced proposals are compared
     for slots in (shield.NEAR_SLOTS, 2):
-        exact = np.asarray(jax.vmap(lambda c, ob, n=slots: shield.nearby(c, ob, params, h, n)[1])(cars, o))
-        if slots == 2:  # the fall-back to every obstacle is exercised too
-            assert 0.05 < exact.mean() < 0.95
+        needed = np.asarray(jax.vmap(lambda c, ob, n=slots: shield.grouped(c, ob, params, h, n).needed)(cars, o))
+        if slots == 2:  # envs that need more groups than the nearest are exercised too
+            assert 0.05 < needed[:, 1:].any(axis=1).mean() < 0.95
         for got, want in zip(run(slots), every, strict=True):
             np.testing.assert_array_equal(np.asarray(got), want)
 

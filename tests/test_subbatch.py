@@ -1,5 +1,6 @@
-"""subbatch.where_some: fn where the predicate holds, else the default; the same under vmap whether no
-env, a few (the gathered sub-batch) or more than the sub-batch holds (the overflow pass) need it."""
+"""subbatch: where_some (fn where the predicate holds, else the default; the same under vmap whether no
+env, a few (the gathered sub-batch) or more than the sub-batch holds (the overflow pass) need it),
+in_rounds (the same in rounds) and min_over_groups (the min over the groups each env needs)."""
 
 import jax
 import jax.numpy as jnp
@@ -74,3 +75,36 @@ def test_in_rounds_equals_a_select(n_true):
     one = {"y": jnp.zeros(3), "n": jnp.int32(0)}  # unbatched: a conditional
     got = float(jax.jit(lambda p: in_rounds(p, fn, one, (x[0], 1.0))["y"][0])(True))
     assert got == pytest.approx(float(x[0, 0]) + 1.0)
+
+
+def group_fn(group, shared):
+    x, scale = shared
+    return {"lo": jnp.min(group) * scale + x, "hi": -jnp.max(group)}
+
+
+@pytest.mark.parametrize("divisor", [1, 3])
+@pytest.mark.parametrize("extra", [0.0, 0.3, 1.0])
+def test_min_over_groups_is_the_min_over_the_needed_groups(divisor, extra):
+    """20 envs, 4 groups of 5 values each: the first group needed by all, each other by a share `extra` of
+    the envs; under jit(vmap), in rounds of 20 (divisor 1) or 7 (3) items, exactly the min over each
+    env's needed groups, and unbatched the same."""
+    from jaxpursuit.env.subbatch import min_over_groups
+
+    rng = np.random.default_rng(int(10 * extra) + divisor)
+    groups = jnp.asarray(rng.normal(size=(20, 4, 5)), jnp.float32)
+    x = jnp.asarray(rng.normal(size=(20,)), jnp.float32)
+    needed = rng.random((20, 4)) < extra
+    needed[:, 0] = True
+    run = jax.jit(jax.vmap(lambda n, g, x: min_over_groups(n, group_fn, g, (x, jnp.float32(2.0)), divisor)))
+    out = run(jnp.asarray(needed), groups, x)
+    g = np.asarray(groups)
+    lo = np.where(needed, g.min(axis=2) * 2.0 + np.asarray(x)[:, None], np.inf).min(axis=1)
+    hi = np.where(needed, -g.max(axis=2), np.inf).min(axis=1)
+    np.testing.assert_array_equal(np.asarray(out["lo"]), lo.astype(np.float32))
+    np.testing.assert_array_equal(np.asarray(out["hi"]), hi.astype(np.float32))
+    one = jax.jit(lambda n, g, x: min_over_groups(n, group_fn, g, (x, jnp.float32(2.0))))(
+        jnp.asarray(needed[7]), groups[7], x[7])
+    assert float(one["lo"]) == lo[7] and float(one["hi"]) == hi[7]
+    none = jax.jit(lambda g, x: min_over_groups(jnp.zeros(4, bool), group_fn, g, (x, jnp.float32(2.0))))(
+        groups[0], x[0])
+    assert float(none["lo"]) == np.inf

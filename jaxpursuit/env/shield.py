@@ -39,10 +39,13 @@ controls with `QUICK` alone, at a fraction of the work of every backup for every
 Clearances count alike above ``shield_margin + CLEAR_CAP``: no choice turns on how far clear a path is
 beyond that. What that buys is an exact broad phase: an obstacle farther from the car than any path can
 reach (`reach`: braking from the fastest first step, over the horizon, plus the orbit's diameter) by more
-than that cap changes no clearance, so `filter_controls(..., slots=NEAR_SLOTS)` checks the car's nearest
-obstacles alone (`nearby`), and all of them for the rare car with more than that many within reach. The
-env does not use it: the fall-back compiles the whole filter a second time, and an env step's compile
-took 50 s with it against 15 s without.
+than that cap changes no clearance. So `filter_controls` sorts the car's obstacles by distance into
+groups of `NEAR_SLOTS` (`grouped`) and checks each path on the groups whose nearest obstacle is within
+that bound: the first group for most cars, more for the car in a cluttered corner. A path's clearance is
+a min over the obstacles, so over the groups it is the min of the groups' (`path_parts`, exact in
+floating point too), and the filter's decisions are taken on the combined clearances. The (car, group)
+pairs that are needed form one work list (`subbatch.min_over_groups`), so each check is compiled once,
+however many groups a car needs.
 
 Everything is a pure function of one car (vmap it over envs); under a vmap the grid search runs only
 for the envs whose proposed control is unsafe, a quarter of the batch at a time (`subbatch.in_rounds`,
@@ -55,6 +58,7 @@ from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
+from flax import struct
 
 from jaxpursuit.env import dynamics, geometry, scene, subbatch
 from jaxpursuit.env.dynamics import CarState
@@ -87,7 +91,8 @@ PROPOSAL = tuple(i for i, (k, _) in enumerate(BACKUPS) if k in PROPOSAL_STEPS)
 # The grid's straight braking control: checked with every backup.
 BRAKING = tuple(i for i, (a, s) in enumerate(GRID) if a == -1.0 and s == 0.0)
 CLEAR_CAP = 2.0  # m above shield_margin beyond which clearances count alike
-NEAR_SLOTS = 6  # obstacle slots the filter checks per car (the nearest), where no more are within reach
+NEAR_SLOTS = 4  # obstacles per group of the broad phase (`grouped`)
+GROUP_ROUNDS = 4  # (car, group) items per round of the broad phase: a quarter of the batch
 REACH_SLACK = 0.01  # m added to the reach: float rounding of the distances
 
 
@@ -154,13 +159,12 @@ def backup_controls(params: EnvParams) -> tuple[jax.Array, jax.Array]:
             to_physical(jnp.asarray([(-1.0, s) for _, s in BACKUPS], jnp.float32), params)[1])
 
 
-def path_clearance(car: CarState, first: tuple[jax.Array, jax.Array], straight: jax.Array, steer: jax.Array,
-                   obstacles: Obstacles, params: EnvParams, horizon: int) -> jax.Array:
-    """The smallest clearance of the car's disc (distance to the nearest obstacle or wall, less
-    car_radius) over `horizon` steps -- one step with the control `first`, then full braking, for
-    `straight` steps straight and then at the steering `steer` -- and over the orbit it then keeps
-    (`orbit`), at most shield_margin + `CLEAR_CAP`; where it reaches no orbit, or one that does not keep
-    clear, its path's less `UNCERTIFIED`."""
+def path_parts(car: CarState, first: tuple[jax.Array, jax.Array], straight: jax.Array, steer: jax.Array,
+               obstacles: Obstacles, params: EnvParams, horizon: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(path, ring, certified) of the path of `path_clearance`: its steps' smallest clearance to the
+    obstacles and walls less car_radius, its orbit's (`orbit_clearance`) and whether it reaches an orbit
+    (1.0 or 0.0). The first two are mins over the obstacles, so over a partition of them they are the
+    min of the parts'."""
     hold = (params.a_min, steer)
     ahead = dynamics.scale_action(jnp.float32(0.0), params.delta_min, params.delta_max)
 
@@ -171,38 +175,102 @@ def path_clearance(car: CarState, first: tuple[jax.Array, jax.Array], straight: 
         return c, scene.clearance(c.x, c.y, obstacles, params)
 
     end, clear = jax.lax.scan(step, car, jnp.arange(horizon))
-    cap = params.shield_margin + CLEAR_CAP
-    path = jnp.minimum(jnp.min(clear) - params.car_radius, cap)
     cx, cy, radius, certified = orbit(end, hold[0], hold[1], params)
     ring = orbit_clearance(cx, cy, radius, obstacles, params)
+    return jnp.min(clear) - params.car_radius, ring, certified.astype(jnp.float32)
+
+
+def combine(path: jax.Array, ring: jax.Array, certified: jax.Array, params: EnvParams) -> jax.Array:
+    """`path_clearance` from its `path_parts`."""
+    path = jnp.minimum(path, params.shield_margin + CLEAR_CAP)
     # an end that is not a clear invariant state certifies nothing: the fallback ranks it by its path alone
-    return jnp.where(certified & (ring > params.shield_margin), jnp.minimum(path, ring), path - UNCERTIFIED)
+    return jnp.where((certified > 0.5) & (ring > params.shield_margin), jnp.minimum(path, ring), path - UNCERTIFIED)
 
 
-def margin(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles, params: EnvParams,
+def path_clearance(car: CarState, first: tuple[jax.Array, jax.Array], straight: jax.Array, steer: jax.Array,
+                   obstacles: Obstacles, params: EnvParams, horizon: int) -> jax.Array:
+    """The smallest clearance of the car's disc (distance to the nearest obstacle or wall, less
+    car_radius) over `horizon` steps -- one step with the control `first`, then full braking, for
+    `straight` steps straight and then at the steering `steer` -- and over the orbit it then keeps
+    (`orbit`), at most shield_margin + `CLEAR_CAP`; where it reaches no orbit, or one that does not keep
+    clear, its path's less `UNCERTIFIED`."""
+    return combine(*path_parts(car, first, straight, steer, obstacles, params, horizon), params)
+
+
+@struct.dataclass
+class Groups:
+    """A car's obstacles for the broad phase: in groups of equal size, nearest first (leaves (G, K)), and
+    which groups count (`needed`, (G,)): the first, and each whose nearest obstacle lies within the
+    `reach` bound, so that the groups not needed change no clearance the filter computes."""
+
+    obstacles: Obstacles
+    needed: jax.Array
+
+
+def grouped(car: CarState, obstacles: Obstacles, params: EnvParams, horizon: int, slots: int | None = None
+            ) -> Groups:
+    """The car's `Groups` of `slots` obstacles each (one group of all of them where None, or where there
+    are no more than `slots`); a last group is padded with unused slots."""
+    if slots is None or obstacles.count <= slots:
+        return Groups(jax.tree.map(lambda x: x[None], obstacles), jnp.ones(1, bool))
+    n = -(-obstacles.count // slots)
+    pad = n * slots - obstacles.count
+    sdf = scene.obstacle_sdf(car.x, car.y, obstacles)
+    order = jnp.argsort(sdf)
+    empty = scene.from_parts(*(jnp.zeros(pad, jnp.float32),) * 4, jnp.ones(pad, jnp.float32),
+                             jnp.zeros(pad, jnp.float32), jnp.zeros(pad, jnp.int32), jnp.zeros(pad, bool))
+    ordered = jax.tree.map(lambda x, e: jnp.concatenate([x[order], e]).reshape(n, slots), obstacles, empty)
+    nearest = jnp.concatenate([sdf[order], jnp.full(pad, jnp.inf, sdf.dtype)]).reshape(n, slots)[:, 0]
+    bound = reach(car, params, horizon) + params.car_radius + params.shield_margin + CLEAR_CAP + REACH_SLACK
+    return Groups(ordered, (nearest <= bound).at[0].set(True))
+
+
+def pair_clearances(car: CarState, first: tuple[jax.Array, jax.Array], straight: jax.Array, steer: jax.Array,
+                    groups: Obstacles | Groups, params: EnvParams, horizon: int) -> jax.Array:
+    """(m,) `path_clearance` of m paths, the i-th with first control (first[0][i], first[1][i]) and
+    backup (straight[i], steer[i]), on every obstacle or on the needed `Groups` (the same answer)."""
+    if isinstance(groups, Obstacles):
+        groups = grouped(car, groups, params, horizon)
+
+    def parts(group, op):
+        car, first, straight, steer, params = op
+        path, ring, cert = jax.vmap(path_parts, in_axes=(None, (0, 0), 0, 0, None, None, None))(
+            car, first, straight, steer, group, params, horizon)
+        return path, ring, cert
+
+    path, ring, cert = subbatch.min_over_groups(groups.needed, parts, groups.obstacles,
+                                                (car, first, straight, steer, params), GROUP_ROUNDS)
+    return combine(path, ring, cert, params)
+
+
+def margin(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles | Groups, params: EnvParams,
            horizon: int, backups: tuple[int, ...] | None = None) -> jax.Array:
     """The best clearance over the backups (all, or those of `BACKUPS` indexed by `backups`) after one step
     with (accel, steer) (`path_clearance`): the control is safe where this exceeds params.shield_margin."""
     straight, turn = backup_controls(params)
     if backups is not None:
         straight, turn = straight[jnp.asarray(backups)], turn[jnp.asarray(backups)]
-    clear = jax.vmap(path_clearance, in_axes=(None, None, 0, 0, None, None, None))(
-        car, (accel, steer), straight, turn, obstacles, params, horizon)
-    return jnp.max(clear)
+    first = (jnp.broadcast_to(accel, straight.shape), jnp.broadcast_to(steer, straight.shape))
+    return jnp.max(pair_clearances(car, first, straight, turn, obstacles, params, horizon))
 
 
-def grid_margins(car: CarState, obstacles: Obstacles, params: EnvParams, horizon: int) -> jax.Array:
+def grid_margins(car: CarState, obstacles: Obstacles | Groups, params: EnvParams, horizon: int) -> jax.Array:
     """(len(GRID),) each grid control's `margin`: straight braking's over every backup, the others' over
-    `QUICK`'s (see the module's docstring)."""
-    grid = jnp.asarray(GRID, jnp.float32)
-    ga, gs = to_physical(grid, params)
+    `QUICK`'s (see the module's docstring), all in one batch of paths."""
+    ga, gs = to_physical(jnp.asarray(GRID, jnp.float32), params)
+    straight, turn = backup_controls(params)
     braking = jnp.asarray(BRAKING)
     rest = jnp.asarray([i for i in range(len(GRID)) if i not in BRAKING])
-    every = jax.vmap(margin, in_axes=(None, 0, 0, None, None, None))(car, ga[braking], gs[braking], obstacles,
-                                                                     params, horizon)
-    quick = jax.vmap(margin, in_axes=(None, 0, 0, None, None, None, None))(car, ga[rest], gs[rest], obstacles,
-                                                                           params, horizon, QUICK)
-    return jnp.zeros(len(GRID), jnp.float32).at[braking].set(every).at[rest].set(quick)
+    quick = jnp.asarray(QUICK)
+    n_every, n_rest = len(BACKUPS), len(GRID) - len(BRAKING)
+    first = (jnp.concatenate([jnp.repeat(ga[braking], n_every), jnp.repeat(ga[rest], len(QUICK))]),
+             jnp.concatenate([jnp.repeat(gs[braking], n_every), jnp.repeat(gs[rest], len(QUICK))]))
+    backup = (jnp.concatenate([jnp.tile(straight, len(BRAKING)), jnp.tile(straight[quick], n_rest)]),
+              jnp.concatenate([jnp.tile(turn, len(BRAKING)), jnp.tile(turn[quick], n_rest)]))
+    clear = pair_clearances(car, first, *backup, obstacles, params, horizon)
+    every = jnp.max(clear[:len(BRAKING) * n_every].reshape(len(BRAKING), n_every), axis=1)
+    others = jnp.max(clear[len(BRAKING) * n_every:].reshape(n_rest, len(QUICK)), axis=1)
+    return jnp.zeros(len(GRID), jnp.float32).at[braking].set(every).at[rest].set(others)
 
 
 def reach(car: CarState, params: EnvParams, horizon: int) -> jax.Array:
@@ -227,35 +295,23 @@ def reach(car: CarState, params: EnvParams, horizon: int) -> jax.Array:
     return jnp.where(bounded, travel + 2.0 * radius, jnp.inf)
 
 
-def nearby(car: CarState, obstacles: Obstacles, params: EnvParams, horizon: int,
-           slots: int = NEAR_SLOTS) -> tuple[Obstacles, jax.Array]:
-    """(the car's `slots` nearest obstacles, exact): exact where every other obstacle lies farther from
-    the car than `reach` by more than shield_margin + `CLEAR_CAP`, so that it changes no clearance the
-    filter computes (a distance changes by at most the distance moved)."""
-    sdf = scene.obstacle_sdf(car.x, car.y, obstacles)
-    far, idx = jax.lax.top_k(-sdf, slots + 1)
-    bound = reach(car, params, horizon) + params.car_radius + params.shield_margin + CLEAR_CAP + REACH_SLACK
-    kept = jax.tree.map(lambda x: x[idx[:slots]], obstacles)
-    return kept, -far[slots] > bound
-
-
-def is_safe(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles, params: EnvParams,
+def is_safe(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles | Groups, params: EnvParams,
             horizon: int) -> jax.Array:
     """Whether (accel, steer) is safe by the filter's rule (see the module's docstring)."""
     return margin(car, accel, steer, obstacles, params, horizon, PROPOSAL) > params.shield_margin
 
 
-def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles, params: EnvParams,
+def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles | Groups, params: EnvParams,
                 horizon: int, mode: str) -> tuple[jax.Array, jax.Array]:
     """The control that replaces an unsafe (accel, steer) in `mode` (see the module's docstring)."""
     if mode not in MODES:
         raise ValueError(f"env.shield_mode must be one of {MODES}, got {mode!r}")
+    straight, turn = backup_controls(params)
     if mode == "backup":
-        straight, turn = backup_controls(params)
         ahead = dynamics.scale_action(jnp.float32(0.0), params.delta_min, params.delta_max)
         first_steer = jnp.where(straight > 0, ahead, turn)  # each backup's own first control
-        clear = jax.vmap(path_clearance, in_axes=(None, (None, 0), 0, 0, None, None, None))(
-            car, (params.a_min, first_steer), jnp.maximum(straight - 1, 0), turn, obstacles, params, horizon)
+        clear = pair_clearances(car, (jnp.full(straight.shape, params.a_min), first_steer),
+                                jnp.maximum(straight - 1, 0), turn, obstacles, params, horizon)
         best = jnp.argmax(clear)
         return params.a_min, first_steer[best]
     grid = jnp.asarray(GRID, jnp.float32)
@@ -264,7 +320,12 @@ def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Ob
 
     def every_backup(op):
         car, obstacles, params = op
-        return jax.vmap(margin, in_axes=(None, 0, 0, None, None, None))(car, ga, gs, obstacles, params, horizon)
+        ga, gs = to_physical(jnp.asarray(GRID, jnp.float32), params)
+        straight, turn = backup_controls(params)
+        first = (jnp.repeat(ga, len(BACKUPS)), jnp.repeat(gs, len(BACKUPS)))
+        clear = pair_clearances(car, first, jnp.tile(straight, len(GRID)), jnp.tile(turn, len(GRID)), obstacles,
+                                params, horizon)
+        return jnp.max(clear.reshape(len(GRID), len(BACKUPS)), axis=1)
 
     # where no grid control is safe by its own backups, every control gets every backup before the fallback
     m = subbatch.in_rounds(~jnp.any(m > params.shield_margin), every_backup, m, (car, obstacles, params))
@@ -275,25 +336,18 @@ def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Ob
 
 
 def filter_controls(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Obstacles, params: EnvParams,
-                    horizon: int, mode: str, slots: int | None = None) -> tuple[jax.Array, jax.Array, jax.Array]:
+                    horizon: int, mode: str, slots: int | None = NEAR_SLOTS) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(accel, steer, intervened): the proposed physical control where it is safe, else its `replacement`.
-    `accel` and `steer` are taken as they will be applied (clipped to the limits). The same answer as on
-    every obstacle: with `slots`, on the `slots` `nearby` ones where that is exact and on all of them for
-    the envs where not (faster to run, but it compiles the filter twice: the env passes None)."""
+    `accel` and `steer` are taken as they will be applied (clipped to the limits). With `slots`, the
+    paths are checked on the `grouped` obstacles that can matter, `slots` at a time (None: all at once);
+    the answer is the same."""
     accel = jnp.clip(accel, params.a_min, params.a_max)
     steer = jnp.clip(steer, params.delta_min, params.delta_max)
+    groups = grouped(car, obstacles, params, horizon, slots)
+    unsafe = ~is_safe(car, accel, steer, groups, params, horizon)
 
-    def on(op):
-        car, accel, steer, obstacles, params = op
-        unsafe = ~is_safe(car, accel, steer, obstacles, params, horizon)
+    def replace(op):
+        return replacement(*op, horizon, mode)
 
-        def replace(op):
-            return replacement(*op, horizon, mode)
-
-        new_a, new_s = subbatch.in_rounds(unsafe, replace, (accel, steer), (car, accel, steer, obstacles, params))
-        return jnp.where(unsafe, new_a, accel), jnp.where(unsafe, new_s, steer), unsafe
-
-    if slots is None or obstacles.count <= slots:
-        return on((car, accel, steer, obstacles, params))
-    kept, exact = nearby(car, obstacles, params, horizon, slots)
-    return subbatch.in_rounds(~exact, on, on((car, accel, steer, kept, params)), (car, accel, steer, obstacles, params))
+    new_a, new_s = subbatch.in_rounds(unsafe, replace, (accel, steer), (car, accel, steer, groups, params))
+    return jnp.where(unsafe, new_a, accel), jnp.where(unsafe, new_s, steer), unsafe

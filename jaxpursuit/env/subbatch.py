@@ -117,3 +117,62 @@ def in_rounds(pred: jax.Array, fn: Callable[[Any], Any], default: Any, operand: 
         return _pick(pred, jax.tree.map(lambda b: b[jnp.clip(rank, 0, rounds_max * cap - 1)], buf), default)
 
     return _conditional(fn, rule)(pred, operand, default)
+
+
+def min_over_groups(needed: jax.Array, fn: Callable[[Any, Any], Any], groups: Any, shared: Any,
+                    divisor: int = 1) -> Any:
+    """The elementwise min of `fn(group, shared)` over the groups g with `needed[g]` (+inf where none),
+    `groups` a pytree of leaves with a leading axis of len(needed) and `fn`'s outputs float arrays. Under
+    vmap over envs each (env, group) pair that is needed is one item of a work list, g-major, run in rounds
+    of ceil(envs / divisor) items with `fn` traced once: with group 0 needed by every env and the others
+    by few, as many rounds as group 0 takes and, where any env needs more, the rounds its extra items
+    take."""
+
+    def one(g, acc, groups, shared):
+        out = fn(jax.tree.map(lambda x: x[g], groups), shared)
+        return jax.tree.map(jnp.minimum, acc, out)
+
+    def init(groups, shared):
+        shapes = jax.eval_shape(fn, jax.tree.map(lambda x: x[0], groups), shared)
+        return jax.tree.map(lambda s: jnp.full(s.shape, jnp.inf, s.dtype), shapes)
+
+    @jax.custom_batching.custom_vmap
+    def run(needed, groups, shared):
+        def body(g, acc):
+            return jax.lax.cond(needed[g], lambda a: one(g, a, groups, shared), lambda a: a, acc)
+
+        return jax.lax.fori_loop(0, needed.shape[0], body, init(groups, shared))
+
+    @run.def_vmap
+    def run_batched(axis_size, in_batched, needed, groups, shared):
+        n_b, g_b, s_b = in_batched
+        n_groups = needed.shape[-1]
+        needed = needed if n_b else jnp.broadcast_to(needed, (axis_size, n_groups))
+        g_axes = jax.tree.map(lambda b: 0 if b else None, g_b)
+        s_axes = jax.tree.map(lambda b: 0 if b else None, s_b)
+        cap = -(-axis_size // divisor)
+        items = n_groups * axis_size
+        rounds_max = -(-items // cap)
+        idx, _ = compact(needed.T.reshape(-1), rounds_max * cap)  # g-major: item g * envs + env
+        count = jnp.sum(needed)
+        item_fn = jax.vmap(lambda g, grp, sh: fn(jax.tree.map(lambda x: x[g], grp), sh), in_axes=(0, g_axes, s_axes))
+        first = jax.tree.map(lambda x, b: x[:cap] if b else x, groups, g_b)
+        shapes = jax.eval_shape(item_fn, jnp.zeros(cap, jnp.int32), first,
+                                jax.tree.map(lambda x, b: x[:cap] if b else x, shared, s_b))
+        acc = jax.tree.map(lambda s: jnp.full((axis_size, *s.shape[1:]), jnp.inf, s.dtype), shapes)
+
+        def one_round(r, acc):
+            rows = jax.lax.dynamic_slice_in_dim(idx, r * cap, cap)
+            env = jnp.minimum(rows % axis_size, axis_size - 1)
+            g = jnp.minimum(rows // axis_size, n_groups - 1)
+            grp = jax.tree.map(lambda x, b: x[env] if b else x, groups, g_b)
+            sh = jax.tree.map(lambda x, b: x[env] if b else x, shared, s_b)
+            done = item_fn(g, grp, sh)
+            # items past the count (idx = items) scatter nowhere
+            target = jnp.where(rows < items, rows % axis_size, axis_size)
+            return jax.tree.map(lambda a, d: a.at[target].min(d, mode="drop"), acc, done)
+
+        acc = jax.lax.fori_loop(0, -(-count // cap), one_round, acc)
+        return acc, jax.tree.map(lambda _: True, acc)
+
+    return run(needed, groups, shared)
