@@ -234,9 +234,8 @@ def pair_clearances(car: CarState, first: tuple[jax.Array, jax.Array], straight:
 
     def parts(group, op):
         car, first, straight, steer, params = op
-        path, ring, cert = jax.vmap(path_parts, in_axes=(None, (0, 0), 0, 0, None, None, None))(
+        return jax.vmap(path_parts, in_axes=(None, (0, 0), 0, 0, None, None, None))(
             car, first, straight, steer, group, params, horizon)
-        return path, ring, cert
 
     path, ring, cert = subbatch.min_over_groups(groups.needed, parts, groups.obstacles,
                                                 (car, first, straight, steer, params), GROUP_ROUNDS)
@@ -306,8 +305,8 @@ def replacement(car: CarState, accel: jax.Array, steer: jax.Array, obstacles: Ob
     """The control that replaces an unsafe (accel, steer) in `mode` (see the module's docstring)."""
     if mode not in MODES:
         raise ValueError(f"env.shield_mode must be one of {MODES}, got {mode!r}")
-    straight, turn = backup_controls(params)
     if mode == "backup":
+        straight, turn = backup_controls(params)
         ahead = dynamics.scale_action(jnp.float32(0.0), params.delta_min, params.delta_max)
         first_steer = jnp.where(straight > 0, ahead, turn)  # each backup's own first control
         clear = pair_clearances(car, (jnp.full(straight.shape, params.a_min), first_steer),

@@ -163,7 +163,7 @@ def min_over_groups(needed: jax.Array, fn: Callable[[Any, Any], Any], groups: An
 
         def one_round(r, acc):
             rows = jax.lax.dynamic_slice_in_dim(idx, r * cap, cap)
-            env = jnp.minimum(rows % axis_size, axis_size - 1)
+            env = rows % axis_size
             g = jnp.minimum(rows // axis_size, n_groups - 1)
             grp = jax.tree.map(lambda x, b: x[env] if b else x, groups, g_b)
             sh = jax.tree.map(lambda x, b: x[env] if b else x, shared, s_b)
