@@ -67,6 +67,14 @@ def final_state(cfg, run_dir):
     return runner, meta
 
 
+def assert_same_state(a, b):
+    """Two runners equal leaf by leaf, to the bit (keys by their data)."""
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        if jax.numpy.issubdtype(x.dtype, jax.dtypes.prng_key):
+            x, y = jax.random.key_data(x), jax.random.key_data(y)
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
 def test_run_writes_its_directory_and_compiles_once(full_run):
     cfg, summary, run_dir = full_run
     assert summary["compilations"]["train_chunk"] == 1 and summary["complete"]
@@ -120,11 +128,33 @@ def test_resumed_run_equals_uninterrupted_run(full_run, fresh_programs, tmp_path
     assert len(scalars["train/mean_return"]) == 4
     a, meta_a = final_state(cfg_full, dir_full)
     b, meta_b = final_state(cfg, tmp_path / "cut")
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
-        if jax.numpy.issubdtype(x.dtype, jax.dtypes.prng_key):
-            x, y = jax.random.key_data(x), jax.random.key_data(y)
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert_same_state(a, b)
     assert meta_a["chunk"] == meta_b["chunk"] == 4
+
+
+def test_a_complete_run_resumed_with_a_larger_budget_trains_on_to_it(full_run, fresh_programs, tmp_path):
+    """train.total_env_steps raised on the resume of a complete run: its stage trains on, and the run ends as
+    the one trained to the larger budget from the start (state, records, metrics); a resume that raises
+    nothing trains nothing."""
+    cfg_full, summary_full, dir_full = full_run
+    short = host_loop.run(tiny(tmp_path, "run.name=short", "train.total_env_steps=64"), progress=False)
+    assert short["complete"] and short["env_steps"] == 64 and short["stages"][0]["env_steps"] == 64
+
+    def resume():
+        return host_loop.run(config.training_config([*TINY, f"run.dir={tmp_path}", "run.name=short", "resume=true"]),
+                             progress=False)
+
+    resumed = resume()
+    assert resumed["complete"] and resumed["env_steps"] == 128 and resumed["sessions"] == 2
+    assert resumed["updates"] == summary_full["updates"] and resumed["stages"] == summary_full["stages"]
+    assert [e["env_steps"] for e in resumed["stage_ends"]] == [128]
+    assert json.loads((tmp_path / "short" / "results.json").read_text()) == summary_full["stages"]
+    assert metric_lines(tmp_path / "short") == metric_lines(dir_full)
+    a, _ = final_state(cfg_full, dir_full)
+    b, _ = final_state(cfg_full, tmp_path / "short")
+    assert_same_state(a, b)
+    again = resume()
+    assert again["env_steps"] == 128 and again["sessions"] == 3 and again["stages"] == summary_full["stages"]
 
 
 def test_overwrite_replaces_the_jobs_files_and_nothing_else(full_run, tmp_path):

@@ -36,7 +36,10 @@ class ConstrainedSAC(SAC):
     `init_lagrange`."""
 
     update_metrics = (*SAC.update_metrics, "cost_critic_loss", "cost_q_mean")
-    uses_cost = True
+
+    def transition_extras(self, collision_a: jax.Array) -> dict[str, jax.Array]:
+        """The cost critic's cost: A's collision, which ends the episode."""
+        return {"cost": collision_a.astype(jnp.float32)}
 
     def __init__(self, obs_size: int, action_dim: int, hidden: Sequence[int] = (256, 256), lr: float = 1e-3,
                  grad_clip: float | None = None, init_alpha: float = 1.0, target_policy: bool = False,

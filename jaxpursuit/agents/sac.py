@@ -103,10 +103,14 @@ class SACState:
 class SAC:
     """Static parts of the agent (network shapes, optimisers); the numbers live in `SACState`/`SACHyper`."""
 
-    # What `update` reports (the fused loop averages each over a chunk's updates), and whether the replay
-    # transitions carry a "cost" (A's collision flag) for a cost critic: both are constrained SAC's to extend.
+    # What `update` reports (the fused loop averages each over a chunk's updates): constrained SAC's to extend.
     update_metrics: tuple[str, ...] = ("critic_loss", "q_mean", "actor_loss", "entropy", "alpha_loss", "alpha")
-    uses_cost: bool = False
+
+    def transition_extras(self, collision_a: jax.Array) -> dict[str, jax.Array]:
+        """Fields a replay transition carries beside (obs, action, reward, next_obs, terminated), from A's
+        collision flag of its step: none here (constrained SAC's cost critic adds its cost)."""
+        del collision_a
+        return {}
 
     def __init__(self, obs_size: int, action_dim: int, hidden: Sequence[int] = (256, 256), lr: float = 1e-3,
                  grad_clip: float | None = None, init_alpha: float = 1.0, target_policy: bool = False) -> None:

@@ -124,6 +124,7 @@ class Session:
                 self.loggers = self.open_loggers(start_step=int(self.runner.env_steps[0]))
             print(f"resumed {self.run_dir} at chunk {self.state.chunk} ({int(self.runner.env_steps[0])} env steps)",
                   file=sys.stderr)
+            self.reopen_last_stage()
         else:
             if self.cfg.curriculum.init_from is not None:
                 previous = self.cfg.previous_stage
@@ -145,6 +146,25 @@ class Session:
         self.bar = tqdm(total=sum(self.chunks_per_stage) * self.steps_per_chunk,
                         initial=self.state.chunk * self.steps_per_chunk, unit="step", unit_scale=True,
                         dynamic_ncols=True, disable=not (self.progress and self.primary), desc=self.cfg.run.name)
+
+    def reopen_last_stage(self) -> None:
+        """On resume of a complete run whose last stage's budget is now larger (train.total_env_steps or
+        curriculum.stage_env_steps raised), that stage trains on to it: its record is dropped, to be made
+        again at its new end. A stage that ended on its until criteria stays ended, and so does every
+        stage before the last."""
+        s, stages = self.state, self.setup.stages
+        if (s.stage_index != len(stages) or not s.stages or len(s.stage_ends) != len(s.stages)
+                or s.stages[-1].get("until", {}).get("met")):
+            return
+        start = s.stage_ends[-2]["env_steps"] if len(s.stage_ends) > 1 else s.start_env_steps
+        trained = (s.stage_ends[-1]["env_steps"] - start) // self.steps_per_chunk
+        if self.chunks_per_stage[-1] <= trained:
+            return
+        s.stages.pop()
+        s.stage_ends.pop()
+        s.stage_index, s.stage_chunks = len(stages) - 1, trained
+        print(f"stage {stages[-1].name} trains on from {trained * self.steps_per_chunk} to "
+              f"{self.chunks_per_stage[-1] * self.steps_per_chunk} env steps", file=sys.stderr)
 
     def open_loggers(self, start_step: int | None = None) -> loggers.RunLoggers:
         c = self.cfg

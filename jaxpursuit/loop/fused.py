@@ -80,9 +80,7 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
         k_agent, k_env, key = jax.random.split(key, 3)
         obs, env_state = vreset(jax.random.split(k_env, num_envs), env_params)
         example = {"obs": obs[0], "action": jnp.zeros(env.action_size), "reward": jnp.zeros(()),
-                   "next_obs": obs[0], "terminated": jnp.zeros(())}
-        if agent.uses_cost:
-            example["cost"] = jnp.zeros(())
+                   "next_obs": obs[0], "terminated": jnp.zeros(()), **agent.transition_extras(jnp.zeros((), bool))}
         agent_state = agent.init(k_agent)
         return RunnerState(agent=agent_state, buffer=replay.init(example, buffer_size), env_state=env_state,
                            obs=obs, key=key, env_steps=jnp.zeros((), jnp.int32),
@@ -103,9 +101,7 @@ def make_train(env: PursuitEnv, agent: SAC, num_envs: int, buffer_size: int, bat
         chex.assert_shape([obs, final_obs, runner.obs], (num_envs, env.obs_size))
         chex.assert_shape([reward, done, info["terminated"]], (num_envs,))
         transition = {"obs": runner.obs, "action": action, "reward": reward, "next_obs": final_obs,
-                      "terminated": info["terminated"]}
-        if agent.uses_cost:  # constrained SAC's cost: A's collision, which ends the episode
-            transition["cost"] = info["collision_A"].astype(jnp.float32)
+                      "terminated": info["terminated"], **agent.transition_extras(info["collision_A"])}
         buffer = replay.add(runner.buffer, transition)
         env_steps = runner.env_steps + num_envs
         ready = (env_steps >= learning_starts) & (buffer.size >= batch_size)
