@@ -7,7 +7,7 @@ static:
   max_obstacles: 20       # obstacle slots per env (Table 1 uses at most 17)
   n_rays: 9               # lidar rays per car: ray 0 is the paper's front ray along psi (the one I2 uses), 8 more fan out in front
   max_steps: 500          # episode length M (50 s at dt = 0.1)
-  obs_mode: egocentric    # or "paper" for eq (22); see docs in jaxpursuit/env/observation.py
+  obs_mode: egocentric    # "egocentric_near" adds the nearest surface all round; "paper" is eq (22); see jaxpursuit/env/observation.py
   shield_horizon: null    # steps over which the safety filter predicts a path (jaxpursuit/env/shield.py); null: 40 (4 s, braking from 10 m/s) or max_steps, whichever is fewer
   shield_mode: nearest    # what replaces an unsafe action: "nearest" safe one of a grid, or "backup" (the safest brake-and-turn)
 

@@ -74,3 +74,16 @@ def test_bad_values_name_the_field():
         C.make(ENV, params, avoid_gain=-1.0)
     with pytest.raises(ValueError, match="obs_mode"):
         C.make(PursuitEnv(obs_mode="paper"), params)
+
+
+def test_controllers_read_egocentric_near_as_egocentric():
+    """The nearest surface that "egocentric_near" appends is not read as lidar: every kind acts the same on
+    both observations of the same cluttered states."""
+    near = PursuitEnv(max_steps=200, obs_mode="egocentric_near")
+    params = ENV.make_params(**CLUTTER)
+    _, state = jax.vmap(ENV.reset, in_axes=(0, None))(jax.random.split(jax.random.key(2), 64), params)
+    obs, obs_near = (jax.vmap(e.observe, in_axes=(0, None))(state, params) for e in (ENV, near))
+    assert obs_near.shape[-1] == obs.shape[-1] + 3
+    for kind in C.KINDS:
+        np.testing.assert_array_equal(np.asarray(C.act(C.make(near, params, kind), obs_near)),
+                                      np.asarray(C.act(C.make(ENV, params, kind), obs)), err_msg=kind)

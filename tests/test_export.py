@@ -62,7 +62,7 @@ def obstacles(o, i: int) -> dict:
             "angles": np.asarray(o.angles[i])[used], "kinds": np.asarray(o.kinds[i])[used]}
 
 
-@pytest.mark.parametrize("mode", ["egocentric", "paper"])
+@pytest.mark.parametrize("mode", ["egocentric", "paper", "egocentric_near"])
 def test_the_exported_observation_is_the_envs_from_the_raw_world_state(shipped, mode, tmp_path):
     """NumPy alone, from car poses, speeds, steering and the obstacles (circles and rotated boxes of VI's
     scene), gives the env's own observation of A and of B, over random states after random driving."""
@@ -88,7 +88,10 @@ def test_the_exported_observation_is_the_envs_from_the_raw_world_state(shipped, 
                                    atol=2e-5, err_msg=f"A, state {i}")
         np.testing.assert_allclose(numpy_observation.observe(mode, env.n_rays, constants, b, a, o), want_b[i],
                                    atol=2e-5, err_msg=f"B, state {i}")
-    assert (want_a[:, -env.n_rays:] < 1.0).mean() > 0.2  # the lidar sees obstacles and walls: not all empty
+    at = 8 if mode == "paper" else 12
+    assert (want_a[:, at:at + env.n_rays] < 1.0).mean() > 0.2  # the lidar sees obstacles and walls: not all empty
+    if mode == "egocentric_near":  # the nearest surface is seen from most states, in every direction
+        assert (want_a[:, -3] < 1.0).mean() > 0.5 and (want_a[:, -2] < -0.2).any() and (want_a[:, -1] < -0.2).any()
 
 
 def test_an_exported_policy_observes_and_acts_as_the_jax_actor_and_refuses_another_env(shipped, tmp_path):

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from jaxpursuit.env import CarState, PursuitEnv, observation
+from jaxpursuit.env import CarState, PursuitEnv, observation, scene
 
 observe = jax.jit(observation.observe, static_argnums=0)
 
@@ -135,6 +135,30 @@ def test_obs_size_values_and_unknown_mode():
     for bad in ("pixels", "Paper", ""):
         with pytest.raises(ValueError, match="obs_mode"):
             observation.obs_size(bad, 1)
+
+
+def test_egocentric_near_appends_the_nearest_surface_in_my_frame(params):
+    """egocentric's entries, then the nearest surface (distance / lidar_range, the unit vector toward it in
+    my frame): a circle of radius 2 centred 10 m along +y is 8 m away, on the left of a car heading +x and
+    ahead of one heading +y; out of lidar_range (25 m) the three read (1, 0, 0)."""
+    circle = scene.Obstacles.make([[0.0, 10.0]], [[2.0, 2.0]], [0.0], [0], [True])
+    other, li = car(20.0, -20.0, 0.0, 3.0), lidar(7.0, np.inf)
+
+    def both(me, psi, obstacles):
+        near = scene.nearest_surface(me.x, me.y, obstacles, params)
+        got = np.asarray(observe("egocentric_near", me, unit(psi), other, unit(0.0), li, params, near))
+        base = np.asarray(observe("egocentric", me, unit(psi), other, unit(0.0), li, params))
+        return got, base
+
+    got, base = both(car(0.0, 0.0), 0.0, circle)
+    assert got.shape == (observation.obs_size("egocentric_near", 2),) == (17,)
+    np.testing.assert_array_equal(got[:14], base)
+    np.testing.assert_allclose(got[14:], [8.0 / 25.0, 0.0, 1.0], atol=1e-6)
+    got, _ = both(car(0.0, 0.0, math.pi / 2), math.pi / 2, circle)
+    np.testing.assert_allclose(got[14:], [8.0 / 25.0, 1.0, 0.0], atol=1e-6)
+    far = scene.Obstacles.make([[0.0, 40.0]], [[2.0, 2.0]], [0.0], [0], [True])  # 38 m off; the walls 50 m
+    got, _ = both(car(0.0, 0.0), 0.0, far)
+    np.testing.assert_allclose(got[14:], [1.0, 0.0, 0.0], atol=1e-6)
 
 
 def test_observe_refuses_an_unknown_mode():

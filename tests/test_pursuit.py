@@ -305,7 +305,7 @@ def test_policy_opponent_follows_its_params_without_recompiling(selfplay_env):
     assert len(traces) == 1
 
 
-@pytest.mark.parametrize("mode", ["egocentric", "paper"])
+@pytest.mark.parametrize("mode", ["egocentric", "paper", "egocentric_near"])
 def test_b_observation_is_a_view_from_b(mode):
     """observe_b against values written out by hand: A at the origin facing east, B at (10, 20) facing
     north and steering left, so B sees A behind it on its left and its own lidar (30 m to the north wall,
@@ -322,19 +322,21 @@ def test_b_observation_is_a_view_from_b(mode):
     def local(x, y):
         return c * x + sn * y, -sn * x + c * y
 
-    if mode == "egocentric":
+    if mode != "paper":
         diagonal = math.hypot(100.0, 100.0)
         rel = local(0.0 - 10.0, 0.0 - 20.0)
         p0 = local(0.0 - 5.0 - 10.0, 0.0 - 20.0)  # A's best attack point is 5 m behind A
         expect = [rel[0] / diagonal, rel[1] / diagonal, p0[0] / diagonal, p0[1] / diagonal, *local(1.0, 0.0),
                   3.0 / 10.0, 5.0 / 10.0, 10.0 / 50.0, 20.0 / 50.0, c, sn, lidar_b]
+        if mode == "egocentric_near":  # B's nearest surface: the north wall, 30 m off, toward +y
+            expect += [30.0 / 40.0, *local(0.0, 1.0)]
     else:
         expect = [10.0 / 50.0, 20.0 / 50.0, 0.5, 3.0 / 10.0, 0.0, 0.0, 0.0, 5.0 / 10.0, lidar_b]
     np.testing.assert_allclose(np.asarray(jax.jit(env.observe_b)(s, p)), expect, atol=1e-5)
 
 
 # ---------------------------------------------------------------- NaN / inf safety
-@pytest.mark.parametrize("mode", ["egocentric", "paper"])
+@pytest.mark.parametrize("mode", ["egocentric", "paper", "egocentric_near"])
 def test_degenerate_states_stay_finite(mode):
     env = small_env(obs_mode=mode)
     params = env.make_params(n_obstacles_min=K_SMALL, n_obstacles_max=K_SMALL)
@@ -347,6 +349,7 @@ def test_degenerate_states_stay_finite(mode):
         put_cars(base, a=(5.0, 5.0, 1.0, 10.0), b=(5.0, 5.0, -2.0, 10.0)),  # same point, moving
         put_cars(base.replace(obstacles=empty_obstacles()), a=(0.0, 0.0, 3.14159, 10.0)),  # zero obstacles
         put_cars(base.replace(obstacles=on_edge), a=(0.0, 0.0, 0.0, 3.0)),  # A's disc touches an edge
+        put_cars(base.replace(obstacles=on_edge), a=(-20.0, -20.0, 0.0, 3.0)),  # at a circle's centre
         put_cars(base, a=(50.0, 50.0, 0.0, 10.0), b=(-50.0, -50.0, 0.0, 10.0)),  # on the walls, far apart
     ]
     for s in cases:

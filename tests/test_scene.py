@@ -79,3 +79,33 @@ def test_ray_offsets():
     fan = np.asarray(scene.ray_offsets(5, jnp.float32(np.pi)))
     np.testing.assert_allclose(fan, [0.0, -np.pi / 2, -np.pi / 6, np.pi / 6, np.pi / 2], atol=1e-6)
     assert np.asarray(scene.ray_offsets(1, jnp.float32(1.0))).tolist() == [0.0]
+
+
+def test_nearest_surface_is_the_clearance_and_points_at_the_closest_point():
+    """Over random points among VI-sized circles and rotated boxes: the distance is `clearance`'s, the
+    normal a unit vector, and the point moved that distance against the normal lands on a surface
+    (clearance 0 there) -- the nearest point, as nothing lies closer."""
+    p = EnvParams.create(n_obstacles_min=6, n_obstacles_max=12, obstacle_size_min=6.0, obstacle_size_max=20.0)
+    _, obs = draw(p, n=400)
+    pts = jax.random.uniform(jax.random.key(1), (400, 2), minval=-50.0, maxval=50.0)
+
+    def one(pt, o):
+        d, nx, ny = scene.nearest_surface(pt[0], pt[1], o, p)
+        return d, nx, ny, scene.clearance(pt[0], pt[1], o, p), scene.clearance(pt[0] - d * nx, pt[1] - d * ny, o, p)
+
+    d, nx, ny, clear, landed = map(np.asarray, jax.jit(jax.vmap(one))(pts, obs))
+    outside = d > 0.0
+    assert outside.mean() > 0.8
+    np.testing.assert_allclose(d, clear, atol=1e-4)
+    np.testing.assert_allclose(np.hypot(nx, ny), 1.0, atol=1e-5)
+    np.testing.assert_allclose(landed[outside], 0.0, atol=2e-3)
+
+
+def test_nearest_surface_of_walls_and_an_empty_arena():
+    """With no obstacle slots the nearest surface is the nearest wall, its normal pointing into the arena."""
+    p = EnvParams.create()
+    empty = jax.tree.map(lambda x: x[0, :0], draw(p, n=1, k=1)[1])
+    d, nx, ny = (float(v) for v in scene.nearest_surface(jnp.float32(45.0), jnp.float32(-10.0), empty, p))
+    assert (d, nx, ny) == pytest.approx((5.0, -1.0, 0.0))
+    d, nx, ny = (float(v) for v in scene.nearest_surface(jnp.float32(3.0), jnp.float32(-48.0), empty, p))
+    assert (d, nx, ny) == pytest.approx((2.0, 0.0, 1.0))

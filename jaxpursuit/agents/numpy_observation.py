@@ -21,14 +21,14 @@ from collections.abc import Mapping
 import numpy as np
 
 SPEC = "jaxpursuit-obs-v1"  # the layout below: its order, scaling and constants
-MODES = ("egocentric", "paper")
+MODES = ("egocentric", "paper", "egocentric_near")
 # The constants the observation needs (EnvParams fields), stored in an export as obs/<name>.
 CONSTANTS = ("x_min", "x_max", "y_min", "y_max", "v_max", "lidar_range", "lidar_fov", "attack_dist", "l_r", "l_f")
 _EPS, _BIG = 1e-9, 1e30
 
 
 def obs_size(mode: str, n_rays: int) -> int:
-    return (8 if mode == "paper" else 12) + n_rays
+    return (8 if mode == "paper" else 12) + n_rays + (3 if mode == "egocentric_near" else 0)
 
 
 def heading(car: Mapping, c: Mapping) -> float:
@@ -92,6 +92,35 @@ def ray_distances(ox: float, oy: float, dx: np.ndarray, dy: np.ndarray, obstacle
     return np.where(t <= c["lidar_range"], t, np.inf)
 
 
+def nearest_surface(x: float, y: float, obstacles: Mapping, c: Mapping) -> tuple[float, float, float]:
+    """(distance, nx, ny): the distance from (x, y) to the nearest obstacle surface or wall and that
+    surface's unit outward normal there (a circle is a box of no extent grown by its radius)."""
+    d = [x - c["x_min"], c["x_max"] - x, y - c["y_min"], c["y_max"] - y]
+    nx, ny = [1.0, -1.0, 0.0, 0.0], [0.0, 0.0, 1.0, -1.0]
+    centers = np.asarray(obstacles.get("centers", np.zeros((0, 2))), np.float64).reshape(-1, 2)
+    if len(centers):
+        sizes = np.asarray(obstacles["sizes"], np.float64).reshape(-1, 2)
+        angles = np.asarray(obstacles["angles"], np.float64).reshape(-1)
+        box = np.asarray(obstacles["kinds"]).reshape(-1) == 1
+        ex, ey = np.where(box, sizes[:, 0], 0.0), np.where(box, sizes[:, 1], 0.0)
+        er = np.where(box, 0.0, sizes[:, 0])
+        cos, sin = np.cos(angles), np.sin(angles)
+        rx, ry = x - centers[:, 0], y - centers[:, 1]
+        lx, ly = cos * rx + sin * ry, -sin * rx + cos * ry
+        qx, qy = np.abs(lx) - ex, np.abs(ly) - ey
+        mx, my = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
+        out = np.hypot(mx, my)
+        sx, sy = np.where(lx < 0.0, -1.0, 1.0), np.where(ly < 0.0, -1.0, 1.0)
+        inv = 1.0 / np.maximum(out, 1e-6)
+        gx = np.where(out > 0.0, sx * mx * inv, np.where(qx >= qy, sx, 0.0))
+        gy = np.where(out > 0.0, sy * my * inv, np.where(qx >= qy, 0.0, sy))
+        d += list(out + np.minimum(np.maximum(qx, qy), 0.0) - er)
+        nx += list(cos * gx - sin * gy)
+        ny += list(sin * gx + cos * gy)
+    i = int(np.argmin(d))
+    return float(d[i]), float(nx[i]), float(ny[i])
+
+
 def lidar(car: Mapping, obstacles: Mapping, n_rays: int, c: Mapping) -> np.ndarray:
     """The car's n_rays lidar distances about its movement direction."""
     psi = heading(car, c)
@@ -128,4 +157,9 @@ def observe(mode: str, n_rays: int, constants: Mapping, me: Mapping, other: Mapp
     head = [*local(dx, dy), *local(dx - c["attack_dist"] * c_o, dy - c["attack_dist"] * s_o)]
     parts = [*(np.asarray(head) / diagonal), *local(c_o, s_o), float(me["v"]) / c["v_max"],
              float(other["v"]) / c["v_max"], *scaled(me), cos, sin]
-    return np.concatenate([np.asarray(parts), scan]).astype(np.float32)
+    near = []
+    if mode == "egocentric_near":  # the nearest surface all round, toward it in my frame
+        d, nx, ny = nearest_surface(float(me["x"]), float(me["y"]), obstacles, c)
+        seen = float(d < c["lidar_range"])
+        near = [min(max(d, 0.0), c["lidar_range"]) / c["lidar_range"], *(seen * v for v in local(-nx, -ny))]
+    return np.concatenate([np.asarray(parts), scan, np.asarray(near)]).astype(np.float32)

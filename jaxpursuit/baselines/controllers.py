@@ -24,6 +24,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxpursuit.env import PursuitEnv
+from jaxpursuit.env.observation import EGOCENTRIC
 from jaxpursuit.env.params import EnvParams
 from jaxpursuit.env.scene import ray_offsets
 
@@ -56,8 +57,9 @@ def make(env: PursuitEnv, env_params: EnvParams, kind: str = "pure_pursuit", nav
          heading_gain: float = 1.5, speed_gain: float = 0.5, avoid_gain: float = 2.0,
          avoid_dist: float = 10.0) -> ControllerParams:
     """Controller values for `env` (egocentric observations only); a bad value names the field."""
-    if env.obs_mode != "egocentric":
-        raise ValueError(f"obs_mode: the controllers read egocentric observations, the env has {env.obs_mode!r}")
+    if env.obs_mode not in EGOCENTRIC:
+        raise ValueError(f"obs_mode: the controllers read egocentric observations {EGOCENTRIC}, the env has "
+                         f"{env.obs_mode!r}")
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     for name, value in (("nav_gain", nav_gain), ("heading_gain", heading_gain), ("speed_gain", speed_gain),
@@ -84,7 +86,7 @@ def act(cp: ControllerParams, obs: jax.Array) -> jax.Array:
     p0 = obs[..., 2:4] * cp.diagonal  # its best attack point
     c_o, s_o = obs[..., 4], obs[..., 5]  # its heading relative to mine
     v_me, v_o = obs[..., 6] * cp.v_max, obs[..., 7] * cp.v_max
-    lidar = obs[..., 12:] * cp.lidar_range
+    lidar = obs[..., 12:12 + cp.offsets.shape[-1]] * cp.lidar_range  # what follows (egocentric_near's) unread
     L = cp.wheelbase
 
     dist_p0 = jnp.maximum(jnp.hypot(p0[..., 0], p0[..., 1]), 1e-3)

@@ -9,6 +9,11 @@
   that walls are known, then the lidar as above. Invariant to translation and rotation of the
   encounter, which is what a pursuit policy has to learn; the paper's absolute coordinates make the
   network learn the same relation at every place and heading.
+* ``"egocentric_near"``: ``"egocentric"``'s entries, then a sense of the nearest obstacle surface or wall
+  all round (`scene.nearest_surface`), three more: its distance from the car's centre as the lidar's
+  min(d, lidar_range) / lidar_range, and the unit vector toward it in the car's frame ((0, 0) beyond
+  lidar_range). The lidar's rays fan over the half plane in front and pass beside a corner between them
+  or abreast; the clearance that decides a collision does not.
 """
 
 from __future__ import annotations
@@ -25,15 +30,23 @@ if TYPE_CHECKING:
     from jaxpursuit.env.dynamics import CarState
     from jaxpursuit.env.params import EnvParams
 
-OBS_MODES = ("egocentric", "paper")
+OBS_MODES = ("egocentric", "paper", "egocentric_near")
+# The modes whose first 12 + n_rays entries are "egocentric"'s (what the classical controllers read).
+EGOCENTRIC = ("egocentric", "egocentric_near")
+NEAR_SIZE = 3  # the nearest surface's entries of "egocentric_near"
 
 
 def obs_size(mode: str, n_rays: int) -> int:
     if mode == "paper":
         return 8 + n_rays
-    if mode == "egocentric":
-        return 12 + n_rays
+    if mode in EGOCENTRIC:
+        return 12 + n_rays + (NEAR_SIZE if mode == "egocentric_near" else 0)
     raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {mode!r}")
+
+
+def needs_near(mode: str) -> bool:
+    """Whether `observe` in `mode` takes the nearest surface (`scene.nearest_surface`) of the car."""
+    return mode == "egocentric_near"
 
 
 def _scaled_position(car: CarState, params: EnvParams) -> jax.Array:
@@ -51,8 +64,10 @@ def observe(
     u_other: tuple[jax.Array, jax.Array],
     lidar: jax.Array,
     params: EnvParams,
+    near: tuple[jax.Array, jax.Array, jax.Array] | None = None,
 ) -> jax.Array:
-    """Observation vector of `me` (float32, finite for every state); u_* = (cos psi, sin psi)."""
+    """Observation vector of `me` (float32, finite for every state); u_* = (cos psi, sin psi); `near`,
+    where the mode takes it (`needs_near`), `me`'s `scene.nearest_surface`."""
     if mode not in OBS_MODES:
         raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {mode!r}")
     lidar_n = jnp.minimum(lidar, params.lidar_range) / params.lidar_range
@@ -75,6 +90,12 @@ def observe(
         head, jnp.stack([dpsi_c, dpsi_s, me.v / params.v_max, other.v / params.v_max]),
         _scaled_position(me, params), jnp.stack([c, s]), lidar_n,
     ]
+    if needs_near(mode):
+        d, nx, ny = near
+        seen = (d < params.lidar_range).astype(jnp.float32)
+        toward = geometry.to_local(-nx, -ny, c, s)  # from the car to the surface, in its frame
+        parts.append(jnp.stack([jnp.clip(d, 0.0, params.lidar_range) / params.lidar_range,
+                                seen * toward[0], seen * toward[1]]))
     return jnp.concatenate(parts).astype(jnp.float32)
 
 
@@ -98,5 +119,7 @@ def bounds(mode: str, n_rays: int, params: EnvParams) -> tuple[np.ndarray, np.nd
         p0 = rel + p["attack_dist"] / diagonal
         high = [rel, rel, p0, p0, 1.0, 1.0, speed[1], speed[1], pos[0], pos[1], 1.0, 1.0] + ones
         low = [-rel, -rel, -p0, -p0, -1.0, -1.0, speed[0], speed[0], -pos[0], -pos[1], -1.0, -1.0] + [0.0] * n_rays
+        if needs_near(mode):
+            high, low = high + [1.0, 1.0, 1.0], low + [0.0, -1.0, -1.0]
     assert len(low) == len(high) == obs_size(mode, n_rays)
     return np.asarray(low, np.float32) - 1e-4, np.asarray(high, np.float32) + 1e-4

@@ -48,7 +48,8 @@ class PursuitEnv:
         max_obstacles: static size of the obstacle arrays (the mask marks those in use).
         n_rays: lidar rays per car; ray 0 is the paper's front ray along psi.
         max_steps: episode length M; reaching it truncates the episode.
-        obs_mode: "egocentric" (default) or "paper" (eq (22)); see `jaxpursuit.env.observation`.
+        obs_mode: "egocentric" (default), "egocentric_near" (with the nearest surface all round) or "paper"
+            (eq (22)); see `jaxpursuit.env.observation`.
         opponent_apply: the self-play actor's apply function ``apply(params, obs) -> action``, static;
             its parameters travel in ``EnvParams.opponent_params`` so a new opponent never recompiles.
         opponent_params: a template of those parameters, used by `default_params`.
@@ -212,7 +213,8 @@ class PursuitEnv:
         # A capture ends the game only where it is rewarded; with capture_reward = 0 it is only measured.
         terminated = collision_a | collision_b | ((params.capture_reward > 0) & (capture_a | capture_b))
         truncated = (time >= self.max_steps) & ~terminated
-        obs = observation.observe(self.obs_mode, car_a, (ca, sa), car_b, (cb, sb), lidar_a, params)
+        obs = observation.observe(self.obs_mode, car_a, (ca, sa), car_b, (cb, sb), lidar_a, params,
+                                  self._near(car_a, obstacles, params))
         info = {
             "I1_A": i1_a,
             "I1_B": i1_b,
@@ -295,7 +297,12 @@ class PursuitEnv:
         u_me = dynamics.heading_vector(me, params.l_r, params.l_f)
         u_other = dynamics.heading_vector(other, params.l_r, params.l_f)
         lidar = scene.cast_lidar(me.x, me.y, *u_me, self.n_rays, obstacles, params)
-        return observation.observe(self.obs_mode, me, u_me, other, u_other, lidar, params)
+        return observation.observe(self.obs_mode, me, u_me, other, u_other, lidar, params,
+                                   self._near(me, obstacles, params))
+
+    def _near(self, car: CarState, obstacles: Obstacles, params: EnvParams) -> tuple | None:
+        """The car's nearest surface where the observation takes it (`observation.needs_near`)."""
+        return scene.nearest_surface(car.x, car.y, obstacles, params) if observation.needs_near(self.obs_mode) else None
 
     @staticmethod
     def _sense(car_a: CarState, car_b: CarState, obstacles: Obstacles,

@@ -204,3 +204,21 @@ def clearance(px, py, obstacles: Obstacles, params: EnvParams, sdf: jax.Array | 
     if obstacles.count > 0:
         d = jnp.minimum(d, jnp.min(obstacle_sdf(px, py, obstacles) if sdf is None else sdf, axis=-1))
     return d
+
+
+# The arena walls' inward normals, in the order of `nearest_surface`'s distances to them.
+WALL_NORMALS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
+
+
+def nearest_surface(px, py, obstacles: Obstacles, params: EnvParams) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(distance, nx, ny): the point's distance to the nearest obstacle surface or wall (as `clearance`,
+    up to rounding) and that surface's unit outward normal there, which points from it to the point. A
+    sense of what is closest all round, where the lidar's rays may pass beside a corner."""
+    d = jnp.stack([px - params.x_min, params.x_max - px, py - params.y_min, params.y_max - py])
+    nx, ny = (jnp.asarray([n[i] for n in WALL_NORMALS], jnp.float32) for i in (0, 1))
+    if obstacles.count > 0:
+        o = obstacles
+        d_o, nx_o, ny_o = geometry.rounded_box_sdf_normal(px, py, o.cx, o.cy, o.ex, o.ey, o.er, o.cos, o.sin)
+        d, nx, ny = jnp.concatenate([d, d_o]), jnp.concatenate([nx, nx_o]), jnp.concatenate([ny, ny_o])
+    i = jnp.argmin(d)
+    return d[i], nx[i], ny[i]

@@ -29,6 +29,7 @@ from jaxpursuit.config import curriculum
 from jaxpursuit.config.resolved import Config
 from jaxpursuit.config.schema import CrossQConfig, DistConfig, LeagueConfig, SACConfig, TrainConfig
 from jaxpursuit.env import PursuitEnv
+from jaxpursuit.env.observation import EGOCENTRIC
 from jaxpursuit.env.params import EnvParams
 from jaxpursuit.experiment import factories, parallel
 from jaxpursuit.experiment.compile_counter import PROGRAMS, named
@@ -257,7 +258,7 @@ def swept_hyper(sweep: dict[str, list], seeds: int, hyper: SACHyper) -> SACHyper
 def league_params(lg: LeagueConfig, obs_mode: str, spec: curriculum.StageSpec) -> LeagueParams:
     """The league values of stage `spec` from the league section (`snapshot_now` is set per chunk by the
     host). The classical controllers read egocentric observations: with env.obs_mode=paper they are left out."""
-    readable = set(league.ANCHORS) if obs_mode == "egocentric" else set(league.SCRIPTED)
+    readable = set(league.ANCHORS) if obs_mode in EGOCENTRIC else set(league.SCRIPTED)
     return LeagueParams.create(
         mode=league.LEAGUE if spec.league else league.FIXED, rule=lg.rule, power=lg.power,
         newest_share=lg.newest_share, anchor_share=lg.anchor_share, window=lg.window,

@@ -35,6 +35,7 @@ from flax import struct
 
 from jaxpursuit.baselines import controllers
 from jaxpursuit.env import PursuitEnv
+from jaxpursuit.env.observation import EGOCENTRIC
 from jaxpursuit.env.params import B_KINDS, B_POLICY, EnvParams
 
 SCRIPTED = B_KINDS[:B_POLICY]  # straight, circle, random
@@ -222,7 +223,7 @@ def newest_actor(state: LeagueState) -> Any:
 
 def controller_params(env: PursuitEnv, env_params: EnvParams) -> controllers.ControllerParams:
     """The three controllers' values (traceable: built from the traced env params inside the chunk)."""
-    if env.obs_mode != "egocentric":  # they cannot read it: values of the right shapes, never drawn (config)
+    if env.obs_mode not in EGOCENTRIC:  # they cannot read it: values of the right shapes, never drawn (config)
         env = PursuitEnv(max_obstacles=0, n_rays=env.n_rays)
     each = [controllers.make(env, env_params, kind) for kind in controllers.KINDS]
     return jax.tree.map(lambda *xs: jnp.stack(xs), *each)
@@ -241,7 +242,7 @@ def pool_env(env: PursuitEnv, actor_apply: Callable[[Any, jax.Array], jax.Array]
     shapes = jax.eval_shape(lambda: pool_params(env, defaults, init(actor_template, max_snapshots),
                                                 jnp.zeros(pool_size(max_snapshots))))
     template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
-    readable = env.obs_mode == "egocentric"  # the controllers read the egocentric observation alone
+    readable = env.obs_mode in EGOCENTRIC  # the controllers read the egocentric observation's entries alone
     return env.with_opponent(make_act(actor_apply, readable), template, pool_size(max_snapshots))
 
 
