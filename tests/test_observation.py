@@ -159,6 +159,8 @@ def test_egocentric_near_appends_the_nearest_surface_in_my_frame(params):
     far = scene.Obstacles.make([[0.0, 40.0]], [[2.0, 2.0]], [0.0], [0], [True])  # 38 m off; the walls 50 m
     got, _ = both(car(0.0, 0.0), 0.0, far)
     np.testing.assert_allclose(got[14:], [1.0, 0.0, 0.0], atol=1e-6)
+    got, _ = both(car(0.0, 9.0), 0.0, circle)  # the centre 1 m inside: its surface lies 1 m to the right
+    np.testing.assert_allclose(got[14:], [0.0, 0.0, -1.0], atol=1e-6)
 
 
 def test_observe_refuses_an_unknown_mode():

@@ -133,17 +133,21 @@ def test_resumed_run_equals_uninterrupted_run(full_run, fresh_programs, tmp_path
 
 
 def test_a_complete_run_resumed_with_a_larger_budget_trains_on_to_it(full_run, fresh_programs, tmp_path):
-    """train.total_env_steps raised on the resume of a complete run: its stage trains on, and the run ends as
-    the one trained to the larger budget from the start (state, records, metrics); a resume that raises
-    nothing trains nothing."""
+    """train.total_env_steps raised on the resume of a complete run: its stage trains on (a session cut on
+    the way leaves no record of the old end), and the run ends as the one trained to the larger budget
+    from the start (state, records, metrics); a resume that raises nothing trains nothing."""
     cfg_full, summary_full, dir_full = full_run
     short = host_loop.run(tiny(tmp_path, "run.name=short", "train.total_env_steps=64"), progress=False)
     assert short["complete"] and short["env_steps"] == 64 and short["stages"][0]["env_steps"] == 64
 
-    def resume():
+    def resume(**cut):
         return host_loop.run(config.training_config([*TINY, f"run.dir={tmp_path}", "run.name=short", "resume=true"]),
-                             progress=False)
+                             progress=False, **cut)
 
+    cut = resume(stop_after_chunks=3)
+    assert not cut["complete"] and cut["stages"] == []
+    assert json.loads((tmp_path / "short" / "results.json").read_text()) == []
+    assert not (tmp_path / "short" / "eval.json").exists()
     resumed = resume()
     assert resumed["complete"] and resumed["env_steps"] == 128 and resumed["sessions"] == 2
     assert resumed["updates"] == summary_full["updates"] and resumed["stages"] == summary_full["stages"]

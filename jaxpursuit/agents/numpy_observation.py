@@ -161,5 +161,6 @@ def observe(mode: str, n_rays: int, constants: Mapping, me: Mapping, other: Mapp
     if mode == "egocentric_near":  # the nearest surface all round, toward it in my frame
         d, nx, ny = nearest_surface(float(me["x"]), float(me["y"]), obstacles, c)
         seen = float(d < c["lidar_range"])
-        near = [min(max(d, 0.0), c["lidar_range"]) / c["lidar_range"], *(seen * v for v in local(-nx, -ny))]
+        out = 1.0 if d < 0.0 else -1.0
+        near = [min(max(d, 0.0), c["lidar_range"]) / c["lidar_range"], *(seen * v for v in local(out * nx, out * ny))]
     return np.concatenate([np.asarray(parts), scan, np.asarray(near)]).astype(np.float32)

@@ -93,7 +93,8 @@ def observe(
     if needs_near(mode):
         d, nx, ny = near
         seen = (d < params.lidar_range).astype(jnp.float32)
-        toward = geometry.to_local(-nx, -ny, c, s)  # from the car to the surface, in its frame
+        out = jnp.where(d < 0.0, 1.0, -1.0)  # from the car to the surface: against the normal, from inside along it
+        toward = geometry.to_local(out * nx, out * ny, c, s)
         parts.append(jnp.stack([jnp.clip(d, 0.0, params.lidar_range) / params.lidar_range,
                                 seen * toward[0], seen * toward[1]]))
     return jnp.concatenate(parts).astype(jnp.float32)

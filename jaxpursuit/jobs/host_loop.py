@@ -149,9 +149,10 @@ class Session:
 
     def reopen_last_stage(self) -> None:
         """On resume of a complete run whose last stage's budget is now larger (train.total_env_steps or
-        curriculum.stage_env_steps raised), that stage trains on to it: its record is dropped, to be made
-        again at its new end. A stage that ended on its until criteria stays ended, and so does every
-        stage before the last."""
+        curriculum.stage_env_steps raised), that stage trains on to it: its record is dropped from the loop
+        state and the run's files (results.json/md, eval.json), to be made again at its new end. A stage
+        that ended on its until criteria stays ended, and so does every stage before the last (their
+        budgets stay those they trained with)."""
         s, stages = self.state, self.setup.stages
         if (s.stage_index != len(stages) or not s.stages or len(s.stage_ends) != len(s.stages)
                 or s.stages[-1].get("until", {}).get("met")):
@@ -163,6 +164,10 @@ class Session:
         s.stages.pop()
         s.stage_ends.pop()
         s.stage_index, s.stage_chunks = len(stages) - 1, trained
+        if self.primary:  # a session cut before the stage's new end leaves no record of its old one
+            write_json_atomic(self.run_dir / "results.json", s.stages)
+            write_text_atomic(self.run_dir / "results.md", tables.results_markdown(s.stages))
+            (self.run_dir / "eval.json").unlink(missing_ok=True)
         print(f"stage {stages[-1].name} trains on from {trained * self.steps_per_chunk} to "
               f"{self.chunks_per_stage[-1] * self.steps_per_chunk} env steps", file=sys.stderr)
 
