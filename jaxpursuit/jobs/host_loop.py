@@ -165,11 +165,15 @@ class Session:
         s.stage_ends.pop()
         s.stage_index, s.stage_chunks = len(stages) - 1, trained
         if self.primary:  # a session cut before the stage's new end leaves no record of its old one
-            write_json_atomic(self.run_dir / "results.json", s.stages)
-            write_text_atomic(self.run_dir / "results.md", tables.results_markdown(s.stages))
+            self.write_results()
             (self.run_dir / "eval.json").unlink(missing_ok=True)
         print(f"stage {stages[-1].name} trains on from {trained * self.steps_per_chunk} to "
               f"{self.chunks_per_stage[-1] * self.steps_per_chunk} env steps", file=sys.stderr)
+
+    def write_results(self) -> None:
+        """results.json and results.md: the finished stages' records so far."""
+        write_json_atomic(self.run_dir / "results.json", self.state.stages)
+        write_text_atomic(self.run_dir / "results.md", tables.results_markdown(self.state.stages))
 
     def open_loggers(self, start_step: int | None = None) -> loggers.RunLoggers:
         c = self.cfg
@@ -274,8 +278,7 @@ class Session:
             self.stage_ckpt.save(stage.spec.number, self.setup.stored(self.runner, self.opponent),
                                  {"stage": stage.name, "run": str(self.run_dir)})
         if self.primary:
-            write_json_atomic(self.run_dir / "results.json", self.state.stages)
-            write_text_atomic(self.run_dir / "results.md", tables.results_markdown(self.state.stages))
+            self.write_results()
             self.plot_curves()
             self.loggers.evaluation(entry, f"eval/{stage.name}")
             for name in ("learning_curve", "league"):
