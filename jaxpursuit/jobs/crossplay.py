@@ -31,7 +31,7 @@ from jaxpursuit.experiment import players
 from jaxpursuit.experiment.players import ACTOR, CONTROLLER, CONTROLLER_LABELS, RANDOM, Player
 from jaxpursuit.experiment.setup import Setup
 from jaxpursuit.jobs import eval_record
-from jaxpursuit.report import matrix, tables
+from jaxpursuit.report import matrix, seed_summary, tables
 from jaxpursuit.runs import loading, policy_dir
 from jaxpursuit.runs.atomic import write_json_atomic, write_text_atomic
 from jaxpursuit.runs.checkpoint import Checkpointer
@@ -100,28 +100,42 @@ def uniform(roster_: list[Player]) -> list[Player]:
     return [jax.tree.map(lambda x, t: jnp.asarray(np.asarray(x), t.dtype), p, roster_[0]) for p in roster_]
 
 
+def final_labels(cfg: config.Config) -> list[str]:
+    """The final actor's label in a league verdict; a run of several seeds has one per seed, by its seed."""
+    if cfg.seeds == 1:
+        return ["final actor"]
+    return [f"final actor (seed {cfg.seed + i})" for i in range(cfg.seeds)]
+
+
 def league_verdict(run: str, overrides: Sequence[str], out: Path | None, split: str = config.TEST,
                    shield: bool = False) -> dict:
-    """The run's final actor (seed 0) against each classical controller, as A and as B, over the same
-    fixed-seed episodes of `split` (one compiled program); with `shield`, again with the final actor's
-    safety filter on (the controllers' off), under "shielded". Writes league.json/md (default:
-    results_dir/league/, with `shield` league/shield/)."""
+    """The run's final actor against each classical controller, as A and as B, over the same fixed-seed
+    episodes of `split` (one compiled program); with `shield`, again with the final actor's safety filter
+    on (the controllers' off), under "shielded". A run of several seeds (seeds=K) plays each seed's final
+    actor: "per_seed" holds the K verdicts ("verdict" is the first seed's, as in a one-seed record). Writes
+    league.json/md (default: results_dir/league/, with `shield` league/shield/)."""
     run_dir = loading.resolve(run)
     loaded = loading.load_actor(run_dir, overrides=overrides)
     setup = loaded.setup
     seed, episodes = config.episode_set(loaded.config.eval, split)
     template_actor = setup.stages[0].eval_params.opponent_params
-    final = "final actor"
+    finals = final_labels(loaded.config)
     ctrl_labels, ctrl_players = classical(setup, loaded.env_params, template_actor)
-    labels = [final, *ctrl_labels]
-    roster_ = uniform([Player(kind=jnp.int32(ACTOR), actor=jax.tree.map(lambda x: x[0], loaded.actor),
-                              controller=controllers.make(setup.env, loaded.env_params)), *ctrl_players])
-    record = players.play_all(setup, loaded.env_params, labels, roster_, episodes, jax.random.key(seed),
-                              shielded=(0,) if shield else ())
-    record.update(run=str(run_dir), checkpoint=loaded.step, split=split, seed=seed, final=final,
-                  verdict=players.verdict(record, final))
+    own = controllers.make(setup.env, loaded.env_params)
+    actors = [Player(kind=jnp.int32(ACTOR), actor=jax.tree.map(lambda x, i=i: x[i], loaded.actor), controller=own)
+              for i in range(len(finals))]
+    record = players.play_all(setup, loaded.env_params, [*finals, *ctrl_labels], uniform([*actors, *ctrl_players]),
+                              episodes, jax.random.key(seed), shielded=tuple(range(len(finals))) if shield else ())
+    per_seed = [players.verdict(record, f) for f in finals]
+    record.update(run=str(run_dir), checkpoint=loaded.step, split=split, seed=seed, final=finals[0],
+                  finals=finals, verdict=per_seed[0], per_seed=per_seed)
+    if len(finals) > 1:  # the seeds' means with their intervals, as `report seeds` gives them
+        record["over_seeds"] = seed_summary.combine(per_seed)
     if shield:
-        record["shielded"]["verdict"] = players.verdict(players.filtered(record), final)
+        shielded = [players.verdict(players.filtered(record), f) for f in finals]
+        record["shielded"].update(verdict=shielded[0], per_seed=shielded)
+        if len(finals) > 1:
+            record["shielded"]["over_seeds"] = seed_summary.combine(shielded)
     out = eval_record.job_dir(eval_record.results_dir(run_dir) / eval_record.LEAGUE, split, out, shield)
     record["out"] = str(out)
     write_json_atomic(out / "league.json", record)

@@ -1,6 +1,7 @@
 """The results CLI: tables and summaries of committed or fresh runs, for the docs' result pages.
 
     python -m jaxpursuit.report table FILE [table4]         # a run's stages against Tables 2-4 (or Table 4)
+    python -m jaxpursuit.report table SEEDS.json controllers  # the seeds' final actors against the controllers
     python -m jaxpursuit.report seeds OUT_DIR RUN_DIR... [level=0.95]   # several seeds as one result, with intervals
                                            # (a RUN_DIR may be BASE+CONTINUATION: a curriculum's init_from run)
     python -m jaxpursuit.report protocols PAPER_DIR LEAGUE_DIR  # the paper beside both protocols' seeds
@@ -31,8 +32,12 @@ def main(argv: Sequence[str] | None = None) -> object:
         print(f"usage:\n{USAGE}\n\n{__doc__}")
         raise SystemExit(0)
     command, rest = args[0], args[1:]
-    if command == "table" and len(rest) in (1, 2) and rest[1:] in ([], ["table4"]):
-        text = paper_table.table4_table(Path(rest[0])) if rest[1:] else paper_table.generate(Path(rest[0]))
+    if command == "table" and len(rest) in (1, 2) and rest[1:] in ([], ["table4"], ["controllers"]):
+        try:
+            text = {"table4": paper_table.table4_table, "controllers": paper_table.controllers_table}.get(
+                (rest[1:] or [""])[0], paper_table.generate)(Path(rest[0]))
+        except ValueError as e:  # a seeds.json without the league verdicts
+            raise SystemExit(f"error: {e}") from None
         print(text)
         return text
     if command == "protocols" and len(rest) == 2:

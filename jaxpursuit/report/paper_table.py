@@ -23,7 +23,7 @@ import json
 from pathlib import Path
 
 from jaxpursuit.config import CONFIG_DIR
-from jaxpursuit.report import intervals
+from jaxpursuit.report import intervals, tables
 
 
 def root() -> Path:
@@ -158,20 +158,39 @@ TABLE4_HEADER = ("| comparison | A p1 | A P1 | A win | A collisions | B collisio
 
 def table4_table(summary: Path) -> str:
     """The paper's Table 4 comparison of a run (its summary.json's `table4`, or a several-seed seeds.json's:
-    "mean ± sd"): the final actor as A against the end of stage V's as B."""
+    "mean ± sd"): the final actor as A against the end of stage V's as B; where the seeds' evaluations with
+    A's safety filter on were there ("table4_shielded"), a second row with the filter on and its
+    intervention rate."""
     data = json.loads(summary.read_text())
-    rec = data["table4"]["eval"]
     paper = next(s for s in json.loads(targets_file().read_text())["stages"] if s["name"] == "table4")
     targets = paper["targets"]
-    stage = {"eval": rec}
-    verdict = "met" if all(met(t, stage, {}) for t in targets) else "**not met**"
-    return "\n".join([f"<!-- results: {summary.resolve().relative_to(root())} {targets_file().relative_to(root())} -->",
-                      TABLE4_HEADER, "|---|---:|---:|---:|---:|---:|---:|---|---|---|",
-                      f"| table4 | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
-                      f"{cell(rec, 'A', 'win_rate')} | {cell(rec, 'A', 'collision_rate')} | "
-                      f"{cell(rec, 'B', 'collision_rate')} | {cell(rec, None, 'standoff_rate')} | "
-                      f"P1 {pct(paper['paper']['A']['episode_ratio'])} (Table 4) | "
-                      f"{', '.join(target_text(t, stage) for t in targets)} | {verdict} |"])
+    rows = [("table4", data["table4"]["eval"])]
+    if "table4_shielded" in data:
+        rec = data["table4_shielded"]["eval"]
+        rows.append((f"table4, A's filter on (interventions {cell(rec, 'A', 'intervention_rate')})", rec))
+    lines = [f"<!-- results: {summary.resolve().relative_to(root())} {targets_file().relative_to(root())} -->",
+             TABLE4_HEADER, "|---|---:|---:|---:|---:|---:|---:|---|---|---|"]
+    for label, rec in rows:
+        stage = {"eval": rec}
+        verdict = "met" if all(met(t, stage, {}) for t in targets) else "**not met**"
+        lines.append(f"| {label} | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
+                     f"{cell(rec, 'A', 'win_rate')} | {cell(rec, 'A', 'collision_rate')} | "
+                     f"{cell(rec, 'B', 'collision_rate')} | {cell(rec, None, 'standoff_rate')} | "
+                     f"P1 {pct(paper['paper']['A']['episode_ratio'])} (Table 4) | "
+                     f"{', '.join(target_text(t, stage) for t in targets)} | {verdict} |")
+    return "\n".join(lines)
+
+
+def controllers_table(seeds: Path) -> str:
+    """A several-seed seeds.json's final actors against each classical controller, as A and as B ("mean
+    [low, high]"), with the safety filter's columns where every run's filtered verdict was there."""
+    data = json.loads(seeds.read_text())
+    if "versus_controllers" not in data:
+        raise ValueError(f"{seeds}: no versus_controllers (every run needs its league verdict: python -m "
+                         "jaxpursuit.evaluate run=<it> league=true)")
+    filtered = data.get("versus_controllers_shielded", {}).get("verdict")
+    return "\n".join([f"<!-- results: {seeds.resolve().relative_to(root())} -->",
+                      *tables.verdict_rows(data["versus_controllers"]["verdict"], filtered)])
 
 
 def generate(path: Path, header: str | None = None) -> str:

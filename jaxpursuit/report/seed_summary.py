@@ -5,12 +5,17 @@ its 95% interval (the stratified bootstrap, `jaxpursuit.report.intervals`), the 
 
 Reads each run's summary.json (its stage records and `table4`) and, where `python -m jaxpursuit.evaluate
 run=RUN_DIR league=true` has written it, league/league.json (the final actor against each classical
-controller, as A and as B). Writes OUT_DIR/seeds.json: for every stage and for every controller, the
-runs' records combined (each number {mean, sd, ci, level, min, max, per_seed}), `table4` in the layout
-of a several-seed record (means, "interval" the intervals, "spread" the sds, "per_seed" the records), and
-each run's wall time and compilations; OUT_DIR/results.json, the stage records in that layout, which
-`python -m jaxpursuit.report table` prints as "mean [low, high]" with the worst seed and the verdict by
-the rule of `intervals`; and copies each run's summary.json and league.json into OUT_DIR/<run name>/.
+controller, as A and as B; a `seeds=K` run's holds each seed's), and with `shield=true`
+league/shield/league.json (the same with the final actor's safety filter on), and evaluate/shield/eval.json
+(`evaluate run=RUN_DIR shield=true`: Table 4's pairing raw and with A's filter on, "table4_shielded").
+Writes OUT_DIR/seeds.json:
+for every stage and for every controller ("versus_controllers", filtered "versus_controllers_shielded"),
+the runs' records combined (each number {mean, sd, ci, level, min, max, per_seed}), `table4` in the
+layout of a several-seed record (means, "interval" the intervals, "spread" the sds, "per_seed" the
+records), and each run's wall time and compilations; OUT_DIR/results.json, the stage records in that
+layout, which `python -m jaxpursuit.report table` prints as "mean [low, high]" with the worst seed and the
+verdict by the rule of `intervals`; and copies each run's summary.json, league.json, league-shield.json
+and eval-shield.json into OUT_DIR/<run name>/.
 A run of several seeds counts as that many (its records' `per_seed`); fewer than 2 seeds in all are refused.
 
 A run may be given as BASE+CONTINUATION: a curriculum whose last stages were trained by a second run from the
@@ -73,9 +78,34 @@ def per_seed_summaries(summary: dict) -> list[dict]:
     return out
 
 
-def league_file(run: Path) -> Path | None:
-    """A run's league verdict: league/league.json, or league.json beside a committed copy of its summary."""
-    return next((p for p in (run / "league" / "league.json", run / "league.json") if p.exists()), None)
+def league_file(run: Path, shield: bool = False) -> Path | None:
+    """A run's league verdict: league/league.json, or league.json beside a committed copy of its summary;
+    with `shield`, the one with the safety filter on: league/shield/league.json, or league-shield.json."""
+    own = run / "league" / "shield" / "league.json" if shield else run / "league" / "league.json"
+    return next((p for p in (own, run / ("league-shield.json" if shield else "league.json")) if p.exists()), None)
+
+
+def shield_eval_file(run: Path) -> Path | None:
+    """A run's final evaluation raw and with A's safety filter on (`evaluate run=RUN_DIR shield=true`):
+    evaluate/shield/eval.json, or eval-shield.json beside a committed copy of its summary."""
+    return next((p for p in (run / "evaluate" / "shield" / "eval.json", run / "eval-shield.json") if p.exists()),
+                None)
+
+
+def seed_records(record: dict) -> list[dict]:
+    """An eval record's per-seed records: its "per_seed", or itself for one seed."""
+    return record.get("per_seed", [record])
+
+
+def league_verdicts(file: Path | None, seeds: int, shielded: bool = False) -> list[dict] | None:
+    """A league file's verdicts, one per seed of its run (raw, or with `shielded` its filtered ones); None
+    where the file is missing or holds fewer (a `seeds=K` run's file from before every seed was played)."""
+    if file is None:
+        return None
+    record = json.loads(file.read_text())
+    record = record.get("shielded") if shielded else record
+    found = None if record is None else record.get("per_seed", [record["verdict"]])
+    return found if found is not None and len(found) == seeds else None
 
 
 def continued(base: dict, continuation: dict) -> dict:
@@ -128,7 +158,6 @@ def combine_runs(out: Path, runs: list[Path], level: float = intervals.LEVEL) ->
     summaries = [one for s in run_summaries for one in per_seed_summaries(s)]
     if len(summaries) < 2:
         raise ValueError(f"seeds: an interval needs at least 2 seeds, got {len(summaries)} (in {len(runs)} run(s))")
-    leagues = [json.loads(p.read_text()) if (p := league_file(d)) is not None else None for _, _, d in read]
     names = [s["name"] for s in summaries[0]["stages"]]
 
     def stage(sm: dict, name: str) -> dict:
@@ -145,9 +174,20 @@ def combine_runs(out: Path, runs: list[Path], level: float = intervals.LEVEL) ->
     if all("table4" in s for s in summaries):
         result["table4"] = {"versus": summaries[0]["table4"]["versus"],
                             "eval": record_of([s["table4"]["eval"] for s in summaries], level)}
-    if len(leagues) == len(summaries) and all(lg is not None for lg in leagues):
-        result["versus_controllers"] = {"episodes": leagues[0]["episodes"],
-                                        "verdict": combine([lg["verdict"] for lg in leagues], level)}
+    seeds = [len(per_seed_summaries(s)) for s in run_summaries]
+    for key, shield in (("versus_controllers", False), ("versus_controllers_shielded", True)):
+        files = [league_file(d, shield) or league_file(d, True) for _, _, d in read]  # the filter's has both
+        found = [league_verdicts(f, k, shield) for f, k in zip(files, seeds, strict=True)]
+        if all(v is not None for v in found):
+            result[key] = {"episodes": json.loads(files[0].read_text())["episodes"],
+                           "verdict": combine([v for vs in found for v in vs], level)}
+    evals = [shield_eval_file(d) for _, _, d in read]
+    if all(f is not None for f in evals):  # Table 4's pairing with A's filter on, and the same episodes raw
+        records = [json.loads(f.read_text()) for f in evals]
+        filtered = [r for rec in records for r in seed_records(rec["shielded"])]
+        raw = [r for rec in records for r in seed_records(rec)]
+        result["table4_shielded"] = {"versus": result.get("table4", {}).get("versus"),
+                                     "eval": record_of(filtered, level), "raw": record_of(raw, level)}
     for name, summary, run in read:  # refused before anything is written
         dest = out / name / "summary.json"
         if "composed_from" in summary and dest.resolve() == (run / "summary.json").resolve():
@@ -156,7 +196,8 @@ def combine_runs(out: Path, runs: list[Path], level: float = intervals.LEVEL) ->
     out.mkdir(parents=True, exist_ok=True)
     for name, summary, run in read:
         (out / name).mkdir(exist_ok=True)
-        copies = [(league_file(run), "league.json")]
+        copies = [(league_file(run), "league.json"), (league_file(run, True), "league-shield.json"),
+                  (shield_eval_file(run), "eval-shield.json")]
         if "composed_from" in summary:
             write_json_atomic(out / name / "summary.json", summary)
         else:

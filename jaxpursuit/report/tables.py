@@ -63,12 +63,12 @@ def until_line(stage: dict) -> str:
     return f"- stage {stage['name']} ({'; '.join(u['criteria'])}): {when}."
 
 
-def share(v: float | dict) -> str:
+def share(v: float | dict, fmt: str = ".0%") -> str:
     """A rate as the verdict tables show it; over several seeds (`report seeds`' {mean, ci, ...}) the mean
     with its interval."""
     if isinstance(v, dict):
-        return f"{v['mean']:.0%} [{v['ci'][0]:.0%}, {v['ci'][1]:.0%}]"
-    return f"{v:.0%}"
+        return f"{v['mean']:{fmt}} [{v['ci'][0]:{fmt}}, {v['ci'][1]:{fmt}}]"
+    return f"{v:{fmt}}"
 
 
 def verdict_rows(verdict: dict, filtered: dict | None = None) -> list[str]:
@@ -89,16 +89,25 @@ def verdict_rows(verdict: dict, filtered: dict | None = None) -> list[str]:
             if filtered:
                 f = filtered[label]
                 row += (f" {share(f[f'P1_as_{side}'])} | {share(f[f'collision_as_{side}'])} | "
-                        f"{f[f'intervention_as_{side}']:.2%} |")
+                        f"{share(f[f'intervention_as_{side}'], '.2%')} |")
             rows.append(row)
     return rows
 
 
 def verdict_markdown(record: dict) -> str:
     """`evaluate league=true`'s table (with `shield=true`, the filtered columns beside the raw ones)."""
-    filtered = record["shielded"]["verdict"] if "shielded" in record else None
-    return "\n".join([f"# {record['final']} against the classical controllers, {record['episodes']} episodes each "
-                      "way\n", *verdict_rows(record["verdict"], filtered)]) + "\n"
+    shielded = record.get("shielded", {})
+    head = f"against the classical controllers, {record['episodes']} episodes each way\n"
+    if "over_seeds" not in record:
+        return "\n".join([f"# {record['final']} {head}",
+                          *verdict_rows(record["verdict"], shielded.get("verdict"))]) + "\n"
+    finals = record["finals"]
+    lines = [f"# The final actors of {len(finals)} seeds {head}", "## Over the seeds: mean [95% interval]\n",
+             *verdict_rows(record["over_seeds"], shielded.get("over_seeds")), ""]
+    filtered = shielded.get("per_seed") or [None] * len(finals)
+    for final, verdict, f in zip(finals, record["per_seed"], filtered, strict=True):
+        lines += [f"## {final}\n", *verdict_rows(verdict, f), ""]
+    return "\n".join(lines)
 
 
 def matrix_markdown(record: dict) -> str:

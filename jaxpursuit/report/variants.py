@@ -80,20 +80,23 @@ def variant(name: str, runs: list[Path]) -> dict:
     settings = [vi_settings(r) for r in runs]
     if any(s != settings[0] for s in settings):
         raise ValueError(f"{name}: its runs differ in stage VI's settings: {[str(r) for r in runs]}")
-    summaries = [one for r in runs
-                 for one in seed_summary.per_seed_summaries(json.loads((r / "summary.json").read_text()))]
-    if len(summaries) != len(runs):
-        raise ValueError(f"{name}: a run of several seeds (seeds=K) has one league verdict, of its seed 0; pass "
-                         "one run per seed")
-    leagues = [seed_summary.league_file(r) for r in runs]
-    if None in leagues:
-        raise ValueError(f"{name}: {runs[leagues.index(None)]} has no league verdict: run "
-                         "python -m jaxpursuit.evaluate run=<it> league=true")
-    verdicts = [json.loads(p.read_text())["verdict"] for p in leagues]
+    per_run = [seed_summary.per_seed_summaries(json.loads((r / "summary.json").read_text())) for r in runs]
+    summaries = [one for ones in per_run for one in ones]
+    verdicts = []
+    for r, ones in zip(runs, per_run, strict=True):
+        file = seed_summary.league_file(r)
+        if file is None:
+            raise ValueError(f"{name}: {r} has no league verdict: run "
+                             "python -m jaxpursuit.evaluate run=<it> league=true")
+        found = seed_summary.league_verdicts(file, len(ones))
+        if found is None:
+            raise ValueError(f"{name}: {r}'s league verdict holds fewer than its {len(ones)} seeds: run python -m "
+                             "jaxpursuit.evaluate run=<it> league=true again")
+        verdicts += found
     tests = [s["stages"][-1]["eval"] for s in summaries]
     validation = [s["stages"][-1].get("validation") for s in summaries]
-    one = len(runs) == 1
-    out = {"variant": name, **settings[0], "runs": [str(r) for r in runs], "seeds": len(runs),
+    one = len(summaries) == 1
+    out = {"variant": name, **settings[0], "runs": [str(r) for r in runs], "seeds": len(summaries),
            "vi_eval": tests[0] if one else seed_summary.record_of(tests),
            "versus_controllers": verdicts[0] if one else seed_summary.combine(verdicts)}
     if all(v is not None for v in validation):
