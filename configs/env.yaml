@@ -75,3 +75,5 @@ params:
   shield_b: false         # B's actions (its policy, scripted maneuvers or a controller alike)
   shield_penalty: 0.0     # subtracted from A's reward per step its filter replaces its action
   shield_margin: 0.1      # m: the clearance beyond the car's disc that a predicted path must keep
+  start_check: false      # true: each car starts where the filter certifies a way out (its drawn heading
+                          # turned, or the slowest start speed, where the drawn one has none); see docs/environment.md

@@ -10,6 +10,7 @@
     python -m jaxpursuit.evaluate run=runs/<name> exploit=true [exploit_steps=1000000]   # a best response
     python -m jaxpursuit.evaluate run=runs/<name> shield=true   # raw and with the safety filter, side by side
     python -m jaxpursuit.evaluate run=runs/<name> crashes=true   # a table and a picture of every crash
+    python -m jaxpursuit.evaluate run=runs/<name> start_check=true out=<file>   # from starts with a way out
 
 The record goes to `out` when given, else to runs/<name>/evaluate/eval.json (the evaluation's own folder:
 training's files, its eval.json included, are never written over). `run=` also takes a policy directory,
@@ -32,8 +33,10 @@ obstacle and wall for good, is replaced by the nearest of a grid's actions that 
 and reports both with the filter's intervention rate: for one evaluation A's filter (the record's
 "shielded"; written to evaluate/shield/eval.json unless `out`), with league=true the final actor's as A
 and as B (league/shield/), with matrix=true every player's (matrix/shield/). The filter's horizon and
-mode are the run's env.shield_horizon and env.shield_mode. `crashes=true` records every episode of the
-final actor (seed 0) and writes one row per crash of A or B (what they were doing, the speed, the
+mode are the run's env.shield_horizon and env.shield_mode. `start_check=true out=<path>` plays the same
+episodes from starts that each have a certified way out (env.start_check: a car whose drawn start has
+none turns, or slows, to one that has), and writes its record to `out` alone. `crashes=true` records
+every episode of the final actor (seed 0) and writes one row per crash of A or B (what they were doing, the speed, the
 obstacle, the lidar's nearest return a second before, whether a safe action existed then and at the last
 step: `jaxpursuit.report.crashes`) and a picture of each crash's last 3 s into
 runs/<name>/evaluate/crashes/ (with shield=true, through A's filter: crashes/shield/).
@@ -56,20 +59,22 @@ USAGE = ("usage: python -m jaxpursuit.evaluate run=runs/<name> [episodes=100] [c
          "[plots=true [plot_episodes=3]] | matrix=true [run=...] [extra=<run>,...] [episodes=100] [out=<dir>] | "
          "league=true run=... [episodes=100] [out=<dir>] | exploit=true run=... [exploit_steps=1000000] [out=<dir>]; "
          "crashes=true run=... [episodes=100] [b_mix=...] [scene=<stage>] [out=<dir>]; "
-         "any of them [split=test|validation], all but exploit [shield=true]")
+         "any of them [split=test|validation], all but exploit [shield=true] [start_check=true out=<path>]")
 
 
 def parse(argv: Sequence[str] | None) -> dict[str, str]:
     out = arguments.parse(argv, ("run", "episodes", "checkpoint", "seed", "b_mix", "scene", "opponent_run", "out",
                                  "plots", "plot_episodes", "matrix", "extra", "league", "split", "exploit",
-                                 "exploit_steps", "shield", "crashes"), USAGE,
+                                 "exploit_steps", "shield", "crashes", "start_check"), USAGE,
                           ints=("episodes", "checkpoint", "seed", "exploit_steps"), doc=__doc__)
-    for flag in ("matrix", "league", "exploit", "shield", "crashes"):
+    for flag in ("matrix", "league", "exploit", "shield", "crashes", "start_check"):
         if out.get(flag, "false") not in ("true", "false"):
             raise SystemExit(f"{flag}: true or false, got {out[flag]!r}")
     if out.get("split", config.TEST) not in config.SPLITS:
         raise SystemExit(f"split: one of {list(config.SPLITS)} (test: what is reported; validation: what "
                          f"selects), got {out['split']!r}")
+    if out.get("start_check") == "true" and "out" not in out:
+        raise SystemExit("start_check: needs out=<path> (its record would replace the drawn starts' one)")
     if out.get("exploit") == "true":
         clash = sorted(set(out) - {"exploit", "exploit_steps", "run", "episodes", "seed", "out", "split"})
         if clash:
@@ -84,7 +89,7 @@ def parse(argv: Sequence[str] | None) -> dict[str, str]:
     if "exploit_steps" in out:
         raise SystemExit("exploit_steps: only with exploit=true")
     if out.get("crashes") == "true":
-        allowed = {"crashes", "run", "episodes", "seed", "b_mix", "scene", "out", "split", "shield"}
+        allowed = {"crashes", "run", "episodes", "seed", "b_mix", "scene", "out", "split", "shield", "start_check"}
         clash = sorted(set(out) - allowed)
         if clash:
             raise SystemExit(f"{clash[0]}: not with crashes=true (it takes {', '.join(sorted(allowed - {'crashes'}))})")
@@ -92,17 +97,19 @@ def parse(argv: Sequence[str] | None) -> dict[str, str]:
             raise SystemExit("run: required with crashes=true (a run directory, a policy directory or shipped)")
         return out
     if out.get("league") == "true":
-        clash = sorted(set(out) - {"league", "run", "episodes", "seed", "out", "split", "shield"})
+        clash = sorted(set(out) - {"league", "run", "episodes", "seed", "out", "split", "shield", "start_check"})
         if clash:
-            raise SystemExit(f"{clash[0]}: not with league=true (it takes run, episodes, seed, out, split, shield)")
+            raise SystemExit(f"{clash[0]}: not with league=true (it takes run, episodes, seed, out, split, shield, "
+                             "start_check)")
         if "run" not in out:
             raise SystemExit("run: required with league=true (a run directory, a policy directory or shipped)")
         return out
     if out.get("matrix") == "true":
-        clash = sorted(set(out) - {"matrix", "run", "extra", "episodes", "seed", "out", "split", "shield"})
+        clash = sorted(set(out) - {"matrix", "run", "extra", "episodes", "seed", "out", "split", "shield",
+                                   "start_check"})
         if clash:
             raise SystemExit(f"{clash[0]}: not with matrix=true (it takes run, extra, episodes, seed, out, split, "
-                             "shield)")
+                             "shield, start_check)")
         return out
     if "extra" in out:
         raise SystemExit("extra: only with matrix=true")
@@ -132,6 +139,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
                   "next release", file=sys.stderr)
             b_mix = f"[{b_mix}]"
         overrides.append(f"eval.b_mix={b_mix}")
+    if args.get("start_check") == "true":  # every car's start with a certified way out (env.start_check)
+        overrides.append("env.start_check=true")
     out = Path(args["out"]) if "out" in args else None
     shield = args.get("shield") == "true"
     try:

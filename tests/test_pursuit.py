@@ -402,6 +402,7 @@ def test_zero_obstacle_env_runs_as_an_env_with_its_slots_empty():
         (dict(b_mix=(0.0, 0.0, 0.0, 0.0)), "b_mix"),
         (dict(box_fraction=1.5), "box_fraction"),
         (dict(car_radius=float("nan")), "car_radius"),
+        (dict(start_check=0.5), "start_check"),
     ],
 )
 def test_invalid_params_are_refused_naming_the_field(env, overrides, field):
@@ -491,3 +492,43 @@ def test_a_capture_ends_the_episode_with_its_reward_only_where_it_is_rewarded(a_
     assert len(rewards_by[30.0]) == 20 and len(rewards_by[0.0]) == 25
     np.testing.assert_allclose(rewards_by[30.0][:19], rewards_by[0.0][:19], rtol=1e-6)
     np.testing.assert_allclose(rewards_by[30.0][19] - rewards_by[0.0][19], sign * 30.0, rtol=1e-5)
+
+
+# Stage VI's scene and speeds (curriculum.yaml): large obstacles, starts at 1-5 m/s with a floor of 1 m/s,
+# where a few starts have no way out.
+VI_SCENE = dict(n_obstacles_min=12, n_obstacles_max=15, obstacle_size_min=6.0, obstacle_size_max=20.0,
+                start_size=80.0, v_min=1.0, v_init_min=1.0, b_mix=(0.0, 0.0, 1.0, 0.0))
+
+
+def test_start_check_gives_each_car_a_start_with_a_way_out():
+    """With start_check, the starts the filter certifies are drawn as they were, and the others turn (or
+    slow) to one it certifies: of 600 of VI's starts, 15 cars have no way out without the check and one
+    with it (boxed in: no heading of the eight at either speed has one, and its draw is kept); switching
+    it is a value (one compilation)."""
+    from jaxpursuit.env import shield
+
+    env = PursuitEnv(max_obstacles=17)
+    keys = jax.random.split(jax.random.key(7), 600)
+
+    def start(key, params):
+        _, s = env.reset(key, params)
+        margin = jax.vmap(lambda c: jnp.max(shield.grid_margins(c, s.obstacles, params, env.shield_horizon)))
+        cars = jax.tree.map(lambda a, b: jnp.stack([a, b]), s.car_a, s.car_b)
+        return s, margin(cars) > params.shield_margin
+
+    run = jax.jit(jax.vmap(start, in_axes=(0, None)))
+    with backend_compilations() as compiles:
+        off, ok_off = run(keys, env.make_params(**VI_SCENE))
+        on, ok_on = run(keys, env.make_params(**VI_SCENE, start_check=1.0))
+    assert [c for c in compiles if "start" in c] == ["jit(start)"]
+    ok_off, ok_on = np.asarray(ok_off), np.asarray(ok_on)
+    assert (~ok_off).sum() == 15 and (~ok_on).sum() == 1
+    both = lambda a, b: jnp.stack([a, b], axis=1)  # noqa: E731  (env, car)
+    for field in ("phi", "v"):
+        drawn, checked = (np.asarray(both(getattr(s.car_a, field), getattr(s.car_b, field))) for s in (off, on))
+        np.testing.assert_array_equal(checked[ok_off | ~ok_on], drawn[ok_off | ~ok_on])  # certified draws kept
+        if field == "phi":  # each of the 14 saved turned (at its drawn speed, here)
+            assert np.all(checked[~ok_off & ok_on] != drawn[~ok_off & ok_on])
+    for field in ("x", "y"):  # positions, obstacles and B's maneuver as drawn
+        np.testing.assert_array_equal(getattr(on.car_b, field), getattr(off.car_b, field))
+    chex.assert_trees_all_equal(on.obstacles, off.obstacles)

@@ -213,6 +213,13 @@ def test_evaluate_cli_writes_eval_json(full_run):
     assert {k: record[k] for k in ("A", "B", "ties")} == {k: end_of_stage[k] for k in ("A", "B", "ties")}
     with pytest.raises(SystemExit, match="run"):
         evaluate.main(["episodes=4"])
+    # From starts with a certified way out: a record of its own, in `out` alone, that says so
+    with pytest.raises(SystemExit, match="start_check: needs out"):
+        evaluate.main([f"run={run_dir}", "episodes=4", "start_check=true"])
+    checked = evaluate.main([f"run={run_dir}", "episodes=4", "start_check=true", f"out={run_dir / 'checked.json'}"])
+    assert checked["start_check"] and not record["start_check"]
+    assert not checked["compilations"].get("evaluate_policy")  # a value: the same program, no compilation more
+    assert json.loads((run_dir / "evaluate" / "eval.json").read_text()) == saved
 
 
 def test_seeds_train_side_by_side_in_one_program(full_run, fresh_programs, tmp_path):

@@ -43,6 +43,7 @@ ADDED = {
     "env.shield_b": False,
     "env.shield_penalty": 0.0,
     "env.shield_margin": 0.1,
+    "env.start_check": False,
     # plain SAC before the constrained one
     "sac.cost_budget": None,
     "sac.lagrange_lr": 1.0,

@@ -21,7 +21,7 @@ B_KINDS = ("straight", "circle", "random", "policy")
 
 INT_FIELDS = ("n_obstacles_min", "n_obstacles_max")
 # Switches: float32 leaves holding 0 or 1 (a config spells them true/false).
-BOOL_FIELDS = ("shield", "shield_b")
+BOOL_FIELDS = ("shield", "shield_b", "start_check")
 VECTOR_FIELDS = {"b_mix": (len(B_KINDS),)}
 
 # name -> default. Units: metres, seconds, radians, m/s, m/s^2.
@@ -95,6 +95,8 @@ DEFAULTS: dict[str, Any] = {
     "shield_b": 0.0,
     "shield_penalty": 0.0,
     "shield_margin": 0.1,
+    # 1: each car's start is one from which the filter certifies a way out (PursuitEnv.certified_starts).
+    "start_check": 0.0,
 }
 
 
@@ -164,6 +166,7 @@ class EnvParams:
     shield_b: jax.Array
     shield_penalty: jax.Array
     shield_margin: jax.Array
+    start_check: jax.Array
     b_pool: Any = None
     opponent_params: Any = None
 

@@ -23,6 +23,8 @@ from jaxpursuit.env.scene import Obstacles
 # with pool_size > 1, apply(opponent_params, obs, member), member the episode's int32 pool index.
 OpponentApply = Callable[..., jax.Array]
 Info = dict[str, jax.Array]
+# How many headings a car's start may try where params.start_check: every eighth of a turn.
+START_HEADINGS = 8
 
 @struct.dataclass
 class EnvState:
@@ -148,6 +150,7 @@ class PursuitEnv:
         x, y, phi, v = scene.sample_starts(u_start, params)
         zero = jnp.zeros((), jnp.float32)
         obstacles = scene.sample_obstacles(u_obs, params, self.max_obstacles, x, y)
+        phi, v = self.certified_starts(x, y, phi, v, obstacles, params)
         state = EnvState(
             car_a=CarState(x=x[0], y=y[0], phi=phi[0], v=v[0], delta=zero),
             car_b=CarState(x=x[1], y=y[1], phi=phi[1], v=v[1], delta=zero),
@@ -159,6 +162,36 @@ class PursuitEnv:
             held_b=jnp.zeros((), jnp.int32),
         )
         return self.observe(state, params), state
+
+    def certified_starts(self, x: jax.Array, y: jax.Array, phi: jax.Array, v: jax.Array, obstacles: Obstacles,
+                         params: EnvParams) -> tuple[jax.Array, jax.Array]:
+        """Both cars' start headings and speeds (2,): the drawn ones, or where params.start_check, for each
+        car the first of `START_HEADINGS` headings (the drawn one, then turned by multiples of a full turn
+        over `START_HEADINGS`) at the drawn speed, then the same at v_init_min, from which the safety filter
+        certifies a way out over its horizon (a grid control with a backup that keeps clear for good,
+        `shield.grid_margins` above shield_margin); the drawn ones where none is. A drawn start the filter
+        certifies is kept as it is, so the check changes only the starts that no control could save."""
+
+        def check(op):
+            phi, v = op
+            turn = jnp.arange(START_HEADINGS, dtype=jnp.float32) * (2.0 * jnp.pi / START_HEADINGS)
+            heads = jnp.mod(phi[:, None] + turn + jnp.pi, 2.0 * jnp.pi) - jnp.pi  # (2, H) in [-pi, pi)
+            heads = jnp.concatenate([phi[:, None], heads[:, 1:]], axis=1)  # the drawn heading exactly
+            cand_phi = jnp.concatenate([heads, heads], axis=1)  # (2, 2H)
+            cand_v = jnp.concatenate([jnp.broadcast_to(v[:, None], heads.shape),
+                                      jnp.broadcast_to(params.v_init_min, heads.shape)], axis=1)
+            shape = cand_phi.shape
+            cars = CarState(x=jnp.broadcast_to(x[:, None], shape), y=jnp.broadcast_to(y[:, None], shape),
+                            phi=cand_phi, v=cand_v, delta=jnp.zeros(shape, jnp.float32))
+
+            def best(car: CarState) -> jax.Array:
+                return jnp.max(shield.grid_margins(car, obstacles, params, self.shield_horizon))
+
+            ok = jax.vmap(jax.vmap(best))(cars) > params.shield_margin
+            pick = jnp.where(jnp.any(ok, axis=1), jnp.argmax(ok, axis=1), 0)[:, None]
+            return tuple(jnp.take_along_axis(c, pick, axis=1)[:, 0] for c in (cand_phi, cand_v))
+
+        return jax.lax.cond(params.start_check > 0, check, lambda op: op, (phi, v))
 
     def step_env(
         self,

@@ -42,7 +42,8 @@ def crash_run(run: str, overrides: Sequence[str] = (), out: Path | None = None, 
     title = (f"Crashes of {run_dir.name}'s final actor over {episodes} {split} episodes"
              f"{' with its safety filter on' if shield else ''}")
     result = {"run": str(run_dir), "checkpoint": loaded.step, "split": split, "seed": seed, "episodes": episodes,
-              "shield": shield, "shield_horizon": setup.env.shield_horizon, "rows": rows,
+              "shield": shield, "shield_horizon": setup.env.shield_horizon,
+              "start_check": loaded.config.env.start_check, "rows": rows,
               "tally": crashes.tally(rows, episodes), "out": str(out)}
     if pictures:
         result["pictures"] = [

@@ -127,8 +127,9 @@ def league_verdict(run: str, overrides: Sequence[str], out: Path | None, split: 
     record = players.play_all(setup, loaded.env_params, [*finals, *ctrl_labels], uniform([*actors, *ctrl_players]),
                               episodes, jax.random.key(seed), shielded=tuple(range(len(finals))) if shield else ())
     per_seed = [players.verdict(record, f) for f in finals]
-    record.update(run=str(run_dir), checkpoint=loaded.step, split=split, seed=seed, final=finals[0],
-                  finals=finals, verdict=per_seed[0], per_seed=per_seed)
+    record.update(run=str(run_dir), checkpoint=loaded.step, split=split, seed=seed,
+                  start_check=loaded.config.env.start_check, final=finals[0], finals=finals, verdict=per_seed[0],
+                  per_seed=per_seed)
     if len(finals) > 1:  # the seeds' means with their intervals, as `report seeds` gives them
         record["over_seeds"] = seed_summary.combine(per_seed)
     if shield:
@@ -155,7 +156,8 @@ def run_matrix(run: str, extra: Sequence[Path], overrides: Sequence[str], out: P
     labels, players_, final = roster(run_dir, extra, loaded.setup, loaded.env_params, loaded.actor)
     record = players.play_all(loaded.setup, loaded.env_params, labels, players_, episodes, jax.random.key(seed),
                               shielded=tuple(range(len(labels))) if shield else ())
-    record.update(run=str(run_dir), extra=[str(d) for d in extra], split=split, seed=seed, final=final)
+    record.update(run=str(run_dir), extra=[str(d) for d in extra], split=split, seed=seed, final=final,
+                  start_check=loaded.config.env.start_check)
     record["final_vs_classical"] = players.verdict(record, final)
     if shield:
         record["shielded"]["final_vs_classical"] = players.verdict(players.filtered(record), final)

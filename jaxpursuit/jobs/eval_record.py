@@ -106,7 +106,7 @@ def evaluate_run(run: str, overrides: Sequence[str] = (), step: int | None = Non
     loaded = loading.load_actor(run_dir, step, overrides)
     seed, episodes = config.episode_set(loaded.config.eval, split)
     actor, opponent, env_params = loaded.actor, loaded.opponent, loaded.env_params
-    record = {"checkpoint": loaded.step, "split": split, "seed": seed}
+    record = {"checkpoint": loaded.step, "split": split, "seed": seed, "start_check": loaded.config.env.start_check}
     if opponent_run is not None:
         opp_dir = loading.resolve(opponent_run)
         other = loading.load_actor(opp_dir, key="opponent_run")
