@@ -96,4 +96,16 @@ def test_seeds_reads_the_final_evaluation_with_as_filter_on(league, tmp_path, mo
     shutil.copy(ROOT / "docs" / "results" / "targets.json", tmp_path / "docs" / "results" / "targets.json")
     seeds.write_text(json.dumps({"table4": {"eval": t4["raw"]}, "table4_shielded": t4}))
     lines = paper_table.table4_table(seeds).splitlines()
-    assert len(lines) == 5 and lines[4].startswith("| table4, A's filter on (interventions ")
+    assert len(lines) == 5 and lines[4].startswith("| table4, A's filter on |")
+    # from starts with a way out: the same starts raw as a row of their own
+    checked = evaluate.main([f"run={run}", "shield=true", "start_check=true", f"out={tmp_path / 'c' / 'eval.json'}"])
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    shutil.copy(run / "summary.json", copy / "summary.json")
+    shutil.copy(tmp_path / "c" / "eval.json", copy / "eval-shield.json")
+    t4 = report_cli.main(["seeds", "checked", str(copy)])["table4_shielded"]
+    assert t4["start_check"] and t4["raw"]["per_seed"] == checked["per_seed"]
+    seeds.write_text(json.dumps({"table4": {"eval": t4["raw"]}, "table4_shielded": t4}))
+    lines = paper_table.table4_table(seeds).splitlines()
+    assert len(lines) == 6 and lines[4].startswith("| table4, starts with a way out, raw |")
+    assert lines[5].startswith("| table4, starts with a way out, A's filter on |")

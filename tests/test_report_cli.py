@@ -181,6 +181,21 @@ def test_seeds_reads_a_curriculum_continued_by_a_second_run_as_one(tmp_path):
         {k: v for k, v in result.items() if k not in ("command", "runs")}
 
 
+def test_seeds_reads_a_continuation_of_the_stages_after_the_bases(tmp_path):
+    """BASE I-IV of three seeds, then the continuation's V-VI from its end of IV (curriculum.init_from): one
+    curriculum of three seeds, I-IV base's and V-VI the continuation's, the wall time to IV's end plus the
+    continuation's, Table 4 the continuation's own."""
+    base, cont = ROOT / "docs" / "results" / "levers-iv" / "near", ROOT / "docs" / "results" / "stageall-near/near-vvi"
+    result = report_cli.main(["seeds", str(tmp_path / "out"), f"{base}+{cont}"])
+    first, then = (json.loads((d / "summary.json").read_text()) for d in (base, cont))
+    composed = json.loads((tmp_path / "out" / "near-vvi" / "summary.json").read_text())
+    assert composed["stages"] == [*first["stages"], *then["stages"]] and result["seeds"] == 3
+    assert composed["table4"] == then["table4"]
+    assert composed["wall_time_s"] == pytest.approx(first["stage_ends"][3]["wall_s"] + then["wall_time_s"])
+    with pytest.raises(SystemExit, match=r"^error: continued: .* nor the ones after them"):
+        report_cli.main(["seeds", str(tmp_path / "out2"), f"{cont}+{base}"])
+
+
 def test_a_continuation_that_does_not_end_the_base_is_refused(tmp_path):
     base = RERUN / "stageall-seed1"
     with pytest.raises(SystemExit, match=r"^error: continued: the continuation's stages \['I'"):

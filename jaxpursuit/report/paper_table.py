@@ -159,24 +159,26 @@ TABLE4_HEADER = ("| comparison | A p1 | A P1 | A win | A collisions | B collisio
 def table4_table(summary: Path) -> str:
     """The paper's Table 4 comparison of a run (its summary.json's `table4`, or a several-seed seeds.json's:
     "mean ± sd"): the final actor as A against the end of stage V's as B; where the seeds' evaluations with
-    A's safety filter on were there ("table4_shielded"), a second row with the filter on and its
-    intervention rate."""
+    A's safety filter on were there ("table4_shielded"), a row with the filter on (and, where they played
+    from starts with a way out, a row of those starts raw)."""
     data = json.loads(summary.read_text())
     paper = next(s for s in json.loads(targets_file().read_text())["stages"] if s["name"] == "table4")
     targets = paper["targets"]
     rows = [("table4", data["table4"]["eval"])]
     if "table4_shielded" in data:
-        rec = data["table4_shielded"]["eval"]
-        rows.append((f"table4, A's filter on (interventions {cell(rec, 'A', 'intervention_rate')})", rec))
+        t4 = data["table4_shielded"]
+        if t4.get("start_check"):  # other starts than the run's own evaluation: their raw row too
+            rows.append((t4["raw"]["label"], t4["raw"]))
+        rows.append((t4["label"], t4["eval"]))
     lines = [f"<!-- results: {summary.resolve().relative_to(root())} {targets_file().relative_to(root())} -->",
              TABLE4_HEADER, "|---|---:|---:|---:|---:|---:|---:|---|---|---|"]
-    for label, rec in rows:
+    for i, (label, rec) in enumerate(rows):
         stage = {"eval": rec}
         verdict = "met" if all(met(t, stage, {}) for t in targets) else "**not met**"
         lines.append(f"| {label} | {cell(rec, 'A', 'time_ratio')} | {cell(rec, 'A', 'episode_ratio')} | "
                      f"{cell(rec, 'A', 'win_rate')} | {cell(rec, 'A', 'collision_rate')} | "
                      f"{cell(rec, 'B', 'collision_rate')} | {cell(rec, None, 'standoff_rate')} | "
-                     f"P1 {pct(paper['paper']['A']['episode_ratio'])} (Table 4) | "
+                     f"{'' if i else 'P1 ' + pct(paper['paper']['A']['episode_ratio']) + ' (Table 4)'} | "
                      f"{', '.join(target_text(t, stage) for t in targets)} | {verdict} |")
     return "\n".join(lines)
 

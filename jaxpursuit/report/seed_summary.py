@@ -112,12 +112,16 @@ def continued(base: dict, continuation: dict) -> dict:
     """One curriculum's summary from the run `base` and the run `continuation` that went on from base's end of
     the stage before its first: base's stages before that one, then the continuation's; the wall time base's
     at that stage's end plus the continuation's; Table 4 the continuation's last stage's own record, where
-    base's Table 4 is its last stage's (the stage's evaluation plays the same B: A at the stage's start)."""
+    base's Table 4 is its last stage's (the stage's evaluation plays the same B: A at the stage's start).
+    The continuation trains base's last stages again (base I-VI, continuation VI) or the stages after
+    base's last (base I-IV, continuation V-VI)."""
     names = [s["name"] for s in continuation["stages"]]
     before = [s["name"] for s in base["stages"]]
-    if not names or names != before[len(before) - len(names):] or len(names) >= len(before):
-        raise ValueError(f"continued: the continuation's stages {names} are not the last of the base's {before}")
-    kept = len(before) - len(names)
+    kept = before.index(names[0]) if names and names[0] in before else len(before)
+    if (not names or kept == 0 or before[kept:] != names[:len(before) - kept]  # its counters go on from base's
+            or continuation["stages"][0]["env_steps"] <= base["stage_ends"][kept - 1]["env_steps"]):
+        raise ValueError(f"continued: the continuation's stages {names} are not the last of the base's {before}, "
+                         "nor the ones after them")
     if "table4" in base and any(base["table4"].get(k) != base["stages"][-1].get(k) for k in ("eval", "validation")):
         raise ValueError("continued: the base's Table 4 is not its last stage's evaluation, so the "
                          "continuation's last stage cannot stand for it")
@@ -186,8 +190,11 @@ def combine_runs(out: Path, runs: list[Path], level: float = intervals.LEVEL) ->
         records = [json.loads(f.read_text()) for f in evals]
         filtered = [r for rec in records for r in seed_records(rec["shielded"])]
         raw = [r for rec in records for r in seed_records(rec)]
-        result["table4_shielded"] = {"versus": result.get("table4", {}).get("versus"),
-                                     "eval": record_of(filtered, level), "raw": record_of(raw, level)}
+        checked = all(r.get("start_check", False) for r in records)
+        starts = ", starts with a way out" if checked else ""
+        result["table4_shielded"] = {"versus": result.get("table4", {}).get("versus"), "start_check": checked,
+                                     "label": f"table4{starts}, A's filter on", "eval": record_of(filtered, level),
+                                     "raw": {**record_of(raw, level), "label": f"table4{starts}, raw"}}
     for name, summary, run in read:  # refused before anything is written
         dest = out / name / "summary.json"
         if "composed_from" in summary and dest.resolve() == (run / "summary.json").resolve():
