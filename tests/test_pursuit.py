@@ -523,9 +523,8 @@ def test_start_check_gives_each_car_a_start_with_a_way_out():
     assert [c for c in compiles if "start" in c] == ["jit(start)"]
     ok_off, ok_on = np.asarray(ok_off), np.asarray(ok_on)
     assert (~ok_off).sum() == 15 and (~ok_on).sum() == 1
-    both = lambda a, b: jnp.stack([a, b], axis=1)  # noqa: E731  (env, car)
-    for field in ("phi", "v"):
-        drawn, checked = (np.asarray(both(getattr(s.car_a, field), getattr(s.car_b, field))) for s in (off, on))
+    for field in ("phi", "v"):  # (env, car), as ok_off and ok_on
+        drawn, checked = (np.stack([getattr(s.car_a, field), getattr(s.car_b, field)], axis=1) for s in (off, on))
         np.testing.assert_array_equal(checked[ok_off | ~ok_on], drawn[ok_off | ~ok_on])  # certified draws kept
         if field == "phi":  # each of the 14 saved turned (at its drawn speed, here)
             assert np.all(checked[~ok_off & ok_on] != drawn[~ok_off & ok_on])
